@@ -1,0 +1,1 @@
+"""Dynamic pose correction engine (headless)."""

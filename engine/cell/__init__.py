@@ -1,0 +1,1 @@
+"""Cell descriptions: the TOML files under robots/, loaded and validated."""

@@ -1,0 +1,316 @@
+"""The cell description: one TOML file per robot cell under ``robots/``, loaded and validated.
+
+Everything an experiment varies lives in the file, not in code. Values are read in operator
+units (mm, degrees) and held here in SI (m, rad); `dataclasses.replace` makes variants.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from engine.cell.fields import Table
+from engine.errors import ConfigError
+from engine.geometry import make_transform, pose_from_xyzwpr_mmdeg
+
+ROBOTS_DIR = Path(__file__).resolve().parents[2] / "robots"
+CELLS = ("lrmate200ic", "m20ia")
+ATTACHMENTS = ("tool", "workpiece", "world")
+MM = 1e-3
+DEG = np.pi / 180
+
+
+@dataclass(frozen=True)
+class RobotErrors:
+    """Standard deviations of the true robot's errors against its nominal model [m, rad]."""
+
+    seed: int
+    joint_origin: float
+    joint_axis: float
+    joint_offset: float
+    compliance: NDArray[np.float64]  # [rad/(N·m)] per joint
+    tool_frame_pos: float
+    tool_frame_rot: float
+    user_frame_pos: float
+    user_frame_rot: float
+
+
+@dataclass(frozen=True)
+class DpmLimits:
+    """DPM schedule limits, per axis: position [m] and orientation [rad]."""
+
+    max_per_path_pos: float
+    max_per_path_rot: float
+    max_per_itp_pos: float
+    max_per_itp_rot: float
+
+
+@dataclass(frozen=True)
+class IoMap:
+    """Digital signal numbers of the PC ⇄ TP program handshake."""
+
+    di_start: int
+    di_finish: int
+    do_ready: int
+    do_done: int
+
+
+@dataclass(frozen=True)
+class ControllerSpec:
+    """Limits and timing of the simulated FANUC controller (SI units)."""
+
+    itp: float  # [s]
+    linear_speed: float  # [m/s]
+    linear_accel: float  # [m/s²]
+    rotation_speed: float  # [rad/s]
+    rotation_accel: float  # [rad/s²]
+    servo_tau: float  # [s]
+    inpos_tolerance: float  # [rad]
+    settle_time: float  # [s]
+    pc_latency: float  # [s]
+    joint_speed_fraction: float
+    dpm: DpmLimits
+    io: IoMap
+
+
+@dataclass(frozen=True)
+class ModelSpec:
+    """A rigid target set measured by the tracker: points and normals in its own frame [m]."""
+
+    name: str
+    attached_to: str
+    points: NDArray[np.float64]
+    normals: NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class NoiseSpec:
+    """Tracker noise: per-target white noise, common drift, systematic field (SI)."""
+
+    reference_distance: float
+    sigma_lateral: NDArray[np.float64]  # (2,) x, y of C at the reference distance
+    sigma_depth: float
+    drift_sigma: NDArray[np.float64]  # (3,) in C
+    drift_tau: float
+    systematic: float
+    systematic_wavelength: float
+    seed: int
+
+
+@dataclass(frozen=True)
+class TrackerSpec:
+    """Placement and performance of the optical CMM."""
+
+    T_B_C: NDArray[np.float64]
+    rate: float  # [Hz]
+    latency: float  # [s]
+    baseline: float  # [m]
+    range_min: float
+    range_max: float
+    half_angle_x: float
+    half_angle_y: float
+    max_incidence: float
+    noise: NoiseSpec
+
+
+@dataclass(frozen=True)
+class ToolSpec:
+    T_F_T: NDArray[np.float64]
+    pin_diameter: float
+    pin_length: float
+
+
+@dataclass(frozen=True)
+class WorkpieceSpec:
+    T_B_W: NDArray[np.float64]
+    size: float
+    hole_W: NDArray[np.float64]
+    hole_diameter: float
+    hole_depth: float
+
+
+@dataclass(frozen=True)
+class CellSpec:
+    """Everything that describes one simulated cell."""
+
+    name: str
+    path: Path
+    urdf: Path
+    robot_model: str
+    repeatability: float  # [m], ISO 9283 RP
+    home_joints: NDArray[np.float64]  # FANUC angles [rad]
+    payload_mass: float  # [kg]
+    payload_com_F: NDArray[np.float64]  # [m]
+    errors: RobotErrors
+    controller: ControllerSpec
+    T_B_U: NDArray[np.float64]
+    tool: ToolSpec
+    workpiece: WorkpieceSpec
+    models: tuple[ModelSpec, ...]
+    tracker: TrackerSpec
+
+    def model(self, name: str) -> ModelSpec:
+        for m in self.models:
+            if m.name == name:
+                return m
+        raise ConfigError(f"{self.path}: no model named {name!r}; have {[m.name for m in self.models]}")
+
+
+def cell_path(name_or_path: str | Path) -> Path:
+    """Resolve a cell name (``lrmate200ic``, ``m20ia``) or a path to its TOML file."""
+    if str(name_or_path) in CELLS:
+        return ROBOTS_DIR / f"{name_or_path}.toml"
+    return Path(name_or_path)
+
+
+def _pose(t: Table) -> NDArray[np.float64]:
+    xyz = t.vector("xyz_mm", 3)
+    wpr = t.vector("wpr_deg", 3, lo=-360, hi=360)
+    return pose_from_xyzwpr_mmdeg(np.concatenate([xyz, wpr]))
+
+
+def _look_at(position: NDArray[np.float64], target: NDArray[np.float64], t: Table) -> NDArray[np.float64]:
+    z = target - position
+    if np.linalg.norm(z) < 1e-6 or np.linalg.norm(z[:2]) < 1e-6:
+        raise t._fail("look_at_mm", "must differ from position_mm and not be straight below it")
+    z = z / np.linalg.norm(z)
+    x = np.cross(z, [0.0, 0.0, 1.0])  # horizontal, so that C's y points down-ish
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    return make_transform(np.column_stack([x, y, z]), position)
+
+
+def _models(root: Table) -> tuple[ModelSpec, ...]:
+    out = []
+    for t in root.tables("models"):
+        pts = t.points("targets_mm", min_count=4) * MM
+        if t.has("normals"):
+            normals = t.points("normals", min_count=len(pts))
+            if len(normals) != len(pts):
+                raise t._fail("normals", f"has {len(normals)} rows for {len(pts)} targets")
+        else:
+            normals = np.tile(t.vector("normal", 3), (len(pts), 1))
+        lengths = np.linalg.norm(normals, axis=1)
+        if np.any(lengths < 1e-9):
+            raise t._fail("normals", "must be non-zero vectors")
+        out.append(ModelSpec(t.string("name"), t.string("attached_to", choices=ATTACHMENTS),
+                             pts, normals / lengths[:, None]))
+    names = [m.name for m in out]
+    if len(set(names)) != len(names):
+        raise root._fail("models", f"names must be unique, got {names}")
+    for required in ("tool", "workpiece"):
+        if required not in names:
+            raise root._fail("models", f"needs a model named {required!r}; have {names}")
+    return tuple(out)
+
+
+def load_cell(name_or_path: str | Path) -> CellSpec:
+    """Load and validate a cell file.
+
+    Raises:
+        ConfigError: The file is missing or malformed; the message names the file and field.
+    """
+    path = cell_path(name_or_path)
+    if not path.is_file():
+        raise ConfigError(f"{path}: cell file not found; known cells: {', '.join(CELLS)}")
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: not valid TOML ({exc})") from None
+    root = Table(data, path)
+    robot = root.table("robot")
+    urdf = path.parent / robot.string("urdf")
+    if not urdf.is_file():
+        raise robot._fail("urdf", f"names {urdf.name!r}, which does not exist next to the cell file")
+    err = robot.table("errors")
+    ctl = root.table("controller")
+    dpm = ctl.table("dpm")
+    io = ctl.table("io")
+    trk = root.table("tracker")
+    noise = trk.table("noise")
+    tool = root.table("tool")
+    wp = root.table("workpiece")
+    rng = trk.vector("range_mm", 2, lo=0) * MM
+    if not rng[0] < rng[1]:
+        raise trk._fail("range_mm", f"= {(rng / MM).tolist()} must be [near, far] with near < far")
+    position = trk.vector("position_mm", 3) * MM
+    return CellSpec(
+        name=root.string("name"),
+        path=path,
+        urdf=urdf,
+        robot_model=robot.string("model"),
+        repeatability=robot.number("repeatability_mm", lo=0) * MM,
+        home_joints=robot.vector("home_joints_deg", 6, lo=-360, hi=360) * DEG,
+        payload_mass=robot.number("payload_kg", lo=0, hi=1000),
+        payload_com_F=robot.vector("payload_com_mm", 3) * MM,
+        errors=RobotErrors(
+            seed=err.integer("seed"),
+            joint_origin=err.number("joint_origin_mm", lo=0, hi=10) * MM,
+            joint_axis=err.number("joint_axis_deg", lo=0, hi=5) * DEG,
+            joint_offset=err.number("joint_offset_deg", lo=0, hi=5) * DEG,
+            compliance=err.vector("compliance_rad_per_Nm", 6, lo=0, hi=1e-3),
+            tool_frame_pos=err.number("tool_frame_mm", lo=0, hi=10) * MM,
+            tool_frame_rot=err.number("tool_frame_deg", lo=0, hi=5) * DEG,
+            user_frame_pos=err.number("user_frame_mm", lo=0, hi=10) * MM,
+            user_frame_rot=err.number("user_frame_deg", lo=0, hi=5) * DEG,
+        ),
+        controller=ControllerSpec(
+            itp=ctl.number("interpolation_period_s", lo=0.001, hi=0.1),
+            linear_speed=ctl.number("linear_speed_mm_s", lo=0, lo_open=True, hi=1e4) * MM,
+            linear_accel=ctl.number("linear_accel_mm_s2", lo=0, lo_open=True, hi=1e5) * MM,
+            rotation_speed=ctl.number("rotation_speed_deg_s", lo=0, lo_open=True, hi=3600) * DEG,
+            rotation_accel=ctl.number("rotation_accel_deg_s2", lo=0, lo_open=True, hi=1e5) * DEG,
+            servo_tau=ctl.number("servo_time_constant_s", lo=0, hi=1),
+            inpos_tolerance=ctl.number("inpos_tolerance_deg", lo=0, lo_open=True, hi=1) * DEG,
+            settle_time=ctl.number("settle_time_s", lo=0, hi=5),
+            pc_latency=ctl.number("pc_latency_s", lo=0, hi=1),
+            joint_speed_fraction=ctl.number("max_joint_speed_fraction", lo=0, lo_open=True, hi=1),
+            dpm=DpmLimits(
+                max_per_path_pos=dpm.number("max_offset_per_path_mm", lo=0, lo_open=True) * MM,
+                max_per_path_rot=dpm.number("max_offset_per_path_deg", lo=0, lo_open=True) * DEG,
+                max_per_itp_pos=dpm.number("max_offset_per_itp_mm", lo=0, lo_open=True) * MM,
+                max_per_itp_rot=dpm.number("max_offset_per_itp_deg", lo=0, lo_open=True) * DEG,
+            ),
+            io=IoMap(*(io.integer(k, lo=1, hi=1024)
+                       for k in ("di_start", "di_finish", "do_ready", "do_done"))),
+        ),
+        T_B_U=_pose(root.table("user_frame")),
+        tool=ToolSpec(
+            T_F_T=_pose(tool),
+            pin_diameter=tool.number("pin_diameter_mm", lo=0, lo_open=True) * MM,
+            pin_length=tool.number("pin_length_mm", lo=0, lo_open=True) * MM,
+        ),
+        workpiece=WorkpieceSpec(
+            T_B_W=_pose(wp),
+            size=wp.number("size_mm", lo=0, lo_open=True) * MM,
+            hole_W=wp.vector("hole_xyz_mm", 3) * MM,
+            hole_diameter=wp.number("hole_diameter_mm", lo=0, lo_open=True) * MM,
+            hole_depth=wp.number("hole_depth_mm", lo=0, lo_open=True) * MM,
+        ),
+        models=_models(root),
+        tracker=TrackerSpec(
+            T_B_C=_look_at(position, trk.vector("look_at_mm", 3) * MM, trk),
+            rate=trk.number("rate_hz", lo=0, lo_open=True, hi=1000),
+            latency=trk.number("latency_s", lo=0, hi=1),
+            baseline=trk.number("camera_baseline_mm", lo=0, lo_open=True) * MM,
+            range_min=float(rng[0]),
+            range_max=float(rng[1]),
+            half_angle_x=trk.number("half_angle_x_deg", lo=0, lo_open=True, hi=89) * DEG,
+            half_angle_y=trk.number("half_angle_y_deg", lo=0, lo_open=True, hi=89) * DEG,
+            max_incidence=trk.number("max_incidence_deg", lo=0, lo_open=True, hi=90) * DEG,
+            noise=NoiseSpec(
+                reference_distance=noise.number("reference_distance_mm", lo=0, lo_open=True) * MM,
+                sigma_lateral=noise.vector("sigma_lateral_mm", 2, lo=0) * MM,
+                sigma_depth=noise.number("sigma_depth_mm", lo=0) * MM,
+                drift_sigma=noise.vector("drift_sigma_mm", 3, lo=0) * MM,
+                drift_tau=noise.number("drift_time_constant_s", lo=0, lo_open=True),
+                systematic=noise.number("systematic_mm", lo=0) * MM,
+                systematic_wavelength=noise.number("systematic_wavelength_mm", lo=0, lo_open=True) * MM,
+                seed=noise.integer("seed"),
+            ),
+        ),
+    )

@@ -1,0 +1,41 @@
+"""The package's exception hierarchy: every error the engine raises is a `DpcError`."""
+
+from __future__ import annotations
+
+
+class DpcError(Exception):
+    """Root of every error raised by the engine."""
+
+
+class ConfigError(DpcError, ValueError):
+    """A cell file, URDF or other input file is malformed; the message names file and field."""
+
+
+class GeometryError(DpcError, ValueError):
+    """Degenerate geometric input: collinear points, too few targets, too little rotation."""
+
+
+class RobotError(DpcError):
+    """A request the simulated or real robot controller refuses."""
+
+
+class ControllerAlarm(RobotError):
+    """A controller alarm that stops motion (joint limit, out of reach, singularity).
+
+    Attributes:
+        code: The alarm code as the pendant shows it, e.g. ``"MOTN-017"``.
+        message: The alarm text.
+    """
+
+    def __init__(self, code: str, message: str) -> None:
+        super().__init__(f"{code} {message}")
+        self.code = code
+        self.message = message
+
+
+class DpmRefused(RobotError):
+    """A DPM offset the controller refuses (channel not enabled, previous offset not consumed)."""
+
+
+class TrackerError(DpcError):
+    """A tracker measurement that cannot be produced (unknown model, model lost)."""

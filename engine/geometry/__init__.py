@@ -1,0 +1,54 @@
+"""Geometry of the cell: transforms, FANUC WPR, the paper's pose error, registration, probing."""
+
+from __future__ import annotations
+
+from engine.geometry.pose_error import apply_pose_error, desired_tool_pose, pose_error
+from engine.geometry.probing import (
+    PivotResult,
+    frame_from_321,
+    frame_from_three_points,
+    tcp_from_pivot,
+)
+from engine.geometry.registration import Registration, register
+from engine.geometry.transforms import (
+    exp_so3,
+    invert_transform,
+    log_so3,
+    make_transform,
+    matrix_to_wpr,
+    pose_from_xyzwpr,
+    pose_from_xyzwpr_mmdeg,
+    rot_x,
+    rot_y,
+    rot_z,
+    rotation_angle,
+    wpr_to_matrix,
+    xyzwpr_from_pose,
+    xyzwpr_mmdeg_from_pose,
+)
+
+__all__ = [
+    "PivotResult",
+    "Registration",
+    "apply_pose_error",
+    "desired_tool_pose",
+    "exp_so3",
+    "frame_from_321",
+    "frame_from_three_points",
+    "invert_transform",
+    "log_so3",
+    "make_transform",
+    "matrix_to_wpr",
+    "pose_error",
+    "pose_from_xyzwpr",
+    "pose_from_xyzwpr_mmdeg",
+    "register",
+    "rot_x",
+    "rot_y",
+    "rot_z",
+    "rotation_angle",
+    "tcp_from_pivot",
+    "wpr_to_matrix",
+    "xyzwpr_from_pose",
+    "xyzwpr_mmdeg_from_pose",
+]

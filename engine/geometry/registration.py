@@ -1,0 +1,131 @@
+"""Rigid registration of a tracked target model: the SVD best fit (Kabsch, Arun, Umeyama)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from engine.errors import GeometryError
+from engine.geometry.transforms import _BOTTOM_ROW, Array
+
+COINCIDENT_RTOL = 1e-9  # RMS spread below this × (1 m + |centroid|) means coincident  [-]
+COLLINEAR_RTOL = 1e-6  # second principal spread below this × the first means collinear  [-]
+
+
+@dataclass(frozen=True)
+class Registration:
+    """Best-fit pose of a target model and the quality of the fit; its arrays are read-only.
+
+    Attributes:
+        T_meas_model: Pose of the model frame in the measurement frame (4x4).
+        rms_residual: RMS of ``residuals`` [m], the quality figure of the fit.
+        residuals: Distance of each measured target from its fitted model target [m], (N,).
+        n_points: Number of targets N.
+    """
+
+    T_meas_model: Array
+    rms_residual: float
+    residuals: Array
+    n_points: int
+
+
+def _as_points(x: ArrayLike, name: str) -> Array:
+    a = np.asarray(x, dtype=np.float64)
+    if a.ndim != 2 or a.shape[1] != 3:
+        raise GeometryError(f"{name} must have shape (N, 3), got shape {a.shape}")
+    return a
+
+
+def _check_finite(a: Array, name: str) -> None:
+    if not np.isfinite(a).all():
+        raise GeometryError(f"{name} must be finite, got {a.tolist()} (NaN or inf not allowed)")
+
+
+def _check_spread(A: Array, centroid: list[float], name: str) -> None:
+    """Raise GeometryError unless the centred points ``A`` span at least a plane.
+
+    The test uses the invariants of the scatter matrix ``M = A^T A`` (eigenvalues λ1 ≥ λ2 ≥ λ3):
+    ``tr M ≈ λ1`` and ``e2 = Σ principal 2x2 minors ≈ λ1 λ2`` up to a factor 3 each, so
+    ``sqrt(e2) / tr M`` estimates ``s2 / s1``, the ratio of the principal spreads, without an
+    eigen decomposition.
+    """
+    (m11, m12, m13), (_, m22, m23), (_, _, m33) = (A.T @ A).tolist()
+    tr = m11 + m22 + m33
+    spread = math.sqrt(tr / A.shape[0])  # RMS distance from the centroid  [m]
+    if spread <= COINCIDENT_RTOL * (1.0 + max(map(abs, centroid))):
+        raise GeometryError(
+            f"{name} are coincident: RMS spread {spread:.3g} m about the centroid; "
+            f"the targets must be spread out"
+        )
+    e2 = m11 * m22 - m12 * m12 + m11 * m33 - m13 * m13 + m22 * m33 - m23 * m23
+    ratio = math.sqrt(max(e2, 0.0)) / tr
+    if ratio < COLLINEAR_RTOL:
+        raise GeometryError(
+            f"{name} are collinear: spread across the line is {ratio:.3g} of the spread along "
+            f"it, at least {COLLINEAR_RTOL:g} is required (3 or more non-collinear targets)"
+        )
+
+
+def register(points_model: ArrayLike, points_measured: ArrayLike) -> Registration:
+    """Best-fit rigid transform ``T`` minimising ``Σ |T · p_model_i - p_meas_i|²``.
+
+    Both point sets are centred, the rotation comes from the SVD of their 3x3 cross-covariance
+    and the determinant is corrected so that a reflection is never returned (``det R = +1``):
+    a mirrored measurement gives the best proper rotation and a large residual.
+
+    Degenerate sets make the cross-covariance (nearly) rank 1 or zero, so its singular values
+    screen every call cheaply; only a suspicious set gets the full spread test, which names the
+    offending point set.
+
+    Args:
+        points_model: Target coordinates in the model frame [m], (N, 3), N ≥ 3.
+        points_measured: The same targets, in the same order, as measured [m], (N, 3).
+
+    Raises:
+        GeometryError: Fewer than 3 points, mismatched shapes, NaN or inf, or model or measured
+            points that are coincident or collinear.
+    """
+    P = _as_points(points_model, "points_model")
+    Q = _as_points(points_measured, "points_measured")
+    if P.shape != Q.shape:
+        raise GeometryError(
+            f"points_model and points_measured must have the same shape, got {P.shape} and "
+            f"{Q.shape}"
+        )
+    n = P.shape[0]
+    if n < 3:
+        raise GeometryError(f"registration needs at least 3 points, got {n}")
+    c_model = P.sum(axis=0) / n
+    c_meas = Q.sum(axis=0) / n
+    cm, cq = c_model.tolist(), c_meas.tolist()
+    if not math.isfinite(sum(cm) + sum(cq)):  # NaN and inf reach the centroids
+        _check_finite(P, "points_model")
+        _check_finite(Q, "points_measured")
+        raise GeometryError(f"point coordinates overflow: centroids {cm} and {cq} m")
+    A = P - c_model
+    B = Q - c_meas
+    U, S, Vt = np.linalg.svd(A.T @ B)  # A^T B = Σ a_i b_iᵀ = U S Vᵀ
+    s1, s2, _ = S.tolist()  # ≈ λ of A^T A: the squared principal spreads
+    scale = COINCIDENT_RTOL * (1.0 + max(map(abs, cm)))
+    if s2 < COLLINEAR_RTOL**2 * s1 or s1 <= n * scale * scale:
+        _check_spread(A, cm, "points_model")
+        _check_spread(B, cq, "points_measured")
+    R = Vt.T @ U.T
+    (a, b, c), (d, e, f), (g, h, i) = R.tolist()
+    if a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g) < 0.0:
+        Vt[2] = -Vt[2]  # R = V diag(1, 1, -1) Uᵀ: the best proper rotation
+        R = Vt.T @ U.T
+    D = A @ R.T - B
+    d2 = (D * D).sum(axis=1)
+    residuals = np.sqrt(d2)
+    residuals.flags.writeable = False
+    T = np.empty((4, 4))
+    T[:3, :3] = R
+    T[:3, 3] = c_meas - R @ c_model
+    T[3] = _BOTTOM_ROW
+    T.flags.writeable = False
+    rms = math.sqrt(float(d2.sum()) / n)
+    return Registration(T_meas_model=T, rms_residual=rms, residuals=residuals, n_points=n)

@@ -1,0 +1,69 @@
+"""The engine's two hardware boundaries: a robot link and a tracker stream.
+
+The correction loop talks to the robot and to the tracker only through these protocols. The
+simulation implements both (`engine.sim.links`); a FANUC driver (PCDK, RMI) or a replay of
+recorded data implements the same methods and slots in without touching the loop.
+
+Units are SI (m, rad, s). Poses are 4x4 ``T_a_b``. Cartesian positions are ``T_U_T``: the
+active tool frame in the active user frame, as the pendant shows them.
+"""
+
+from __future__ import annotations
+
+from typing import Protocol, runtime_checkable
+
+from numpy.typing import NDArray
+
+from engine.errors import ControllerAlarm
+from engine.tracker.frame import TrackerFrame
+
+
+@runtime_checkable
+class RobotLink(Protocol):
+    """What the PC can ask of the robot controller. Every call may take time (latency)."""
+
+    # Frames (UFRAME[n], UTOOL[n]) and their selection.
+    def set_user_frame(self, n: int, T_B_U: NDArray) -> None: ...
+    def set_tool_frame(self, n: int, T_F_T: NDArray) -> None: ...
+    def select_frames(self, uframe: int, utool: int) -> None: ...
+
+    # Current position: Cartesian in the active frames, and FANUC joint angles [rad].
+    def read_pose(self) -> NDArray: ...
+    def read_joints(self) -> NDArray: ...
+
+    # Position registers and motion: write PR[i], move there (L PR[i] speed FINE).
+    def write_pr(self, i: int, T_U_T: NDArray) -> None: ...
+    def move_pr(self, i: int, speed: float) -> None: ...
+    def motion_done(self) -> bool: ...
+
+    # DPM: incremental X, Y, Z, W, P, R offsets in the user frame.
+    def dpm_enable(self) -> None: ...
+    def dpm_write(self, offset: NDArray) -> None: ...
+    def dpm_consumed(self) -> bool: ...
+    def dpm_disable(self) -> None: ...
+
+    # Digital I/O of the handshake with the TP program (DI: PC -> robot, DO: robot -> PC).
+    def set_di(self, n: int, value: bool) -> None: ...
+    def get_do(self, n: int) -> bool: ...
+
+    # Alarms.
+    def alarm(self) -> ControllerAlarm | None: ...
+    def reset(self) -> None: ...
+
+
+@runtime_checkable
+class TrackerStream(Protocol):
+    """Time-stamped frames of target and model measurements, in delivery order."""
+
+    @property
+    def rate(self) -> float:
+        """Frames per second [Hz]."""
+        ...
+
+    def next_frame(self) -> TrackerFrame:
+        """Wait for and return the next frame not yet returned."""
+        ...
+
+    def latest(self) -> TrackerFrame | None:
+        """The most recent delivered frame, without waiting (None before the first)."""
+        ...

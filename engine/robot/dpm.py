@@ -1,0 +1,82 @@
+"""The DPM channel (Dynamic Path Modification, option R739) of the simulated controller.
+
+The PC writes an incremental offset (X, Y, Z [m], W, P, R [rad], in the user frame) into the
+schedule's ``$INI_OFS``; the controller consumes it over the next interpolation periods, never
+more than *max offset per interpolation period* on an axis in one period, keeps the sum within
+*max offset per path*, and resets ``$INI_OFS`` to zero when it is consumed. A new offset
+written before that is refused, as the paper requires ("make sure the corrections are executed
+by the robot before sending a new correction command").
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from engine.cell.description import DpmLimits
+from engine.errors import DpmRefused
+
+
+class DpmChannel:
+    """One DPM schedule with orientation control enabled."""
+
+    def __init__(self, limits: DpmLimits) -> None:
+        self.limits = limits
+        self.per_itp = np.array([limits.max_per_itp_pos] * 3 + [limits.max_per_itp_rot] * 3)
+        self.per_path = np.array([limits.max_per_path_pos] * 3 + [limits.max_per_path_rot] * 3)
+        self.enabled = False
+        self.pending = np.zeros(6)  # $INI_OFS not yet consumed
+        self.total = np.zeros(6)  # offset applied on this path so far
+        self.clamped = False  # an offset was cut at the per-path limit
+
+    def enable(self) -> None:
+        """Start tracking (``Track DPM[n]``): the path's total offset starts at zero."""
+        self.enabled = True
+        self.pending[:] = 0.0
+        self.total[:] = 0.0
+        self.clamped = False
+
+    def disable(self) -> NDArray[np.float64]:
+        """End tracking (``Track End``); returns the total offset applied on this path."""
+        self.enabled = False
+        self.pending[:] = 0.0
+        total = self.total.copy()
+        self.total[:] = 0.0
+        return total
+
+    @property
+    def consumed(self) -> bool:
+        """True when ``$INI_OFS`` reads zero again (the last offset was applied)."""
+        return not self.pending.any()
+
+    def write(self, offset: ArrayLike) -> None:
+        """Write an incremental offset.
+
+        Raises:
+            DpmRefused: DPM is not enabled, the previous offset is not consumed yet, or the
+                offset is not six finite numbers.
+        """
+        d = np.asarray(offset, dtype=np.float64)
+        if d.shape != (6,) or not np.all(np.isfinite(d)):
+            raise DpmRefused(f"DPM offset must be 6 finite numbers (x, y, z, w, p, r), got {offset!r}")
+        if not self.enabled:
+            raise DpmRefused("DPM offset refused: tracking is not enabled (no Track DPM active)")
+        if not self.consumed:
+            raise DpmRefused("DPM offset refused: the previous offset is not consumed yet "
+                             f"({self.pending.tolist()} remaining)")
+        # Never beyond the per-path limit: cut what would exceed it.
+        room_hi = self.per_path - self.total
+        room_lo = -self.per_path - self.total
+        cut = np.clip(d, room_lo, room_hi)
+        self.clamped |= bool(np.any(cut != d))
+        self.pending = cut
+
+    def consume(self) -> NDArray[np.float64] | None:
+        """Apply one interpolation period's share; returns it, or None when nothing is pending."""
+        if not self.enabled or not self.pending.any():
+            return None
+        step = np.clip(self.pending, -self.per_itp, self.per_itp)
+        self.pending = self.pending - step
+        self.pending[np.abs(self.pending) < 1e-15] = 0.0
+        self.total = self.total + step
+        return step

@@ -1,0 +1,69 @@
+"""The true robot of the simulation: where the tool really is, as opposed to what the controller
+believes. Geometric errors of every joint, mastering offsets and joint compliance under gravity.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+from numpy.typing import NDArray
+
+from engine.cell.description import RobotErrors
+from engine.robot.model import ArmModel
+
+
+class TrueArm:
+    """The nominal arm with seeded errors drawn from the cell's error magnitudes.
+
+    - Each joint placement (joint_1's is the robot's mounting on World) is moved by a random
+      translation (σ = ``joint_origin``) and tilted by a random rotation (σ = ``joint_axis``).
+    - Each joint reads zero at a random mastering offset (σ = ``joint_offset``).
+    - Each joint deflects by ``compliance[i] · τ_i(q)`` under the gravity torque of the arm and
+      its payload (computed on the true model, pinocchio ``computeGeneralizedGravity``).
+
+    Args:
+        nominal: The controller's model (the URDF).
+        errors: Magnitudes and seed.
+        payload_mass: Mass carried at the faceplate [kg].
+        payload_com_F: Its centre of mass in F [m].
+    """
+
+    def __init__(
+        self,
+        nominal: ArmModel,
+        errors: RobotErrors,
+        payload_mass: float = 0.0,
+        payload_com_F: NDArray[np.float64] | None = None,
+    ) -> None:
+        rng = np.random.default_rng(errors.seed)
+        model = pin.Model(nominal.model)
+        for j in range(1, model.njoints):
+            d_pos = rng.normal(0.0, errors.joint_origin, 3)
+            d_rot = rng.normal(0.0, errors.joint_axis, 3)
+            model.jointPlacements[j] = model.jointPlacements[j] * pin.SE3(pin.exp3(d_rot), d_pos)
+        self.joint_offsets = rng.normal(0.0, errors.joint_offset, 6)  # [rad]
+        if payload_mass > 0:
+            com = np.zeros(3) if payload_com_F is None else payload_com_F
+            # The payload's COM given in F (tool0); express it in link_6's frame.
+            fid = model.getFrameId("tool0")
+            M_6_F = model.frames[fid].placement
+            payload = pin.Inertia.FromSphere(payload_mass, 0.03)
+            payload = pin.Inertia(payload_mass, M_6_F.act(com), payload.inertia)
+            model.inertias[6] = model.inertias[6] + payload
+        self.compliance = errors.compliance.copy()  # [rad/(N·m)]
+        self.arm = nominal.with_model(model)
+
+    def effective_q(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
+        """The joint values the links really take when the motors are at ``q``."""
+        q_eff = q + self.joint_offsets
+        if self.compliance.any():
+            q_eff = q_eff + self.compliance * self.arm.gravity(q_eff)
+        return q_eff
+
+    def fk(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
+        """True pose of the faceplate in World, ``T_B_F``, with the motors at ``q``."""
+        return self.arm.fk(self.effective_q(q))
+
+    def link_poses(self, q: NDArray[np.float64]) -> dict[str, NDArray[np.float64]]:
+        """True poses of the links (for the tracker's line-of-sight tests)."""
+        return self.arm.link_poses(self.effective_q(q))

@@ -1,0 +1,35 @@
+"""The simulation clock: as fast as possible, or paced to the wall clock, through one code path."""
+
+from __future__ import annotations
+
+import time
+
+
+class SimClock:
+    """Simulation time [s]. With ``realtime`` the clock never runs ahead of the wall clock
+    (times ``speed``); without it, time jumps as fast as the simulation computes.
+    """
+
+    def __init__(self, *, realtime: bool = False, speed: float = 1.0) -> None:
+        if not speed > 0:
+            raise ValueError(f"clock speed must be > 0, got {speed}")
+        self.realtime = realtime
+        self.speed = speed
+        self.now = 0.0
+        self._wall0 = time.monotonic()
+        self._sim0 = 0.0
+
+    def set_realtime(self, realtime: bool, speed: float = 1.0) -> None:
+        """Switch pacing; the current instant becomes the new reference."""
+        self.realtime, self.speed = realtime, speed
+        self._wall0, self._sim0 = time.monotonic(), self.now
+
+    def advance_to(self, t: float) -> None:
+        """Move the clock to ``t`` (never backwards), waiting for the wall clock if paced."""
+        if t < self.now:
+            return
+        if self.realtime:
+            delay = self._wall0 + (t - self._sim0) / self.speed - time.monotonic()
+            if delay > 0:
+                time.sleep(delay)
+        self.now = t

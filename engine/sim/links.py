@@ -1,0 +1,121 @@
+"""The simulation's implementations of the robot link and the tracker stream.
+
+Every robot-link call takes the controller's PC-side latency on the simulation clock: the
+request reaches the controller after half of it, the reply comes back after the other half,
+while the robot and the tracker go on.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import TypeVar
+
+
+from numpy.typing import NDArray
+
+from engine.errors import ControllerAlarm, RobotError
+from engine.sim.cell import SimCell
+from engine.tracker.frame import TrackerFrame
+
+R = TypeVar("R")
+
+
+class SimRobotLink:
+    """`engine.interfaces.RobotLink` on a `SimCell`."""
+
+    def __init__(self, cell: SimCell) -> None:
+        self.cell = cell
+        self.ctl = cell.controller
+        self.latency = cell.spec.controller.pc_latency
+
+    def _call(self, fn: Callable[[], R]) -> R:
+        self.cell.advance(self.latency / 2)
+        try:
+            return fn()
+        finally:
+            self.cell.advance(self.latency / 2)
+
+    def set_user_frame(self, n: int, T_B_U: NDArray) -> None:
+        self._call(lambda: self.ctl.set_user_frame(n, T_B_U))
+
+    def set_tool_frame(self, n: int, T_F_T: NDArray) -> None:
+        self._call(lambda: self.ctl.set_tool_frame(n, T_F_T))
+
+    def select_frames(self, uframe: int, utool: int) -> None:
+        self._call(lambda: self.ctl.select_frames(uframe, utool))
+
+    def read_pose(self) -> NDArray:
+        return self._call(self.ctl.current_pose)
+
+    def read_joints(self) -> NDArray:
+        return self._call(self.ctl.joints_fanuc)
+
+    def write_pr(self, i: int, T_U_T: NDArray) -> None:
+        self._call(lambda: self.ctl.write_register(i, T_U_T))
+
+    def move_pr(self, i: int, speed: float) -> None:
+        self._call(lambda: self.ctl.move_to_register(i, speed))
+
+    def motion_done(self) -> bool:
+        return self._call(lambda: not self.ctl.moving and self.ctl.alarm is None)
+
+    def dpm_enable(self) -> None:
+        self._call(self.ctl.dpm_enable)
+
+    def dpm_write(self, offset: NDArray) -> None:
+        self._call(lambda: self.ctl.dpm.write(offset))
+
+    def dpm_consumed(self) -> bool:
+        return self._call(lambda: self.ctl.dpm.consumed)
+
+    def dpm_disable(self) -> None:
+        self._call(self.ctl.dpm_disable)
+
+    def set_di(self, n: int, value: bool) -> None:
+        def write() -> None:
+            if not 1 <= n <= 1024:
+                raise RobotError(f"DI[{n}] out of range; allowed 1..1024")
+            self.ctl.di[n] = bool(value)
+        self._call(write)
+
+    def get_do(self, n: int) -> bool:
+        return self._call(lambda: self.ctl.do.get(n, False))
+
+    def alarm(self) -> ControllerAlarm | None:
+        return self._call(lambda: self.ctl.alarm)
+
+    def reset(self) -> None:
+        self._call(self.ctl.reset)
+
+
+class SimTrackerStream:
+    """`engine.interfaces.TrackerStream` on a `SimCell`: frames in delivery order."""
+
+    def __init__(self, cell: SimCell) -> None:
+        self.cell = cell
+        self._next_index = 0
+
+    @property
+    def rate(self) -> float:
+        return self.cell.spec.tracker.rate
+
+    def next_frame(self) -> TrackerFrame:
+        """Advance the simulation until the next unread frame is delivered, and return it."""
+        cell = self.cell
+        if not cell.tracking:
+            raise RobotError("tracker is off: turn it on with SimCell.set_tracking(True)")
+        while True:
+            for frame in cell.frames:
+                if frame.index >= self._next_index:
+                    self._next_index = frame.index + 1
+                    return frame
+            # The next frame that will exist: in flight, or still to be exposed.
+            upcoming = cell._in_flight[0].index if cell._in_flight else cell._exposures
+            k = max(self._next_index, upcoming)
+            t = k * cell.tracker.period + cell.spec.tracker.latency
+            cell.advance_to(max(cell.now, t) + 1e-9)
+
+    def latest(self) -> TrackerFrame | None:
+        return self.cell.frames[-1] if self.cell.frames else None
+
+

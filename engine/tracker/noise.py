@@ -1,0 +1,63 @@
+"""Measurement errors of the simulated optical CMM, in its own frame C (z = depth).
+
+Three parts, each with a physical cause:
+
+- **White noise per target** (image centroiding): lateral σ grows with range, depth σ with
+  range² (stereo triangulation: depth is the difference of two bearings over the baseline).
+- **Drift common to a frame** (air turbulence, thermal drift of the camera bar): a first-order
+  Gauss–Markov process per axis of C. It moves every target alike, so it cancels when one
+  model is expressed relative to another (dynamic referencing).
+- **A static systematic field** (volumetric accuracy): a smooth function of position with a
+  wavelength of the order of the volume, the same at every frame.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from engine.cell.description import NoiseSpec
+
+
+class NoiseModel:
+    """Seeded noise generator; one instance per tracker."""
+
+    def __init__(self, spec: NoiseSpec, rng: np.random.Generator) -> None:
+        self.spec = spec
+        self.rng = rng
+        self._sigma_ref = np.array([*spec.sigma_lateral, spec.sigma_depth])
+        self._drift = rng.normal(0.0, 1.0, 3) * spec.drift_sigma  # start in steady state
+        self._t_drift: float | None = None
+        # Systematic field: for each axis a plane wave along a random direction.
+        directions = rng.normal(size=(3, 3))
+        self._k = 2 * np.pi / spec.systematic_wavelength * (
+            directions / np.linalg.norm(directions, axis=1, keepdims=True))
+        self._phase = rng.uniform(0, 2 * np.pi, 3)
+
+    def sigma(self, points_C: NDArray[np.float64]) -> NDArray[np.float64]:
+        """(N, 3) standard deviation of the white noise of targets at ``points_C``."""
+        scale = points_C[:, 2:3] / self.spec.reference_distance
+        out = np.empty_like(points_C)
+        out[:, :2] = self._sigma_ref[:2] * scale
+        out[:, 2:] = self._sigma_ref[2] * scale * scale
+        return out
+
+    def systematic(self, points_C: NDArray[np.float64]) -> NDArray[np.float64]:
+        """(N, 3) static error of the measuring volume at ``points_C``."""
+        if self.spec.systematic == 0:
+            return np.zeros_like(points_C)
+        return self.spec.systematic * np.sin(points_C @ self._k.T + self._phase)
+
+    def drift(self, t: float) -> NDArray[np.float64]:
+        """The common drift at time ``t`` (the process advances to ``t``; t must not go back)."""
+        if self._t_drift is not None and t > self._t_drift:
+            phi = np.exp(-(t - self._t_drift) / self.spec.drift_tau)
+            self._drift = phi * self._drift + np.sqrt(1 - phi * phi) * self.spec.drift_sigma * (
+                self.rng.normal(size=3))
+        self._t_drift = t
+        return self._drift
+
+    def measure(self, points_C: NDArray[np.float64], t: float) -> NDArray[np.float64]:
+        """Measured positions of targets truly at ``points_C`` in a frame exposed at ``t``."""
+        white = self.rng.normal(size=points_C.shape) * self.sigma(points_C)
+        return points_C + self.systematic(points_C) + self.drift(t) + white

@@ -1,0 +1,159 @@
+"""Geometric visibility of retro-reflective targets from the tracker's two cameras.
+
+A target is measured only if it lies in the measuring volume, faces both cameras within the
+targets' acceptance angle, and both lines of sight are clear of the robot's links. Everything
+is vectorised over targets, cameras and occluders: it runs for every tracker frame.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import IntEnum
+
+import numpy as np
+from numpy.typing import NDArray
+
+
+class TargetState(IntEnum):
+    """Why a target is or is not measured in a frame."""
+
+    VISIBLE = 0
+    OUT_OF_VIEW = 1  # outside the measuring volume (field of view or range)
+    BAD_INCIDENCE = 2  # faces away from a camera beyond the acceptance angle
+    OCCLUDED = 3  # a line of sight is blocked
+
+
+@dataclass(frozen=True)
+class Volume:
+    """The tracker's measuring volume and target acceptance, in its own frame C (z = depth)."""
+
+    range_min: float  # [m]
+    range_max: float  # [m]
+    tan_half_x: float
+    tan_half_y: float
+    cos_max_incidence: float
+    cameras_C: NDArray[np.float64]  # (2, 3) camera centres [m]
+
+
+@dataclass(frozen=True)
+class Occluders:
+    """Collision primitives posed in C, grouped by kind for vectorised tests.
+
+    Boxes and cylinders are given by ``R`` (K,3,3) and ``c`` (K,3) of their local frames and
+    their sizes: box half-extents (K,3); cylinder (radius, half-length) (K,2).
+    """
+
+    names: tuple[str, ...]  # link names, boxes first then cylinders then spheres
+    box_R: NDArray[np.float64]
+    box_c: NDArray[np.float64]
+    box_h: NDArray[np.float64]
+    cyl_R: NDArray[np.float64]
+    cyl_c: NDArray[np.float64]
+    cyl_rh: NDArray[np.float64]
+    sph_c: NDArray[np.float64]
+    sph_r: NDArray[np.float64]
+
+
+T_EPS = 1e-9  # segments start just off the target
+
+
+def _hits_boxes(a: NDArray[np.float64], d: NDArray[np.float64], occ: Occluders) -> NDArray[np.bool_]:
+    """(K, S): segment s (a + t·d, t ∈ [0, 1]) crosses box k (slab test)."""
+    if not len(occ.box_c):
+        return np.zeros((0, len(a)), dtype=bool)
+    o = np.einsum("kji,ksj->ksi", occ.box_R, a[None] - occ.box_c[:, None])  # local origins
+    dl = np.einsum("kji,sj->ksi", occ.box_R, d)
+    h = occ.box_h[:, None, :]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv = 1.0 / np.where(np.abs(dl) < 1e-300, 1e-300, dl)
+        t1 = (-h - o) * inv
+        t2 = (h - o) * inv
+    t_near = np.minimum(t1, t2).max(axis=2)
+    t_far = np.maximum(t1, t2).min(axis=2)
+    return (t_far >= np.maximum(t_near, T_EPS)) & (t_near <= 1.0)
+
+
+def _hits_cylinders(a: NDArray[np.float64], d: NDArray[np.float64], occ: Occluders) -> NDArray[np.bool_]:
+    """(K, S): segment s crosses the capped cylinder k (axis = local z)."""
+    if not len(occ.cyl_c):
+        return np.zeros((0, len(a)), dtype=bool)
+    o = np.einsum("kji,ksj->ksi", occ.cyl_R, a[None] - occ.cyl_c[:, None])
+    dl = np.einsum("kji,sj->ksi", occ.cyl_R, d)
+    r = occ.cyl_rh[:, 0:1]
+    h = occ.cyl_rh[:, 1:2]
+    # Slab in z.
+    with np.errstate(divide="ignore", invalid="ignore"):
+        dz = np.where(np.abs(dl[..., 2]) < 1e-300, 1e-300, dl[..., 2])
+        tz1 = (-h - o[..., 2]) / dz
+        tz2 = (h - o[..., 2]) / dz
+    t_lo = np.maximum(np.minimum(tz1, tz2), T_EPS)
+    t_hi = np.minimum(np.maximum(tz1, tz2), 1.0)
+    # Infinite cylinder in xy: |o_xy + t d_xy|² <= r².
+    qa = dl[..., 0] ** 2 + dl[..., 1] ** 2
+    qb = 2.0 * (o[..., 0] * dl[..., 0] + o[..., 1] * dl[..., 1])
+    qc = o[..., 0] ** 2 + o[..., 1] ** 2 - r * r
+    disc = qb * qb - 4.0 * qa * qc
+    parallel = qa < 1e-18
+    with np.errstate(divide="ignore", invalid="ignore"):
+        sq = np.sqrt(np.maximum(disc, 0.0))
+        tc1 = np.where(parallel, -np.inf, (-qb - sq) / (2.0 * qa))
+        tc2 = np.where(parallel, np.inf, (-qb + sq) / (2.0 * qa))
+    inside_xy = np.where(parallel, qc <= 0.0, disc >= 0.0)
+    lo = np.maximum(t_lo, tc1)
+    hi = np.minimum(t_hi, tc2)
+    return inside_xy & (hi >= lo)
+
+
+def _hits_spheres(a: NDArray[np.float64], d: NDArray[np.float64], occ: Occluders) -> NDArray[np.bool_]:
+    if not len(occ.sph_c):
+        return np.zeros((0, len(a)), dtype=bool)
+    w = occ.sph_c[:, None, :] - a[None]
+    dd = np.maximum(np.einsum("sj,sj->s", d, d), 1e-300)
+    t = np.clip(np.einsum("ksj,sj->ks", w, d) / dd, T_EPS, 1.0)
+    closest = a[None] + t[..., None] * d[None]
+    dist2 = np.sum((closest - occ.sph_c[:, None, :]) ** 2, axis=2)
+    return dist2 <= occ.sph_r[:, None] ** 2
+
+
+def classify(
+    points_C: NDArray[np.float64],
+    normals_C: NDArray[np.float64],
+    volume: Volume,
+    occluders: Occluders | None,
+) -> tuple[NDArray[np.int8], list[str | None]]:
+    """State of every target, and for an occluded one the name of the link in the way.
+
+    Args:
+        points_C: (N, 3) target positions in C [m].
+        normals_C: (N, 3) unit normals of the targets in C.
+        volume: Measuring volume and cameras.
+        occluders: Link geometry in C, or None for a clear view.
+    """
+    n = len(points_C)
+    state = np.zeros(n, dtype=np.int8)
+    blocker: list[str | None] = [None] * n
+    z = points_C[:, 2]
+    in_view = (
+        (z >= volume.range_min)
+        & (z <= volume.range_max)
+        & (np.abs(points_C[:, 0]) <= volume.tan_half_x * z)
+        & (np.abs(points_C[:, 1]) <= volume.tan_half_y * z)
+    )
+    state[~in_view] = TargetState.OUT_OF_VIEW
+    # Line of sight to each camera: (2N, 3) segments target -> camera.
+    a = np.repeat(points_C, 2, axis=0)
+    d = np.tile(volume.cameras_C, (n, 1)) - a
+    dist = np.linalg.norm(d, axis=1)
+    cos_inc = np.einsum("sj,sj->s", np.repeat(normals_C, 2, axis=0), d) / dist
+    facing = (cos_inc >= volume.cos_max_incidence).reshape(n, 2).all(axis=1)
+    state[in_view & ~facing] = TargetState.BAD_INCIDENCE
+    candidates = in_view & facing
+    if occluders is not None and candidates.any():
+        hits = np.vstack([_hits_boxes(a, d, occluders), _hits_cylinders(a, d, occluders),
+                          _hits_spheres(a, d, occluders)])  # (K, 2N)
+        per_target = hits.reshape(len(hits), n, 2).any(axis=2)  # (K, N)
+        blocked = per_target.any(axis=0) & candidates
+        state[blocked] = TargetState.OCCLUDED
+        for i in np.flatnonzero(blocked):
+            blocker[i] = occluders.names[int(np.argmax(per_target[:, i]))]
+    return state, blocker
