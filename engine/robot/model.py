@@ -9,12 +9,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import eigenpy
 import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
 from engine.errors import ConfigError, RobotError
-from engine.robot.urdf_check import ARM_JOINTS, Primitive, check_urdf
+from engine.robot.urdf_check import ARM_JOINTS, check_urdf
 
 
 class IkFailure(RobotError):
@@ -42,9 +43,8 @@ class ArmModel:
             raise ConfigError(f"{path}: actuated joints are {names}, expected {list(ARM_JOINTS)}")
         self._set_model(model)
         # World B is fixed in the URDF root (base_link), offset to the height of J2.
-        T_root_B = self._frame_in_root("base")
-        self.T_B_root = np.linalg.inv(T_root_B)
-        self._M_B_root = pin.SE3(self.T_B_root[:3, :3], self.T_B_root[:3, 3])
+        self.T_root_B = self._frame_in_root("base")
+        self.T_B_root = np.linalg.inv(self.T_root_B)
         self.lower = model.lowerPositionLimit.copy()  # [rad]
         self.upper = model.upperPositionLimit.copy()  # [rad]
         self.velocity_limit = model.velocityLimit.copy()  # [rad/s]
@@ -55,6 +55,7 @@ class ArmModel:
         self.fid_tool0 = model.getFrameId("tool0")
         self.fid_base = model.getFrameId("base")
         self.link_fids = {name: model.getFrameId(name) for name in self.link_names()}
+        self.link_index = {name: k for k, name in enumerate(self.link_fids)}
 
     def _frame_in_root(self, frame: str) -> NDArray[np.float64]:
         fid = self.model.getFrameId(frame)
@@ -89,13 +90,14 @@ class ArmModel:
         M = pin.updateFramePlacement(self.model, self.data, self.fid_tool0)
         return self.T_B_root @ M.homogeneous
 
-    def link_poses(self, q: NDArray[np.float64]) -> dict[str, NDArray[np.float64]]:
-        """Poses ``T_B_link`` of every link with collision geometry."""
+    def link_poses(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
+        """(L, 4, 4) poses ``T_B_link`` of the links with collision geometry, in the order of
+        `link_names`."""
         pin.forwardKinematics(self.model, self.data, q)
-        out = {}
-        for name, fid in self.link_fids.items():
-            out[name] = self.T_B_root @ pin.updateFramePlacement(self.model, self.data, fid).homogeneous
-        return out
+        out = np.empty((len(self.link_fids), 4, 4))
+        for k, fid in enumerate(self.link_fids.values()):
+            out[k] = pin.updateFramePlacement(self.model, self.data, fid).homogeneous
+        return self.T_B_root @ out
 
     def jacobian(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
         """6x6 Jacobian of the faceplate: [linear; angular] velocity in World per joint rate."""
@@ -115,32 +117,31 @@ class ArmModel:
         T_B_F: NDArray[np.float64],
         q0: NDArray[np.float64],
         *,
-        tol: float = 1e-10,
-        max_iter: int = 60,
+        tol: float = 1e-9,
+        max_iter: int = 50,
     ) -> NDArray[np.float64]:
-        """Joint values that put the faceplate at ``T_B_F``, by damped Newton from ``q0``.
+        """Joint values that put the faceplate at ``T_B_F``, by Newton iterations from ``q0``.
 
-        Converges in one or two iterations from a nearby ``q0`` (an interpolation step).
+        From a nearby ``q0`` (one interpolation period away) it converges in one or two steps.
+        ``tol`` bounds the norm of the residual [m and rad combined].
 
         Raises:
             IkFailure: No convergence within ``max_iter`` (out of reach or singular).
         """
-        target = pin.SE3(T_B_F[:3, :3], T_B_F[:3, 3])
+        model, data, fid = self.model, self.data, self.fid_tool0
+        target = self.T_root_B @ T_B_F  # solve in the URDF root frame, as pinocchio does
+        p_t, R_t = target[:3, 3], target[:3, :3]
         q = q0.copy()
+        err = np.empty(6)
         for _ in range(max_iter):
-            pin.forwardKinematics(self.model, self.data, q)
-            M = self._M_B_root * pin.updateFramePlacement(self.model, self.data, self.fid_tool0)
-            dp = target.translation - M.translation
-            dw = pin.log3(target.rotation @ M.rotation.T)
-            err = np.concatenate([dp, dw])
+            J = pin.computeFrameJacobian(model, data, q, fid, pin.LOCAL_WORLD_ALIGNED)
+            M = data.oMf[fid]  # updated by computeFrameJacobian
+            err[:3] = p_t - M.translation
+            err[3:] = pin.log3(R_t @ M.rotation.T)
             if err @ err < tol * tol:
                 return q
-            J = pin.computeFrameJacobian(
-                self.model, self.data, q, self.fid_tool0, pin.LOCAL_WORLD_ALIGNED
-            )
-            # Damping only matters near singularities: 1e-8 keeps full Newton steps elsewhere.
-            dq = np.linalg.solve(J.T @ J + 1e-10 * np.eye(6), J.T @ err)
-            q += dq
+            # Eigen's LU through eigenpy (a pinocchio dependency): 1 µs against numpy's 10 µs.
+            q += eigenpy.PartialPivLU(J).solve(err)
         raise IkFailure(f"inverse kinematics did not converge for target {T_B_F[:3, 3]} m")
 
     def singularity_measure(self, q: NDArray[np.float64]) -> float:
@@ -150,10 +151,3 @@ class ArmModel:
         and angular rows without scaling keeps both kinds of singularity visible.
         """
         return float(np.linalg.svd(self.jacobian(q), compute_uv=False)[-1])
-
-
-def primitive_world_poses(
-    primitives: list[Primitive], link_poses: dict[str, NDArray[np.float64]]
-) -> list[NDArray[np.float64]]:
-    """World poses of the collision primitives given the link poses."""
-    return [link_poses[p.link] @ p.T_link_geom for p in primitives]

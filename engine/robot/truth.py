@@ -64,6 +64,6 @@ class TrueArm:
         """True pose of the faceplate in World, ``T_B_F``, with the motors at ``q``."""
         return self.arm.fk(self.effective_q(q))
 
-    def link_poses(self, q: NDArray[np.float64]) -> dict[str, NDArray[np.float64]]:
-        """True poses of the links (for the tracker's line-of-sight tests)."""
+    def link_poses(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
+        """(L, 4, 4) true poses of the links (for the tracker's line-of-sight tests)."""
         return self.arm.link_poses(self.effective_q(q))

@@ -18,7 +18,7 @@ from engine.robot.model import ArmModel
 from engine.robot.trical import TriCal
 from engine.robot.truth import TrueArm
 from engine.sim.clock import SimClock
-from engine.tracker.ctrack import SimTracker, build_occluders
+from engine.tracker.ctrack import OccluderGeometry, SimTracker
 from engine.tracker.frame import TrackerFrame
 
 FRAME_QUEUE = 256  # delivered frames kept for readers (about 9 s at 29 Hz)
@@ -62,6 +62,7 @@ class SimCell:
         self.controller.select_frames(1, 1)
         self.T_B_W = spec.workpiece.T_B_W.copy()  # true workpiece pose; may be moved
         self.tracker = SimTracker(spec.tracker, spec.models, rng_noise)
+        self.occluder_geometry = OccluderGeometry(self.nominal.primitives, self.nominal.link_index)
         self.trical = TriCal(self.T_B_U_true[:3, :3])
         self.clock = SimClock(realtime=realtime)
         self.tracking = True  # compute tracker frames (off: controller only)
@@ -107,7 +108,7 @@ class SimCell:
 
     def _expose(self, t: float) -> TrackerFrame:
         link_poses = self.true_arm.link_poses(self._q_true())
-        occluders = build_occluders(self.nominal.primitives, link_poses, self.tracker.T_C_B)
+        occluders = self.occluder_geometry.posed(link_poses, self.tracker.T_C_B)
         return self.tracker.measure(self._exposures, t, self.true_model_poses(), occluders)
 
     def advance_to(self, t: float) -> None:

@@ -26,30 +26,36 @@ _STATE_WORDS = {
 }
 
 
-def build_occluders(
-    primitives: list[Primitive], link_poses_B: dict[str, NDArray[np.float64]], T_C_B: NDArray[np.float64]
-) -> Occluders:
-    """Pose the links' collision primitives in C, grouped by kind."""
-    groups: dict[str, list[tuple[str, NDArray[np.float64], NDArray[np.float64]]]] = {
-        "box": [], "cylinder": [], "sphere": []}
-    for p in primitives:
-        groups[p.kind].append((p.link, T_C_B @ link_poses_B[p.link] @ p.T_link_geom, p.size))
-    boxes, cyls, sphs = groups["box"], groups["cylinder"], groups["sphere"]
+class OccluderGeometry:
+    """The links' collision primitives, stacked once so that each frame poses them all in C
+    with two matrix products.
 
-    def stack_R(items: list) -> NDArray[np.float64]:
-        return np.array([T[:3, :3] for _, T, _ in items]).reshape(-1, 3, 3)
+    Args:
+        primitives: Collision primitives from the URDF.
+        link_index: Row of each link in the (L, 4, 4) link-pose array.
+    """
 
-    def stack_c(items: list) -> NDArray[np.float64]:
-        return np.array([T[:3, 3] for _, T, _ in items]).reshape(-1, 3)
+    def __init__(self, primitives: list[Primitive], link_index: dict[str, int]) -> None:
+        order = {"box": 0, "cylinder": 1, "sphere": 2}
+        prims = sorted(primitives, key=lambda p: order[p.kind])
+        self.names = tuple(p.link for p in prims)
+        self.rows = np.array([link_index[p.link] for p in prims], dtype=np.intp)
+        self.T_link_geom = np.array([p.T_link_geom for p in prims]).reshape(-1, 4, 4)
+        kinds = np.array([order[p.kind] for p in prims])
+        self.box = kinds == 0
+        self.cyl = kinds == 1
+        self.sph = kinds == 2
+        sizes = np.array([p.size for p in prims]).reshape(-1, 3)
+        self.box_h = sizes[self.box]
+        self.cyl_rh = sizes[self.cyl, :2]
+        self.sph_r = sizes[self.sph, 0]
 
-    return Occluders(
-        names=tuple(name for name, _, _ in boxes + cyls + sphs),
-        box_R=stack_R(boxes), box_c=stack_c(boxes),
-        box_h=np.array([s for _, _, s in boxes]).reshape(-1, 3),
-        cyl_R=stack_R(cyls), cyl_c=stack_c(cyls),
-        cyl_rh=np.array([s[:2] for _, _, s in cyls]).reshape(-1, 2),
-        sph_c=stack_c(sphs), sph_r=np.array([s[0] for _, _, s in sphs]),
-    )
+    def posed(self, link_poses_B: NDArray[np.float64], T_C_B: NDArray[np.float64]) -> Occluders:
+        """The primitives posed in C for links at ``link_poses_B`` (L, 4, 4)."""
+        T = T_C_B @ link_poses_B[self.rows] @ self.T_link_geom
+        R, c = T[:, :3, :3], T[:, :3, 3]
+        return Occluders(self.names, R[self.box], c[self.box], self.box_h,
+                         R[self.cyl], c[self.cyl], self.cyl_rh, c[self.sph], self.sph_r)
 
 
 def lost_reason(states: NDArray[np.int8], blockers: list[str | None]) -> str:
@@ -90,6 +96,9 @@ class SimTracker:
         )
         self.noise = NoiseModel(spec.noise, rng)
         self.period = 1.0 / spec.rate
+        counts = np.cumsum([0] + [len(m.points) for m in models])
+        self._slices = [slice(int(a), int(b)) for a, b in zip(counts[:-1], counts[1:], strict=True)]
+        self._n_targets = int(counts[-1])
 
     def measure(
         self,
@@ -106,16 +115,22 @@ class SimTracker:
             T_B_M: True pose in World of every model's frame, by model name.
             occluders: Link geometry posed in C (see `build_occluders`), or None.
         """
-        out: dict[str, ModelMeasurement] = {}
-        for model in self.models:
+        # All targets of all models at once: one visibility test, one noise draw.
+        pts = np.empty((self._n_targets, 3))
+        nrm = np.empty((self._n_targets, 3))
+        for model, sl in zip(self.models, self._slices, strict=True):
             T_C_M = self.T_C_B @ T_B_M[model.name]
-            pts = model.points @ T_C_M[:3, :3].T + T_C_M[:3, 3]
-            nrm = model.normals @ T_C_M[:3, :3].T
-            states, blockers = classify(pts, nrm, self.volume, occluders)
-            visible = states == TargetState.VISIBLE
-            measured = np.full_like(pts, np.nan)
-            if visible.any():
-                measured[visible] = self.noise.measure(pts[visible], t_exposure)
+            pts[sl] = model.points @ T_C_M[:3, :3].T + T_C_M[:3, 3]
+            nrm[sl] = model.normals @ T_C_M[:3, :3].T
+        states_all, blockers_all = classify(pts, nrm, self.volume, occluders)
+        visible_all = states_all == TargetState.VISIBLE
+        measured_all = np.full_like(pts, np.nan)
+        if visible_all.any():
+            measured_all[visible_all] = self.noise.measure(pts[visible_all], t_exposure)
+        out: dict[str, ModelMeasurement] = {}
+        for model, sl in zip(self.models, self._slices, strict=True):
+            states, visible, measured = states_all[sl], visible_all[sl], measured_all[sl]
+            blockers = blockers_all[sl]
             if np.count_nonzero(visible) < MIN_TARGETS:
                 out[model.name] = ModelMeasurement(model.name, None, float("nan"), states, measured,
                                                    lost_reason(states, blockers))

@@ -53,6 +53,21 @@ class Occluders:
     sph_c: NDArray[np.float64]
     sph_r: NDArray[np.float64]
 
+    def bounding(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Centres (K, 3) and radii (K,) of spheres that enclose each primitive."""
+        centres = np.vstack([self.box_c, self.cyl_c, self.sph_c])
+        radii = np.concatenate([np.linalg.norm(self.box_h, axis=1),
+                                np.hypot(self.cyl_rh[:, 0], self.cyl_rh[:, 1]), self.sph_r])
+        return centres, radii
+
+    def subset(self, keep: NDArray[np.bool_]) -> Occluders:
+        """Only the primitives flagged in ``keep`` (ordered boxes, cylinders, spheres)."""
+        nb, nc = len(self.box_c), len(self.cyl_c)
+        kb, kc, ks = keep[:nb], keep[nb:nb + nc], keep[nb + nc:]
+        names = tuple(n for n, k in zip(self.names, keep, strict=True) if k)
+        return Occluders(names, self.box_R[kb], self.box_c[kb], self.box_h[kb], self.cyl_R[kc],
+                         self.cyl_c[kc], self.cyl_rh[kc], self.sph_c[ks], self.sph_r[ks])
+
 
 T_EPS = 1e-9  # segments start just off the target
 
@@ -61,8 +76,8 @@ def _hits_boxes(a: NDArray[np.float64], d: NDArray[np.float64], occ: Occluders) 
     """(K, S): segment s (a + t·d, t ∈ [0, 1]) crosses box k (slab test)."""
     if not len(occ.box_c):
         return np.zeros((0, len(a)), dtype=bool)
-    o = np.einsum("kji,ksj->ksi", occ.box_R, a[None] - occ.box_c[:, None])  # local origins
-    dl = np.einsum("kji,sj->ksi", occ.box_R, d)
+    o = (a[None] - occ.box_c[:, None]) @ occ.box_R  # local coordinates: Rᵀ (a − c)
+    dl = d @ occ.box_R
     h = occ.box_h[:, None, :]
     with np.errstate(divide="ignore", invalid="ignore"):
         inv = 1.0 / np.where(np.abs(dl) < 1e-300, 1e-300, dl)
@@ -77,8 +92,8 @@ def _hits_cylinders(a: NDArray[np.float64], d: NDArray[np.float64], occ: Occlude
     """(K, S): segment s crosses the capped cylinder k (axis = local z)."""
     if not len(occ.cyl_c):
         return np.zeros((0, len(a)), dtype=bool)
-    o = np.einsum("kji,ksj->ksi", occ.cyl_R, a[None] - occ.cyl_c[:, None])
-    dl = np.einsum("kji,sj->ksi", occ.cyl_R, d)
+    o = (a[None] - occ.cyl_c[:, None]) @ occ.cyl_R
+    dl = d @ occ.cyl_R
     r = occ.cyl_rh[:, 0:1]
     h = occ.cyl_rh[:, 1:2]
     # Slab in z.
@@ -108,8 +123,8 @@ def _hits_spheres(a: NDArray[np.float64], d: NDArray[np.float64], occ: Occluders
     if not len(occ.sph_c):
         return np.zeros((0, len(a)), dtype=bool)
     w = occ.sph_c[:, None, :] - a[None]
-    dd = np.maximum(np.einsum("sj,sj->s", d, d), 1e-300)
-    t = np.clip(np.einsum("ksj,sj->ks", w, d) / dd, T_EPS, 1.0)
+    dd = np.maximum((d * d).sum(axis=1), 1e-300)
+    t = np.clip((w * d).sum(axis=2) / dd, T_EPS, 1.0)
     closest = a[None] + t[..., None] * d[None]
     dist2 = np.sum((closest - occ.sph_c[:, None, :]) ** 2, axis=2)
     return dist2 <= occ.sph_r[:, None] ** 2
@@ -144,16 +159,28 @@ def classify(
     a = np.repeat(points_C, 2, axis=0)
     d = np.tile(volume.cameras_C, (n, 1)) - a
     dist = np.linalg.norm(d, axis=1)
-    cos_inc = np.einsum("sj,sj->s", np.repeat(normals_C, 2, axis=0), d) / dist
+    cos_inc = (np.repeat(normals_C, 2, axis=0) * d).sum(axis=1) / dist
     facing = (cos_inc >= volume.cos_max_incidence).reshape(n, 2).all(axis=1)
     state[in_view & ~facing] = TargetState.BAD_INCIDENCE
     candidates = in_view & facing
-    if occluders is not None and candidates.any():
-        hits = np.vstack([_hits_boxes(a, d, occluders), _hits_cylinders(a, d, occluders),
-                          _hits_spheres(a, d, occluders)])  # (K, 2N)
-        per_target = hits.reshape(len(hits), n, 2).any(axis=2)  # (K, N)
-        blocked = per_target.any(axis=0) & candidates
-        state[blocked] = TargetState.OCCLUDED
-        for i in np.flatnonzero(blocked):
-            blocker[i] = occluders.names[int(np.argmax(per_target[:, i]))]
+    if occluders is None or not candidates.any():
+        return state, blocker
+    # Cull: only primitives whose bounding sphere some line of sight passes through.
+    centres, radii = occluders.bounding()
+    w = centres[:, None, :] - a[None]  # (K, 2N, 3)
+    t = np.clip((w * d).sum(axis=2) / (dist * dist), 0.0, 1.0)
+    gap = w - t[..., None] * d[None]
+    near = (gap * gap).sum(axis=2) <= (radii * radii)[:, None]
+    near &= np.repeat(candidates, 2)[None]
+    keep = near.any(axis=1)
+    if not keep.any():
+        return state, blocker
+    occ = occluders.subset(keep)
+    hits = np.vstack([_hits_boxes(a, d, occ), _hits_cylinders(a, d, occ),
+                      _hits_spheres(a, d, occ)])  # (K', 2N)
+    per_target = hits.reshape(len(hits), n, 2).any(axis=2)  # (K', N)
+    blocked = per_target.any(axis=0) & candidates
+    state[blocked] = TargetState.OCCLUDED
+    for i in np.flatnonzero(blocked):
+        blocker[i] = occ.names[int(np.argmax(per_target[:, i]))]
     return state, blocker
