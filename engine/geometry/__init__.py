@@ -9,7 +9,7 @@ from engine.geometry.probing import (
     frame_from_three_points,
     tcp_from_pivot,
 )
-from engine.geometry.registration import Registration, register
+from engine.geometry.registration import Registration, register, register_masked
 from engine.geometry.transforms import (
     exp_so3,
     invert_transform,
@@ -43,6 +43,7 @@ __all__ = [
     "pose_from_xyzwpr",
     "pose_from_xyzwpr_mmdeg",
     "register",
+    "register_masked",
     "rot_x",
     "rot_y",
     "rot_z",

@@ -6,8 +6,8 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg.lapack import dgesdd
 from numpy.typing import ArrayLike
+from scipy.linalg.lapack import dgesdd
 
 from engine.errors import GeometryError
 from engine.geometry.transforms import _BOTTOM_ROW, Array
@@ -131,3 +131,46 @@ def register(points_model: ArrayLike, points_measured: ArrayLike) -> Registratio
     T.flags.writeable = False
     rms = math.sqrt(float(d2.sum()) / n)
     return Registration(T_meas_model=T, rms_residual=rms, residuals=residuals, n_points=n)
+
+
+def register_masked(
+    points_model: Array, points_measured: Array, mask: Array
+) -> tuple[Array, Array]:
+    """Registration of several models at once, each on the targets its mask selects.
+
+    The same SVD fit as `register`, batched for the tracker's hot path: one call per frame for
+    every model. The caller guarantees finite inputs and at least three non-collinear selected
+    targets per model (the tracker declares a model lost below four).
+
+    Args:
+        points_model: (M, N, 3) model coordinates, padded to a common N.
+        points_measured: (M, N, 3) measured coordinates (any finite value where not selected).
+        mask: (M, N) booleans: which targets take part.
+
+    Returns:
+        ``T_meas_model`` (M, 4, 4) and the RMS residual of each fit (M,) [m].
+    """
+    w = mask.astype(np.float64)[..., None]  # (M, N, 1)
+    n = w.sum(axis=1)  # (M, 1)
+    c_model = (w * points_model).sum(axis=1) / n
+    c_meas = (w * points_measured).sum(axis=1) / n
+    A = (points_model - c_model[:, None]) * w
+    B = (points_measured - c_meas[:, None]) * w
+    H = np.swapaxes(A, 1, 2) @ B
+    R = np.empty_like(H)
+    for k in range(len(H)):  # LAPACK per 3x3 beats numpy's batched svd at these sizes
+        U, _, Vt, _ = dgesdd(H[k])
+        Rk = Vt.T @ U.T
+        (a, b, c), (d, e, f), (g, h, i) = Rk.tolist()
+        if a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g) < 0.0:
+            # the best proper rotation: V diag(1, 1, -1) Uᵀ
+            Vt[2] = -Vt[2]
+            Rk = Vt.T @ U.T
+        R[k] = Rk
+    D = A @ np.swapaxes(R, 1, 2) - B  # zero rows where not selected
+    rms = np.sqrt((D * D).sum(axis=(1, 2)) / n[:, 0])
+    T = np.zeros((len(R), 4, 4))
+    T[:, :3, :3] = R
+    T[:, :3, 3] = c_meas - (R @ c_model[..., None])[..., 0]
+    T[:, 3, 3] = 1.0
+    return T, rms

@@ -56,6 +56,7 @@ class ArmModel:
         self.fid_base = model.getFrameId("base")
         self.link_fids = {name: model.getFrameId(name) for name in self.link_names()}
         self.link_index = {name: k for k, name in enumerate(self.link_fids)}
+        self._pose_fids = [*self.link_fids.values(), self.fid_tool0]
 
     def _frame_in_root(self, frame: str) -> NDArray[np.float64]:
         fid = self.model.getFrameId(frame)
@@ -91,11 +92,11 @@ class ArmModel:
         return self.T_B_root @ M.homogeneous
 
     def link_poses(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
-        """(L, 4, 4) poses ``T_B_link`` of the links with collision geometry, in the order of
-        `link_names`."""
+        """(L + 1, 4, 4) poses ``T_B_link`` of the links with collision geometry, in the order
+        of `link_names`, and last the faceplate ``T_B_F`` (one forward pass for both)."""
         pin.forwardKinematics(self.model, self.data, q)
-        out = np.empty((len(self.link_fids), 4, 4))
-        for k, fid in enumerate(self.link_fids.values()):
+        out = np.empty((len(self._pose_fids), 4, 4))
+        for k, fid in enumerate(self._pose_fids):
             out[k] = pin.updateFramePlacement(self.model, self.data, fid).homogeneous
         return self.T_B_root @ out
 

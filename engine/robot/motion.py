@@ -71,6 +71,7 @@ class LinearPath:
     T0: NDArray[np.float64]
     T1: NDArray[np.float64]
     profile: Trapezoid
+    rotvec: NDArray[np.float64]  # rotation from T0 to T1, in World (axis × angle) [rad]
 
     @staticmethod
     def plan(
@@ -83,25 +84,25 @@ class LinearPath:
     ) -> LinearPath:
         """Plan with the slower of the translation and rotation profiles leading."""
         length = float(np.linalg.norm(T1[:3, 3] - T0[:3, 3]))
-        angle = float(np.linalg.norm(log_so3(T1[:3, :3] @ T0[:3, :3].T)))
+        rotvec = log_so3(T1[:3, :3] @ T0[:3, :3].T)
+        angle = float(np.linalg.norm(rotvec))
         lin = Trapezoid.plan(length, speed, accel)
         rot = Trapezoid.plan(angle, rot_speed, rot_accel)
         lead = lin if lin.duration >= rot.duration else rot
         unit = Trapezoid(1.0, lead.v_peak / lead.length, lead.accel / lead.length,
                          lead.duration) if lead.length > 0 else Trapezoid(0.0, 0.0, 1.0, 0.0)
-        return LinearPath(T0, T1, unit)
+        return LinearPath(T0, T1, unit, rotvec)
 
     def pose(self, t: float) -> NDArray[np.float64]:
         s = self.profile.fraction(t)
         T = np.empty((4, 4))
         T[3] = (0.0, 0.0, 0.0, 1.0)
         T[:3, 3] = self.T0[:3, 3] + s * (self.T1[:3, 3] - self.T0[:3, 3])
-        dR = log_so3(self.T1[:3, :3] @ self.T0[:3, :3].T)
-        T[:3, :3] = exp_so3(s * dR) @ self.T0[:3, :3]
+        T[:3, :3] = exp_so3(s * self.rotvec) @ self.T0[:3, :3]
         return T
 
     def with_profile(self, profile: Trapezoid) -> LinearPath:
-        return LinearPath(self.T0, self.T1, profile)
+        return LinearPath(self.T0, self.T1, profile, self.rotvec)
 
 
 @dataclass(frozen=True)

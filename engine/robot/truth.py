@@ -65,5 +65,5 @@ class TrueArm:
         return self.arm.fk(self.effective_q(q))
 
     def link_poses(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
-        """(L, 4, 4) true poses of the links (for the tracker's line-of-sight tests)."""
+        """(L + 1, 4, 4) true poses of the links, then the faceplate (`ArmModel.link_poses`)."""
         return self.arm.link_poses(self.effective_q(q))

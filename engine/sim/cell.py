@@ -84,9 +84,11 @@ class SimCell:
         """Where the tool really is: ``T_B_T`` from the true arm and the true tool."""
         return self.true_arm.fk(self._q_true()) @ self.T_F_T_true
 
-    def true_model_poses(self) -> dict[str, NDArray[np.float64]]:
-        """True pose in World of each model's frame."""
-        T_B_T = self.true_tool_pose()
+    def true_model_poses(self, T_B_T: NDArray[np.float64] | None = None
+                         ) -> dict[str, NDArray[np.float64]]:
+        """True pose in World of each model's frame (``T_B_T``: the true tool, if known)."""
+        if T_B_T is None:
+            T_B_T = self.true_tool_pose()
         frames = {"tool": T_B_T, "workpiece": self.T_B_W, "world": np.eye(4)}
         return {m.name: frames[m.attached_to] for m in self.spec.models}
 
@@ -107,9 +109,10 @@ class SimCell:
     # -- time ---------------------------------------------------------------------------
 
     def _expose(self, t: float) -> TrackerFrame:
-        link_poses = self.true_arm.link_poses(self._q_true())
-        occluders = self.occluder_geometry.posed(link_poses, self.tracker.T_C_B)
-        return self.tracker.measure(self._exposures, t, self.true_model_poses(), occluders)
+        poses = self.true_arm.link_poses(self._q_true())  # links, then the faceplate
+        occluders = self.occluder_geometry.posed(poses, self.tracker.T_C_B)
+        T_B_T = poses[-1] @ self.T_F_T_true
+        return self.tracker.measure(self._exposures, t, self.true_model_poses(T_B_T), occluders)
 
     def advance_to(self, t: float) -> None:
         """Run the controller and the tracker up to time ``t`` [s]."""

@@ -105,10 +105,14 @@ class SimTrackerStream:
         if not cell.tracking:
             raise RobotError("tracker is off: turn it on with SimCell.set_tracking(True)")
         while True:
-            for frame in cell.frames:
-                if frame.index >= self._next_index:
-                    self._next_index = frame.index + 1
-                    return frame
+            if cell.frames and cell.frames[-1].index >= self._next_index:
+                # Oldest unread frame: scan back from the newest (usually one step).
+                i = len(cell.frames) - 1
+                while i > 0 and cell.frames[i - 1].index >= self._next_index:
+                    i -= 1
+                frame = cell.frames[i]
+                self._next_index = frame.index + 1
+                return frame
             # The next frame that will exist: in flight, or still to be exposed.
             upcoming = cell._in_flight[0].index if cell._in_flight else cell._exposures
             k = max(self._next_index, upcoming)

@@ -13,7 +13,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from engine.cell.description import ModelSpec, TrackerSpec
-from engine.geometry import invert_transform, register
+from engine.geometry import invert_transform, register_masked
 from engine.robot.urdf_check import Primitive
 from engine.tracker.frame import MIN_TARGETS, ModelMeasurement, TrackerFrame
 from engine.tracker.noise import NoiseModel
@@ -49,13 +49,17 @@ class OccluderGeometry:
         self.box_h = sizes[self.box]
         self.cyl_rh = sizes[self.cyl, :2]
         self.sph_r = sizes[self.sph, 0]
+        radii = np.concatenate([np.linalg.norm(self.box_h, axis=1),
+                                np.hypot(self.cyl_rh[:, 0], self.cyl_rh[:, 1]), self.sph_r])
+        self.bound_r2 = radii * radii
 
     def posed(self, link_poses_B: NDArray[np.float64], T_C_B: NDArray[np.float64]) -> Occluders:
         """The primitives posed in C for links at ``link_poses_B`` (L, 4, 4)."""
         T = T_C_B @ link_poses_B[self.rows] @ self.T_link_geom
         R, c = T[:, :3, :3], T[:, :3, 3]
         return Occluders(self.names, R[self.box], c[self.box], self.box_h,
-                         R[self.cyl], c[self.cyl], self.cyl_rh, c[self.sph], self.sph_r)
+                         R[self.cyl], c[self.cyl], self.cyl_rh, c[self.sph], self.sph_r,
+                         c, self.bound_r2)
 
 
 def lost_reason(states: NDArray[np.int8], blockers: list[str | None]) -> str:
@@ -96,9 +100,16 @@ class SimTracker:
         )
         self.noise = NoiseModel(spec.noise, rng)
         self.period = 1.0 / spec.rate
-        counts = np.cumsum([0] + [len(m.points) for m in models])
-        self._slices = [slice(int(a), int(b)) for a, b in zip(counts[:-1], counts[1:], strict=True)]
-        self._n_targets = int(counts[-1])
+        # Models padded to a common number of targets, for batched work on every frame.
+        n_max = max(len(m.points) for m in models)
+        self._points = np.zeros((len(models), n_max, 3))
+        self._normals = np.zeros((len(models), n_max, 3))
+        self._valid = np.zeros((len(models), n_max), dtype=bool)
+        for k, m in enumerate(models):
+            self._points[k, :len(m.points)] = m.points
+            self._normals[k, :len(m.points)] = m.normals
+            self._valid[k, :len(m.points)] = True
+        self._offsets = np.cumsum([0] + [len(m.points) for m in models])[:-1]  # in flat order
 
     def measure(
         self,
@@ -113,29 +124,39 @@ class SimTracker:
             index: Frame number on the tracker's exposure grid.
             t_exposure: Exposure time [s].
             T_B_M: True pose in World of every model's frame, by model name.
-            occluders: Link geometry posed in C (see `build_occluders`), or None.
+            occluders: Link geometry posed in C (`OccluderGeometry.posed`), or None.
         """
-        # All targets of all models at once: one visibility test, one noise draw.
-        pts = np.empty((self._n_targets, 3))
-        nrm = np.empty((self._n_targets, 3))
-        for model, sl in zip(self.models, self._slices, strict=True):
-            T_C_M = self.T_C_B @ T_B_M[model.name]
-            pts[sl] = model.points @ T_C_M[:3, :3].T + T_C_M[:3, 3]
-            nrm[sl] = model.normals @ T_C_M[:3, :3].T
-        states_all, blockers_all = classify(pts, nrm, self.volume, occluders)
-        visible_all = states_all == TargetState.VISIBLE
-        measured_all = np.full_like(pts, np.nan)
-        if visible_all.any():
-            measured_all[visible_all] = self.noise.measure(pts[visible_all], t_exposure)
+        # All targets of all models at once: one visibility test, one noise draw, one fit.
+        T_C_M = self.T_C_B @ np.array([T_B_M[m.name] for m in self.models])  # (M, 4, 4)
+        R_t = np.swapaxes(T_C_M[:, :3, :3], 1, 2)
+        pts = self._points @ R_t + T_C_M[:, None, :3, 3]
+        nrm = self._normals @ R_t
+        valid = self._valid
+        states_flat, blockers_flat = classify(pts[valid], nrm[valid], self.volume, occluders)
+        states = np.full(valid.shape, TargetState.OUT_OF_VIEW, dtype=np.int8)
+        states[valid] = states_flat
+        visible = states == TargetState.VISIBLE  # padding rows are never visible
+        measured = np.full_like(pts, np.nan)
+        measured[visible] = self.noise.measure(pts[visible], t_exposure)
+        tracked = visible.sum(axis=1) >= MIN_TARGETS
+        if tracked.all():
+            T_fit, rms = register_masked(self._points, np.where(visible[..., None], measured, 0.0),
+                                         visible)
+        elif tracked.any():
+            T_fit, rms = register_masked(self._points[tracked],
+                                         np.where(visible[tracked, :, None], measured[tracked], 0.0),
+                                         visible[tracked])
         out: dict[str, ModelMeasurement] = {}
-        for model, sl in zip(self.models, self._slices, strict=True):
-            states, visible, measured = states_all[sl], visible_all[sl], measured_all[sl]
-            blockers = blockers_all[sl]
-            if np.count_nonzero(visible) < MIN_TARGETS:
-                out[model.name] = ModelMeasurement(model.name, None, float("nan"), states, measured,
-                                                   lost_reason(states, blockers))
-                continue
-            reg = register(model.points[visible], measured[visible])
-            out[model.name] = ModelMeasurement(model.name, reg.T_meas_model, reg.rms_residual,
-                                               states, measured, None)
+        j = 0
+        for k, model in enumerate(self.models):
+            n = len(model.points)
+            if tracked[k]:
+                out[model.name] = ModelMeasurement(model.name, T_fit[j], float(rms[j]),
+                                                   states[k, :n], measured[k, :n], None)
+                j += 1
+            else:
+                first = int(self._offsets[k])
+                out[model.name] = ModelMeasurement(
+                    model.name, None, float("nan"), states[k, :n], measured[k, :n],
+                    lost_reason(states[k, :n], blockers_flat[first:first + n]))
         return TrackerFrame(index, t_exposure, t_exposure + self.spec.latency, out)

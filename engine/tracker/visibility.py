@@ -52,13 +52,8 @@ class Occluders:
     cyl_rh: NDArray[np.float64]
     sph_c: NDArray[np.float64]
     sph_r: NDArray[np.float64]
-
-    def bounding(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """Centres (K, 3) and radii (K,) of spheres that enclose each primitive."""
-        centres = np.vstack([self.box_c, self.cyl_c, self.sph_c])
-        radii = np.concatenate([np.linalg.norm(self.box_h, axis=1),
-                                np.hypot(self.cyl_rh[:, 0], self.cyl_rh[:, 1]), self.sph_r])
-        return centres, radii
+    bound_c: NDArray[np.float64]  # (K, 3) centres of spheres enclosing each primitive
+    bound_r2: NDArray[np.float64]  # (K,) their squared radii
 
     def subset(self, keep: NDArray[np.bool_]) -> Occluders:
         """Only the primitives flagged in ``keep`` (ordered boxes, cylinders, spheres)."""
@@ -66,7 +61,8 @@ class Occluders:
         kb, kc, ks = keep[:nb], keep[nb:nb + nc], keep[nb + nc:]
         names = tuple(n for n, k in zip(self.names, keep, strict=True) if k)
         return Occluders(names, self.box_R[kb], self.box_c[kb], self.box_h[kb], self.cyl_R[kc],
-                         self.cyl_c[kc], self.cyl_rh[kc], self.sph_c[ks], self.sph_r[ks])
+                         self.cyl_c[kc], self.cyl_rh[kc], self.sph_c[ks], self.sph_r[ks],
+                         self.bound_c[keep], self.bound_r2[keep])
 
 
 T_EPS = 1e-9  # segments start just off the target
@@ -145,39 +141,35 @@ def classify(
         occluders: Link geometry in C, or None for a clear view.
     """
     n = len(points_C)
-    state = np.zeros(n, dtype=np.int8)
-    blocker: list[str | None] = [None] * n
     z = points_C[:, 2]
-    in_view = (
-        (z >= volume.range_min)
-        & (z <= volume.range_max)
-        & (np.abs(points_C[:, 0]) <= volume.tan_half_x * z)
-        & (np.abs(points_C[:, 1]) <= volume.tan_half_y * z)
-    )
-    state[~in_view] = TargetState.OUT_OF_VIEW
-    # Line of sight to each camera: (2N, 3) segments target -> camera.
-    a = np.repeat(points_C, 2, axis=0)
-    d = np.tile(volume.cameras_C, (n, 1)) - a
-    dist = np.linalg.norm(d, axis=1)
-    cos_inc = (np.repeat(normals_C, 2, axis=0) * d).sum(axis=1) / dist
-    facing = (cos_inc >= volume.cos_max_incidence).reshape(n, 2).all(axis=1)
-    state[in_view & ~facing] = TargetState.BAD_INCIDENCE
+    in_view = (z >= volume.range_min) & (z <= volume.range_max)
+    in_view &= np.abs(points_C[:, 0]) <= volume.tan_half_x * z
+    in_view &= np.abs(points_C[:, 1]) <= volume.tan_half_y * z
+    # Lines of sight target -> camera: (N, 2, 3).
+    d = volume.cameras_C[None] - points_C[:, None]
+    dist2 = (d * d).sum(axis=2)
+    cos_inc = (normals_C[:, None] * d).sum(axis=2)
+    facing = (cos_inc >= volume.cos_max_incidence * np.sqrt(dist2)).all(axis=1)
+    state = np.where(in_view, np.where(facing, TargetState.VISIBLE, TargetState.BAD_INCIDENCE),
+                     TargetState.OUT_OF_VIEW).astype(np.int8)
+    blocker: list[str | None] = [None] * n
     candidates = in_view & facing
     if occluders is None or not candidates.any():
         return state, blocker
-    # Cull: only primitives whose bounding sphere some line of sight passes through.
-    centres, radii = occluders.bounding()
-    w = centres[:, None, :] - a[None]  # (K, 2N, 3)
-    t = np.clip((w * d).sum(axis=2) / (dist * dist), 0.0, 1.0)
-    gap = w - t[..., None] * d[None]
-    near = (gap * gap).sum(axis=2) <= (radii * radii)[:, None]
-    near &= np.repeat(candidates, 2)[None]
+    # Cull: a primitive matters only if some line of sight passes through its bounding
+    # sphere. Distance² of a centre from the ray: |w|² − max(w·d, 0)² / |d|².
+    w = occluders.bound_c[:, None, None, :] - points_C[None, :, None, :]  # (K, N, 2, 3)
+    wd = np.maximum((w * d).sum(axis=3), 0.0)
+    gap2 = (w * w).sum(axis=3) - wd * wd / dist2
+    near = (gap2 <= occluders.bound_r2[:, None, None]).any(axis=2) & candidates
     keep = near.any(axis=1)
     if not keep.any():
         return state, blocker
     occ = occluders.subset(keep)
-    hits = np.vstack([_hits_boxes(a, d, occ), _hits_cylinders(a, d, occ),
-                      _hits_spheres(a, d, occ)])  # (K', 2N)
+    a = np.repeat(points_C, 2, axis=0)
+    d_flat = d.reshape(-1, 3)
+    hits = np.vstack([_hits_boxes(a, d_flat, occ), _hits_cylinders(a, d_flat, occ),
+                      _hits_spheres(a, d_flat, occ)])  # (K', 2N)
     per_target = hits.reshape(len(hits), n, 2).any(axis=2)  # (K', N)
     blocked = per_target.any(axis=0) & candidates
     state[blocked] = TargetState.OCCLUDED

@@ -1,0 +1,1 @@
+"""Benchmarks (``dpc bench …``): speed and accuracy targets, never timed tests."""
