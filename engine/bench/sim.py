@@ -49,26 +49,49 @@ def run_scenario(robot: str, seconds: float, seed: int) -> dict:
                 phase = "back"
             elif link.dpm_consumed():
                 k = frame.index
-                link.dpm_write(np.array([0.05e-3 * np.sin(k / 5), 0.05e-3 * np.cos(k / 7),
-                                         0.03e-3, 1e-5 * np.sin(k / 3), 0.0, -1e-5]))
+                link.dpm_write(
+                    np.array(
+                        [
+                            0.05e-3 * np.sin(k / 5),
+                            0.05e-3 * np.cos(k / 7),
+                            0.03e-3,
+                            1e-5 * np.sin(k / 3),
+                            0.0,
+                            -1e-5,
+                        ]
+                    )
+                )
         elif phase == "back" and link.motion_done():
             phase = "rest"
-    return {"frames": frames, "models_tracked": tracked, "ticks": cell._ticks,
-            "sim_seconds": cell.now, "final_phase": phase,
-            "tracker_hz": cell.spec.tracker.rate, "controller_hz": 1 / cell.spec.controller.itp}
+    return {
+        "frames": frames,
+        "models_tracked": tracked,
+        "ticks": cell._ticks,
+        "sim_seconds": cell.now,
+        "final_phase": phase,
+        "tracker_hz": cell.spec.tracker.rate,
+        "controller_hz": 1 / cell.spec.controller.itp,
+    }
 
 
-def bench_sim(robot: str = "lrmate200ic", *, seconds: float = 10.0, repeats: int = 3,
-              seed: int = 0) -> dict:
-    """Run the scenario ``repeats`` times on one core; report the best and median factor."""
-    if hasattr(os, "sched_setaffinity"):
-        os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
-    run_scenario(robot, 1.0, seed)  # warm-up: imports, caches
-    walls, info = [], {}
-    for k in range(repeats):
-        t0 = time.perf_counter()
-        info = run_scenario(robot, seconds, seed + k)
-        walls.append(time.perf_counter() - t0)
+def bench_sim(
+    robot: str = "lrmate200ic", *, seconds: float = 10.0, repeats: int = 3, seed: int = 0
+) -> dict:
+    """Run the scenario ``repeats`` times on one core; report the median and best factor."""
+    pinned = hasattr(os, "sched_setaffinity")
+    if pinned:
+        cpus = os.sched_getaffinity(0)
+        os.sched_setaffinity(0, {min(cpus)})
+    try:
+        run_scenario(robot, 1.0, seed)  # warm-up: imports, caches, CPU clock
+        walls, info = [], {}
+        for k in range(repeats):
+            t0 = time.perf_counter()
+            info = run_scenario(robot, seconds, seed + k)
+            walls.append(time.perf_counter() - t0)
+    finally:
+        if pinned:
+            os.sched_setaffinity(0, cpus)
     factors = [info["sim_seconds"] / w for w in walls]
     return {
         "item": "bench sim",

@@ -157,7 +157,9 @@ class CellSpec:
         for m in self.models:
             if m.name == name:
                 return m
-        raise ConfigError(f"{self.path}: no model named {name!r}; have {[m.name for m in self.models]}")
+        raise ConfigError(
+            f"{self.path}: no model named {name!r}; have {[m.name for m in self.models]}"
+        )
 
 
 def cell_path(name_or_path: str | Path) -> Path:
@@ -173,7 +175,9 @@ def _pose(t: Table) -> NDArray[np.float64]:
     return pose_from_xyzwpr_mmdeg(np.concatenate([xyz, wpr]))
 
 
-def _look_at(position: NDArray[np.float64], target: NDArray[np.float64], t: Table) -> NDArray[np.float64]:
+def _look_at(
+    position: NDArray[np.float64], target: NDArray[np.float64], t: Table
+) -> NDArray[np.float64]:
     z = target - position
     if np.linalg.norm(z) < 1e-6 or np.linalg.norm(z[:2]) < 1e-6:
         raise t._fail("look_at_mm", "must differ from position_mm and not be straight below it")
@@ -197,8 +201,14 @@ def _models(root: Table) -> tuple[ModelSpec, ...]:
         lengths = np.linalg.norm(normals, axis=1)
         if np.any(lengths < 1e-9):
             raise t._fail("normals", "must be non-zero vectors")
-        out.append(ModelSpec(t.string("name"), t.string("attached_to", choices=ATTACHMENTS),
-                             pts, normals / lengths[:, None]))
+        out.append(
+            ModelSpec(
+                t.string("name"),
+                t.string("attached_to", choices=ATTACHMENTS),
+                pts,
+                normals / lengths[:, None],
+            )
+        )
     names = [m.name for m in out]
     if len(set(names)) != len(names):
         raise root._fail("models", f"names must be unique, got {names}")
@@ -225,7 +235,9 @@ def load_cell(name_or_path: str | Path) -> CellSpec:
     robot = root.table("robot")
     urdf = path.parent / robot.string("urdf")
     if not urdf.is_file():
-        raise robot._fail("urdf", f"names {urdf.name!r}, which does not exist next to the cell file")
+        raise robot._fail(
+            "urdf", f"names {urdf.name!r}, which does not exist next to the cell file"
+        )
     err = robot.table("errors")
     ctl = root.table("controller")
     dpm = ctl.table("dpm")
@@ -275,8 +287,12 @@ def load_cell(name_or_path: str | Path) -> CellSpec:
                 max_per_itp_pos=dpm.number("max_offset_per_itp_mm", lo=0, lo_open=True) * MM,
                 max_per_itp_rot=dpm.number("max_offset_per_itp_deg", lo=0, lo_open=True) * DEG,
             ),
-            io=IoMap(*(io.integer(k, lo=1, hi=1024)
-                       for k in ("di_start", "di_finish", "do_ready", "do_done"))),
+            io=IoMap(
+                *(
+                    io.integer(k, lo=1, hi=1024)
+                    for k in ("di_start", "di_finish", "do_ready", "do_done")
+                )
+            ),
         ),
         T_B_U=_pose(root.table("user_frame")),
         tool=ToolSpec(
@@ -309,7 +325,8 @@ def load_cell(name_or_path: str | Path) -> CellSpec:
                 drift_sigma=noise.vector("drift_sigma_mm", 3, lo=0) * MM,
                 drift_tau=noise.number("drift_time_constant_s", lo=0, lo_open=True),
                 systematic=noise.number("systematic_mm", lo=0) * MM,
-                systematic_wavelength=noise.number("systematic_wavelength_mm", lo=0, lo_open=True) * MM,
+                systematic_wavelength=noise.number("systematic_wavelength_mm", lo=0, lo_open=True)
+                * MM,
                 seed=noise.integer("seed"),
             ),
         ),

@@ -112,8 +112,10 @@ class Table:
             raise self._fail(key, f"must be a list of at least {min_count} [x, y, z] points")
         rows = []
         for i, row in enumerate(value):
-            if not isinstance(row, list) or len(row) != 3 or not all(
-                isinstance(v, int | float) and not isinstance(v, bool) for v in row
+            if (
+                not isinstance(row, list)
+                or len(row) != 3
+                or not all(isinstance(v, int | float) and not isinstance(v, bool) for v in row)
             ):
                 raise self._fail(f"{key}[{i}]", f"must be [x, y, z] numbers, got {row!r}")
             rows.append(row)

@@ -22,8 +22,9 @@ N_FRAMES = 100
 BLOCK = 10
 
 
-def record(stream: SimTrackerStream, n: int, origin_M: NDArray[np.float64],
-           model: str = "tool") -> NDArray[np.float64]:
+def record(
+    stream: SimTrackerStream, n: int, origin_M: NDArray[np.float64], model: str = "tool"
+) -> NDArray[np.float64]:
     """(n, 6) pose vectors X, Y, Z [m], W, P, R [rad] in C of a model frame placed at
     ``origin_M`` (model coordinates), one per frame in which the model is tracked."""
     rows = []
@@ -42,7 +43,7 @@ def peak_to_peak(V: NDArray[np.float64]) -> NDArray[np.float64]:
 
 def block_rms(V: NDArray[np.float64], block: int = BLOCK) -> NDArray[np.float64]:
     """Equation 5 on consecutive blocks: (len(V) // block, 6)."""
-    return np.array([rms_value(V[i:i + block]) for i in range(0, len(V) - block + 1, block)])
+    return np.array([rms_value(V[i : i + block]) for i in range(0, len(V) - block + 1, block)])
 
 
 def reproduce_noise(robot: str = "lrmate200ic", *, repeats: int = 100, seed: int = 0) -> dict:
@@ -57,16 +58,20 @@ def reproduce_noise(robot: str = "lrmate200ic", *, repeats: int = 100, seed: int
         filt.append(peak_to_peak(block_rms(V)[:, :3]))
     raw_mm, filt_mm = np.array(raw) * 1e3, np.array(filt) * 1e3
     rows = []
-    for label, data, paper in (("peak-to-peak, 100 frames", raw_mm, PAPER_RAW_MM),
-                               ("peak-to-peak, RMS of 10", filt_mm, PAPER_RMS_MM)):
+    for label, data, paper in (
+        ("peak-to-peak, 100 frames", raw_mm, PAPER_RAW_MM),
+        ("peak-to-peak, RMS of 10", filt_mm, PAPER_RMS_MM),
+    ):
         for axis in range(3):
             col = data[:, axis]
-            rows.append({
-                "quantity": f"{label}, {'XYZ'[axis]}",
-                "unit": "mm",
-                "paper": paper[axis],
-                "sim": round(float(col.mean()), 4),
-                "sim_p05": round(float(np.percentile(col, 5)), 4),
-                "sim_p95": round(float(np.percentile(col, 95)), 4),
-            })
+            rows.append(
+                {
+                    "quantity": f"{label}, {'XYZ'[axis]}",
+                    "unit": "mm",
+                    "paper": paper[axis],
+                    "sim": round(float(col.mean()), 4),
+                    "sim_p05": round(float(np.percentile(col, 5)), 4),
+                    "sim_p95": round(float(np.percentile(col, 95)), 4),
+                }
+            )
     return {"item": "noise", "robot": robot, "repeats": repeats, "seed": seed, "rows": rows}

@@ -21,8 +21,9 @@ class AccuracyStats:
     errors: NDArray[np.float64]
 
 
-def random_configurations(arm: ArmModel, n: int, rng: np.random.Generator,
-                          span: float = 0.6) -> NDArray[np.float64]:
+def random_configurations(
+    arm: ArmModel, n: int, rng: np.random.Generator, span: float = 0.6
+) -> NDArray[np.float64]:
     """``n`` URDF joint vectors inside ``span`` of each joint range, with FANUC J3 within
     ±57° (the forearm roughly level: the part of the workspace a cell uses)."""
     out = []
@@ -34,8 +35,13 @@ def random_configurations(arm: ArmModel, n: int, rng: np.random.Generator,
     return np.array(out)
 
 
-def absolute_accuracy(nominal: ArmModel, true_arm: TrueArm, T_F_T_nominal: NDArray[np.float64],
-                      T_F_T_true: NDArray[np.float64], qs: NDArray[np.float64]) -> AccuracyStats:
+def absolute_accuracy(
+    nominal: ArmModel,
+    true_arm: TrueArm,
+    T_F_T_nominal: NDArray[np.float64],
+    T_F_T_true: NDArray[np.float64],
+    qs: NDArray[np.float64],
+) -> AccuracyStats:
     """Distance between where the controller believes the TCP is and where it is, after the
     rigid fit of the robot base that every measurement of accuracy starts with."""
     p_nom = np.array([(nominal.fk(q) @ T_F_T_nominal)[:3, 3] for q in qs])

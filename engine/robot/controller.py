@@ -17,7 +17,7 @@ from engine.cell.description import ControllerSpec
 from engine.errors import ControllerAlarm, RobotError
 from engine.geometry import invert_transform, wpr_to_matrix
 from engine.robot.dpm import DpmChannel
-from engine.robot.joints import fanuc_to_urdf, urdf_to_fanuc
+from engine.robot.joints import urdf_to_fanuc
 from engine.robot.model import ArmModel, IkFailure
 from engine.robot.motion import JointPath, LinearPath
 
@@ -107,8 +107,10 @@ class SimController:
     def select_frames(self, uframe: int, utool: int) -> None:
         """$MNUFRAMENUM / $MNUTOOLNUM: the active user and tool frames."""
         if uframe not in self.uframes or utool not in self.utools:
-            raise RobotError(f"UFRAME[{uframe}] / UTOOL[{utool}] not defined; "
-                             f"defined: UF {sorted(self.uframes)}, UT {sorted(self.utools)}")
+            raise RobotError(
+                f"UFRAME[{uframe}] / UTOOL[{utool}] not defined; "
+                f"defined: UF {sorted(self.uframes)}, UT {sorted(self.utools)}"
+            )
         self.uframe, self.utool = uframe, utool
         self._hold_B_T = self._current_B_T(self.q_cmd)
 
@@ -166,7 +168,9 @@ class SimController:
         try:
             return self.arm.ik(T_B_F, q0)
         except IkFailure:
-            self._raise("MOTN-018", f"Position not reachable: TCP {np.round(T_B_T[:3, 3] * 1e3, 3)} mm")
+            self._raise(
+                "MOTN-018", f"Position not reachable: TCP {np.round(T_B_T[:3, 3] * 1e3, 3)} mm"
+            )
         raise AssertionError  # unreachable
 
     def move_linear(self, T_U_T: NDArray[np.float64], speed: float) -> None:
@@ -178,26 +182,43 @@ class SimController:
         """
         self._check_ready()
         if not np.isfinite(speed) or not 0 < speed <= self.spec.linear_speed:
-            raise RobotError(f"speed {speed * 1e3} mm/s out of range; allowed > 0 and "
-                             f"<= {self.spec.linear_speed * 1e3} mm/s")
+            raise RobotError(
+                f"speed {speed * 1e3} mm/s out of range; allowed > 0 and "
+                f"<= {self.spec.linear_speed * 1e3} mm/s"
+            )
         target_B_T = self.uframes[self.uframe] @ T_U_T
-        path = LinearPath.plan(self._hold_B_T, target_B_T, speed, self.spec.linear_accel,
-                               self.spec.rotation_speed, self.spec.rotation_accel)
+        path = LinearPath.plan(
+            self._hold_B_T,
+            target_B_T,
+            speed,
+            self.spec.linear_accel,
+            self.spec.rotation_speed,
+            self.spec.rotation_accel,
+        )
         # Check the path before moving: reach, joint limits, singularity, joint speeds.
         q = self.q_cmd.copy()
         s_grid = np.linspace(0.0, 1.0, N_PLAN_SAMPLES + 1)
         qs = []
         for s in s_grid[1:]:
-            q = self._ik(path.pose(s * path.profile.duration) if path.profile.duration else target_B_T, q)
+            q = self._ik(path.pose_at(s), q)
             self._check_limits(q)
             if self.arm.singularity_measure(q) < SINGULARITY_LIMIT:
                 self._raise("MOTN-023", f"In singularity on the path at s = {s:.2f}")
             qs.append(q)
         self._start(path, np.array(qs), s_grid)
 
-    def _start(self, path: LinearPath | JointPath, qs: NDArray[np.float64] | None = None,
-               s_grid: NDArray[np.float64] | None = None) -> None:
-        if isinstance(path, LinearPath) and qs is not None and s_grid is not None and path.profile.duration > 0:
+    def _start(
+        self,
+        path: LinearPath | JointPath,
+        qs: NDArray[np.float64] | None = None,
+        s_grid: NDArray[np.float64] | None = None,
+    ) -> None:
+        if (
+            isinstance(path, LinearPath)
+            and qs is not None
+            and s_grid is not None
+            and path.profile.duration > 0
+        ):
             # Joint speed: the largest dq/ds along the path times the profile's peak ds/dt.
             dq_ds = np.abs(np.diff(np.vstack([self.q_cmd, qs]), axis=0)) / np.diff(s_grid)[:, None]
             ratio = float(np.max(dq_ds.max(axis=0) * path.profile.v_peak / self.v_joint))
@@ -215,8 +236,11 @@ class SimController:
         if not 0 < speed_fraction <= 1:
             raise RobotError(f"joint speed {speed_fraction * 100}% out of range; allowed 0–100 %")
         self._check_limits(q1)
-        self._start(JointPath.plan(self.q_cmd.copy(), q1.copy(), self.v_joint * speed_fraction,
-                                   JOINT_ACCEL_TIME))
+        self._start(
+            JointPath.plan(
+                self.q_cmd.copy(), q1.copy(), self.v_joint * speed_fraction, JOINT_ACCEL_TIME
+            )
+        )
 
     def move_to_register(self, i: int, speed: float) -> None:
         """``L PR[i] speed FINE`` in the frames the register was written in."""

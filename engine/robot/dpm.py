@@ -58,12 +58,16 @@ class DpmChannel:
         """
         d = np.asarray(offset, dtype=np.float64)
         if d.shape != (6,) or not np.all(np.isfinite(d)):
-            raise DpmRefused(f"DPM offset must be 6 finite numbers (x, y, z, w, p, r), got {offset!r}")
+            raise DpmRefused(
+                f"DPM offset must be 6 finite numbers (x, y, z, w, p, r), got {offset!r}"
+            )
         if not self.enabled:
             raise DpmRefused("DPM offset refused: tracking is not enabled (no Track DPM active)")
         if not self.consumed:
-            raise DpmRefused("DPM offset refused: the previous offset is not consumed yet "
-                             f"({self.pending.tolist()} remaining)")
+            raise DpmRefused(
+                "DPM offset refused: the previous offset is not consumed yet "
+                f"({self.pending.tolist()} remaining)"
+            )
         # Never beyond the per-path limit: cut what would exceed it.
         room_hi = self.per_path - self.total
         room_lo = -self.per_path - self.total

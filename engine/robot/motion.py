@@ -60,8 +60,9 @@ class Trapezoid:
 
     def scaled(self, factor: float) -> Trapezoid:
         """The same path at ``factor`` (< 1) times the speed: time stretched by 1/factor."""
-        return Trapezoid(self.length, self.v_peak * factor, self.accel * factor * factor,
-                         self.duration / factor)
+        return Trapezoid(
+            self.length, self.v_peak * factor, self.accel * factor * factor, self.duration / factor
+        )
 
 
 @dataclass(frozen=True)
@@ -89,12 +90,19 @@ class LinearPath:
         lin = Trapezoid.plan(length, speed, accel)
         rot = Trapezoid.plan(angle, rot_speed, rot_accel)
         lead = lin if lin.duration >= rot.duration else rot
-        unit = Trapezoid(1.0, lead.v_peak / lead.length, lead.accel / lead.length,
-                         lead.duration) if lead.length > 0 else Trapezoid(0.0, 0.0, 1.0, 0.0)
+        unit = (
+            Trapezoid(1.0, lead.v_peak / lead.length, lead.accel / lead.length, lead.duration)
+            if lead.length > 0
+            else Trapezoid(0.0, 0.0, 1.0, 0.0)
+        )
         return LinearPath(T0, T1, unit, rotvec)
 
     def pose(self, t: float) -> NDArray[np.float64]:
-        s = self.profile.fraction(t)
+        """The commanded tool pose at time ``t`` [s] of the move."""
+        return self.pose_at(self.profile.fraction(t))
+
+    def pose_at(self, s: float) -> NDArray[np.float64]:
+        """The tool pose at path parameter ``s`` ∈ [0, 1]."""
         T = np.empty((4, 4))
         T[3] = (0.0, 0.0, 0.0, 1.0)
         T[:3, 3] = self.T0[:3, 3] + s * (self.T1[:3, 3] - self.T0[:3, 3])
@@ -122,7 +130,9 @@ class JointPath:
     ) -> JointPath:
         """Synchronised trapezoid: the joint that needs longest leads, the others follow."""
         dq = np.abs(q1 - q0)
-        durations = [Trapezoid.plan(d, v, v / accel_time).duration for d, v in zip(dq, v_max, strict=True)]
+        durations = [
+            Trapezoid.plan(d, v, v / accel_time).duration for d, v in zip(dq, v_max, strict=True)
+        ]
         lead = int(np.argmax(durations))
         if dq[lead] <= 0.0:
             return JointPath(q0, q1, Trapezoid(0.0, 0.0, 1.0, 0.0))

@@ -40,6 +40,8 @@ class TriCal:
             raise RobotError("TriCal is not zeroed: zero it at the reference pose first")
         d = self.R_B_I.T @ (np.asarray(p_B) - self._zero_B)
         if np.any(np.abs(d) > TRAVEL):
-            raise RobotError(f"TriCal out of travel: displacement {np.round(d * 1e3, 3)} mm, "
-                             f"travel ±{TRAVEL * 1e3} mm")
+            raise RobotError(
+                f"TriCal out of travel: displacement {np.round(d * 1e3, 3)} mm, "
+                f"travel ±{TRAVEL * 1e3} mm"
+            )
         return np.round(d / RESOLUTION) * RESOLUTION

@@ -18,7 +18,7 @@ class TrueArm:
     - Each joint placement (joint_1's is the robot's mounting on World) is moved by a random
       translation (σ = ``joint_origin``) and tilted by a random rotation (σ = ``joint_axis``).
     - Each joint reads zero at a random mastering offset (σ = ``joint_offset``).
-    - Each joint deflects by ``compliance[i] · τ_i(q)`` under the gravity torque of the arm and
+    - Each joint gives way by ``compliance[i] · τ_i(q)`` under the gravity torque of the arm and
       its payload (computed on the true model, pinocchio ``computeGeneralizedGravity``).
 
     Args:
@@ -57,7 +57,9 @@ class TrueArm:
         """The joint values the links really take when the motors are at ``q``."""
         q_eff = q + self.joint_offsets
         if self.compliance.any():
-            q_eff = q_eff + self.compliance * self.arm.gravity(q_eff)
+            # g(q) is the torque the motors apply to hold the arm; the links, behind an elastic
+            # joint, give way by compliance · g in the opposite sense: they sag.
+            q_eff = q_eff - self.compliance * self.arm.gravity(q_eff)
         return q_eff
 
     def fk(self, q: NDArray[np.float64]) -> NDArray[np.float64]:

@@ -12,8 +12,18 @@ from numpy.typing import NDArray
 
 from engine.errors import ConfigError
 
-REQUIRED_LINKS = ("base_link", "link_1", "link_2", "link_3", "link_4", "link_5", "link_6",
-                  "flange", "tool0", "base")
+REQUIRED_LINKS = (
+    "base_link",
+    "link_1",
+    "link_2",
+    "link_3",
+    "link_4",
+    "link_5",
+    "link_6",
+    "flange",
+    "tool0",
+    "base",
+)
 ARM_JOINTS = tuple(f"joint_{i}" for i in range(1, 7))
 
 # Numeric attributes read from a URDF, by element tag.
@@ -59,12 +69,21 @@ def _floats(path: Path, where: str, text: str | None) -> list[float]:
 
 
 def _rpy_matrix(r: float, p: float, y: float) -> NDArray[np.float64]:
-    cr, sr, cp, sp, cy, sy = math.cos(r), math.sin(r), math.cos(p), math.sin(p), math.cos(y), math.sin(y)
-    return np.array([
-        [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-        [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-        [-sp, cp * sr, cp * cr],
-    ])
+    cr, sr, cp, sp, cy, sy = (
+        math.cos(r),
+        math.sin(r),
+        math.cos(p),
+        math.sin(p),
+        math.cos(y),
+        math.sin(y),
+    )
+    return np.array(
+        [
+            [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+            [-sp, cp * sr, cp * cr],
+        ]
+    )
 
 
 def _origin(path: Path, where: str, elem: ET.Element | None) -> NDArray[np.float64]:
@@ -107,7 +126,9 @@ def check_urdf(path: Path) -> tuple[ET.Element, list[Primitive]]:
         if joint is None:
             raise ConfigError(f"{path}: missing joint {name!r}; required: {list(ARM_JOINTS)}")
         if joint.get("type") != "revolute":
-            raise ConfigError(f"{path}: joint {name!r} type={joint.get('type')!r}, expected 'revolute'")
+            raise ConfigError(
+                f"{path}: joint {name!r} type={joint.get('type')!r}, expected 'revolute'"
+            )
         limit = joint.find("limit")
         if limit is None or not {"lower", "upper", "velocity"} <= set(limit.attrib):
             raise ConfigError(f"{path}: joint {name!r} needs <limit lower upper velocity>")

@@ -24,8 +24,9 @@ from engine.tracker.frame import TrackerFrame
 FRAME_QUEUE = 256  # delivered frames kept for readers (about 9 s at 29 Hz)
 
 
-def perturb(T: NDArray[np.float64], sigma_pos: float, sigma_rot: float,
-            rng: np.random.Generator) -> NDArray[np.float64]:
+def perturb(
+    T: NDArray[np.float64], sigma_pos: float, sigma_rot: float, rng: np.random.Generator
+) -> NDArray[np.float64]:
     """``T`` moved by a random translation and rotation (σ per axis), in its own frame."""
     return T @ make_transform(exp_so3(rng.normal(0, sigma_rot, 3)), rng.normal(0, sigma_pos, 3))
 
@@ -40,8 +41,14 @@ class SimCell:
         realtime: Pace the clock to the wall clock (HMI); otherwise as fast as possible.
     """
 
-    def __init__(self, spec: CellSpec | str, *, seed: int = 0, robot_seed: int | None = None,
-                 realtime: bool = False) -> None:
+    def __init__(
+        self,
+        spec: CellSpec | str,
+        *,
+        seed: int = 0,
+        robot_seed: int | None = None,
+        realtime: bool = False,
+    ) -> None:
         self.spec = spec if isinstance(spec, CellSpec) else load_cell(spec)
         spec = self.spec
         self.seed = seed
@@ -49,16 +56,23 @@ class SimCell:
         rng_stop, rng_noise = np.random.default_rng(seed).spawn(2)
         self.nominal = ArmModel(spec.urdf)
         self.true_arm = TrueArm(self.nominal, errors, spec.payload_mass, spec.payload_com_F)
-        self.controller = SimController(spec.controller, self.nominal,
-                                        fanuc_to_urdf(spec.home_joints), spec.repeatability, rng_stop)
+        self.controller = SimController(
+            spec.controller,
+            self.nominal,
+            fanuc_to_urdf(spec.home_joints),
+            spec.repeatability,
+            rng_stop,
+        )
         # The frames as they truly are, and as the controller holds them (taught with errors).
         rng_frames = np.random.default_rng([errors.seed, 1])
         self.T_F_T_true = spec.tool.T_F_T.copy()
         self.T_B_U_true = spec.T_B_U.copy()
-        self.controller.set_tool_frame(1, perturb(self.T_F_T_true, errors.tool_frame_pos,
-                                                  errors.tool_frame_rot, rng_frames))
-        self.controller.set_user_frame(1, perturb(self.T_B_U_true, errors.user_frame_pos,
-                                                  errors.user_frame_rot, rng_frames))
+        self.controller.set_tool_frame(
+            1, perturb(self.T_F_T_true, errors.tool_frame_pos, errors.tool_frame_rot, rng_frames)
+        )
+        self.controller.set_user_frame(
+            1, perturb(self.T_B_U_true, errors.user_frame_pos, errors.user_frame_rot, rng_frames)
+        )
         self.controller.select_frames(1, 1)
         self.T_B_W = spec.workpiece.T_B_W.copy()  # true workpiece pose; may be moved
         self.tracker = SimTracker(spec.tracker, spec.models, rng_noise)
@@ -84,8 +98,9 @@ class SimCell:
         """Where the tool really is: ``T_B_T`` from the true arm and the true tool."""
         return self.true_arm.fk(self._q_true()) @ self.T_F_T_true
 
-    def true_model_poses(self, T_B_T: NDArray[np.float64] | None = None
-                         ) -> dict[str, NDArray[np.float64]]:
+    def true_model_poses(
+        self, T_B_T: NDArray[np.float64] | None = None
+    ) -> dict[str, NDArray[np.float64]]:
         """True pose in World of each model's frame (``T_B_T``: the true tool, if known)."""
         if T_B_T is None:
             T_B_T = self.true_tool_pose()

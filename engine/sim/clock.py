@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 
 
 class SimClock:
@@ -10,26 +11,37 @@ class SimClock:
     (times ``speed``); without it, time jumps as fast as the simulation computes.
     """
 
-    def __init__(self, *, realtime: bool = False, speed: float = 1.0) -> None:
+    def __init__(
+        self,
+        *,
+        realtime: bool = False,
+        speed: float = 1.0,
+        wall: Callable[[], float] = time.monotonic,
+        sleep: Callable[[float], None] = time.sleep,
+    ) -> None:
         if not speed > 0:
             raise ValueError(f"clock speed must be > 0, got {speed}")
         self.realtime = realtime
         self.speed = speed
         self.now = 0.0
-        self._wall0 = time.monotonic()
+        self._wall = wall
+        self._sleep = sleep
+        self._wall0 = wall()
         self._sim0 = 0.0
 
     def set_realtime(self, realtime: bool, speed: float = 1.0) -> None:
         """Switch pacing; the current instant becomes the new reference."""
+        if not speed > 0:
+            raise ValueError(f"clock speed must be > 0, got {speed}")
         self.realtime, self.speed = realtime, speed
-        self._wall0, self._sim0 = time.monotonic(), self.now
+        self._wall0, self._sim0 = self._wall(), self.now
 
     def advance_to(self, t: float) -> None:
         """Move the clock to ``t`` (never backwards), waiting for the wall clock if paced."""
         if t < self.now:
             return
         if self.realtime:
-            delay = self._wall0 + (t - self._sim0) / self.speed - time.monotonic()
+            delay = self._wall0 + (t - self._sim0) / self.speed - self._wall()
             if delay > 0:
-                time.sleep(delay)
+                self._sleep(delay)
         self.now = t

@@ -10,7 +10,6 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import TypeVar
 
-
 from numpy.typing import NDArray
 
 from engine.errors import ControllerAlarm, RobotError
@@ -76,6 +75,7 @@ class SimRobotLink:
             if not 1 <= n <= 1024:
                 raise RobotError(f"DI[{n}] out of range; allowed 1..1024")
             self.ctl.di[n] = bool(value)
+
         self._call(write)
 
     def get_do(self, n: int) -> bool:
@@ -121,5 +121,3 @@ class SimTrackerStream:
 
     def latest(self) -> TrackerFrame | None:
         return self.cell.frames[-1] if self.cell.frames else None
-
-

@@ -49,17 +49,32 @@ class OccluderGeometry:
         self.box_h = sizes[self.box]
         self.cyl_rh = sizes[self.cyl, :2]
         self.sph_r = sizes[self.sph, 0]
-        radii = np.concatenate([np.linalg.norm(self.box_h, axis=1),
-                                np.hypot(self.cyl_rh[:, 0], self.cyl_rh[:, 1]), self.sph_r])
+        radii = np.concatenate(
+            [
+                np.linalg.norm(self.box_h, axis=1),
+                np.hypot(self.cyl_rh[:, 0], self.cyl_rh[:, 1]),
+                self.sph_r,
+            ]
+        )
         self.bound_r2 = radii * radii
 
     def posed(self, link_poses_B: NDArray[np.float64], T_C_B: NDArray[np.float64]) -> Occluders:
         """The primitives posed in C for links at ``link_poses_B`` (L, 4, 4)."""
         T = T_C_B @ link_poses_B[self.rows] @ self.T_link_geom
         R, c = T[:, :3, :3], T[:, :3, 3]
-        return Occluders(self.names, R[self.box], c[self.box], self.box_h,
-                         R[self.cyl], c[self.cyl], self.cyl_rh, c[self.sph], self.sph_r,
-                         c, self.bound_r2)
+        return Occluders(
+            self.names,
+            R[self.box],
+            c[self.box],
+            self.box_h,
+            R[self.cyl],
+            c[self.cyl],
+            self.cyl_rh,
+            c[self.sph],
+            self.sph_r,
+            c,
+            self.bound_r2,
+        )
 
 
 def lost_reason(states: NDArray[np.int8], blockers: list[str | None]) -> str:
@@ -74,8 +89,9 @@ def lost_reason(states: NDArray[np.int8], blockers: list[str | None]) -> str:
             by = Counter(blockers[i] for i in idx)
             word += " by " + ", ".join(sorted(str(b) for b in by))
         parts.append(f"{idx.size} {word}")
-    return (f"{n_vis} of {len(states)} targets visible, {MIN_TARGETS} needed"
-            + (f" ({'; '.join(parts)})" if parts else ""))
+    return f"{n_vis} of {len(states)} targets visible, {MIN_TARGETS} needed" + (
+        f" ({'; '.join(parts)})" if parts else ""
+    )
 
 
 class SimTracker:
@@ -87,15 +103,20 @@ class SimTracker:
         rng: Random generator for the noise.
     """
 
-    def __init__(self, spec: TrackerSpec, models: tuple[ModelSpec, ...], rng: np.random.Generator) -> None:
+    def __init__(
+        self, spec: TrackerSpec, models: tuple[ModelSpec, ...], rng: np.random.Generator
+    ) -> None:
         self.spec = spec
         self.models = models
         self.T_B_C = spec.T_B_C
         self.T_C_B = invert_transform(spec.T_B_C)
         half_b = spec.baseline / 2
         self.volume = Volume(
-            spec.range_min, spec.range_max, float(np.tan(spec.half_angle_x)),
-            float(np.tan(spec.half_angle_y)), float(np.cos(spec.max_incidence)),
+            spec.range_min,
+            spec.range_max,
+            float(np.tan(spec.half_angle_x)),
+            float(np.tan(spec.half_angle_y)),
+            float(np.cos(spec.max_incidence)),
             np.array([[-half_b, 0.0, 0.0], [half_b, 0.0, 0.0]]),
         )
         self.noise = NoiseModel(spec.noise, rng)
@@ -106,9 +127,9 @@ class SimTracker:
         self._normals = np.zeros((len(models), n_max, 3))
         self._valid = np.zeros((len(models), n_max), dtype=bool)
         for k, m in enumerate(models):
-            self._points[k, :len(m.points)] = m.points
-            self._normals[k, :len(m.points)] = m.normals
-            self._valid[k, :len(m.points)] = True
+            self._points[k, : len(m.points)] = m.points
+            self._normals[k, : len(m.points)] = m.normals
+            self._valid[k, : len(m.points)] = True
         self._offsets = np.cumsum([0] + [len(m.points) for m in models])[:-1]  # in flat order
 
     def measure(
@@ -140,23 +161,32 @@ class SimTracker:
         measured[visible] = self.noise.measure(pts[visible], t_exposure)
         tracked = visible.sum(axis=1) >= MIN_TARGETS
         if tracked.all():
-            T_fit, rms = register_masked(self._points, np.where(visible[..., None], measured, 0.0),
-                                         visible)
+            T_fit, rms = register_masked(
+                self._points, np.where(visible[..., None], measured, 0.0), visible
+            )
         elif tracked.any():
-            T_fit, rms = register_masked(self._points[tracked],
-                                         np.where(visible[tracked, :, None], measured[tracked], 0.0),
-                                         visible[tracked])
+            T_fit, rms = register_masked(
+                self._points[tracked],
+                np.where(visible[tracked, :, None], measured[tracked], 0.0),
+                visible[tracked],
+            )
         out: dict[str, ModelMeasurement] = {}
         j = 0
         for k, model in enumerate(self.models):
             n = len(model.points)
             if tracked[k]:
-                out[model.name] = ModelMeasurement(model.name, T_fit[j], float(rms[j]),
-                                                   states[k, :n], measured[k, :n], None)
+                out[model.name] = ModelMeasurement(
+                    model.name, T_fit[j], float(rms[j]), states[k, :n], measured[k, :n], None
+                )
                 j += 1
             else:
                 first = int(self._offsets[k])
                 out[model.name] = ModelMeasurement(
-                    model.name, None, float("nan"), states[k, :n], measured[k, :n],
-                    lost_reason(states[k, :n], blockers_flat[first:first + n]))
+                    model.name,
+                    None,
+                    float("nan"),
+                    states[k, :n],
+                    measured[k, :n],
+                    lost_reason(states[k, :n], blockers_flat[first : first + n]),
+                )
         return TrackerFrame(index, t_exposure, t_exposure + self.spec.latency, out)

@@ -30,8 +30,12 @@ class NoiseModel:
         self._t_drift: float | None = None
         # Systematic field: for each axis a plane wave along a random direction.
         directions = rng.normal(size=(3, 3))
-        self._k = 2 * np.pi / spec.systematic_wavelength * (
-            directions / np.linalg.norm(directions, axis=1, keepdims=True))
+        self._k = (
+            2
+            * np.pi
+            / spec.systematic_wavelength
+            * (directions / np.linalg.norm(directions, axis=1, keepdims=True))
+        )
         self._phase = rng.uniform(0, 2 * np.pi, 3)
 
     def sigma(self, points_C: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -53,7 +57,8 @@ class NoiseModel:
         if self._t_drift is not None and t > self._t_drift:
             phi = np.exp(-(t - self._t_drift) / self.spec.drift_tau)
             self._drift = phi * self._drift + np.sqrt(1 - phi * phi) * self.spec.drift_sigma * (
-                self.rng.normal(size=3))
+                self.rng.normal(size=3)
+            )
         self._t_drift = t
         return self._drift
 

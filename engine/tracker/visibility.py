@@ -58,17 +58,29 @@ class Occluders:
     def subset(self, keep: NDArray[np.bool_]) -> Occluders:
         """Only the primitives flagged in ``keep`` (ordered boxes, cylinders, spheres)."""
         nb, nc = len(self.box_c), len(self.cyl_c)
-        kb, kc, ks = keep[:nb], keep[nb:nb + nc], keep[nb + nc:]
+        kb, kc, ks = keep[:nb], keep[nb : nb + nc], keep[nb + nc :]
         names = tuple(n for n, k in zip(self.names, keep, strict=True) if k)
-        return Occluders(names, self.box_R[kb], self.box_c[kb], self.box_h[kb], self.cyl_R[kc],
-                         self.cyl_c[kc], self.cyl_rh[kc], self.sph_c[ks], self.sph_r[ks],
-                         self.bound_c[keep], self.bound_r2[keep])
+        return Occluders(
+            names,
+            self.box_R[kb],
+            self.box_c[kb],
+            self.box_h[kb],
+            self.cyl_R[kc],
+            self.cyl_c[kc],
+            self.cyl_rh[kc],
+            self.sph_c[ks],
+            self.sph_r[ks],
+            self.bound_c[keep],
+            self.bound_r2[keep],
+        )
 
 
 T_EPS = 1e-9  # segments start just off the target
 
 
-def _hits_boxes(a: NDArray[np.float64], d: NDArray[np.float64], occ: Occluders) -> NDArray[np.bool_]:
+def _hits_boxes(
+    a: NDArray[np.float64], d: NDArray[np.float64], occ: Occluders
+) -> NDArray[np.bool_]:
     """(K, S): segment s (a + t·d, t ∈ [0, 1]) crosses box k (slab test)."""
     if not len(occ.box_c):
         return np.zeros((0, len(a)), dtype=bool)
@@ -84,7 +96,9 @@ def _hits_boxes(a: NDArray[np.float64], d: NDArray[np.float64], occ: Occluders) 
     return (t_far >= np.maximum(t_near, T_EPS)) & (t_near <= 1.0)
 
 
-def _hits_cylinders(a: NDArray[np.float64], d: NDArray[np.float64], occ: Occluders) -> NDArray[np.bool_]:
+def _hits_cylinders(
+    a: NDArray[np.float64], d: NDArray[np.float64], occ: Occluders
+) -> NDArray[np.bool_]:
     """(K, S): segment s crosses the capped cylinder k (axis = local z)."""
     if not len(occ.cyl_c):
         return np.zeros((0, len(a)), dtype=bool)
@@ -115,7 +129,9 @@ def _hits_cylinders(a: NDArray[np.float64], d: NDArray[np.float64], occ: Occlude
     return inside_xy & (hi >= lo)
 
 
-def _hits_spheres(a: NDArray[np.float64], d: NDArray[np.float64], occ: Occluders) -> NDArray[np.bool_]:
+def _hits_spheres(
+    a: NDArray[np.float64], d: NDArray[np.float64], occ: Occluders
+) -> NDArray[np.bool_]:
     if not len(occ.sph_c):
         return np.zeros((0, len(a)), dtype=bool)
     w = occ.sph_c[:, None, :] - a[None]
@@ -150,8 +166,11 @@ def classify(
     dist2 = (d * d).sum(axis=2)
     cos_inc = (normals_C[:, None] * d).sum(axis=2)
     facing = (cos_inc >= volume.cos_max_incidence * np.sqrt(dist2)).all(axis=1)
-    state = np.where(in_view, np.where(facing, TargetState.VISIBLE, TargetState.BAD_INCIDENCE),
-                     TargetState.OUT_OF_VIEW).astype(np.int8)
+    state = np.where(
+        in_view,
+        np.where(facing, TargetState.VISIBLE, TargetState.BAD_INCIDENCE),
+        TargetState.OUT_OF_VIEW,
+    ).astype(np.int8)
     blocker: list[str | None] = [None] * n
     candidates = in_view & facing
     if occluders is None or not candidates.any():
@@ -168,8 +187,13 @@ def classify(
     occ = occluders.subset(keep)
     a = np.repeat(points_C, 2, axis=0)
     d_flat = d.reshape(-1, 3)
-    hits = np.vstack([_hits_boxes(a, d_flat, occ), _hits_cylinders(a, d_flat, occ),
-                      _hits_spheres(a, d_flat, occ)])  # (K', 2N)
+    hits = np.vstack(
+        [
+            _hits_boxes(a, d_flat, occ),
+            _hits_cylinders(a, d_flat, occ),
+            _hits_spheres(a, d_flat, occ),
+        ]
+    )  # (K', 2N)
     per_target = hits.reshape(len(hits), n, 2).any(axis=2)  # (K', N)
     blocked = per_target.any(axis=0) & candidates
     state[blocked] = TargetState.OCCLUDED

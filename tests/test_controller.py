@@ -1,0 +1,231 @@
+"""The simulated FANUC controller: motion, FINE stops, position registers, DPM, alarms."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from engine.errors import ControllerAlarm, RobotError
+from engine.geometry import invert_transform, pose_from_xyzwpr_mmdeg
+from engine.robot.controller import RP_PER_SIGMA, SimController, apply_offset
+from engine.robot.joints import fanuc_to_urdf
+from engine.sim.cell import SimCell
+
+
+def _cell(robot: str = "lrmate200ic", seed: int = 1) -> SimCell:
+    cell = SimCell(robot, seed=seed)
+    cell.set_tracking(False)  # controller-only tests
+    return cell
+
+
+def _wait_done(cell: SimCell, timeout: float = 10.0) -> float:
+    t0 = cell.now
+    while cell.controller.moving:
+        cell.advance(cell.spec.controller.itp)
+        assert cell.now - t0 < timeout, "move did not finish"
+    return cell.now - t0
+
+
+def _iso_rp(points: np.ndarray) -> float:
+    """ISO 9283 RP: mean + 3 sd of the distances to the barycentre."""
+    d = np.linalg.norm(points - points.mean(axis=0), axis=1)
+    return float(d.mean() + 3 * d.std(ddof=1))
+
+
+def test_rp_per_sigma_is_maxwell() -> None:
+    rng = np.random.default_rng(0)
+    d = np.linalg.norm(rng.normal(size=(400_000, 3)), axis=1)
+    assert RP_PER_SIGMA == pytest.approx(d.mean() + 3 * d.std(), rel=2e-3)
+
+
+def test_read_pose_is_nominal_fk_in_active_frames() -> None:
+    cell = _cell()
+    ctl = cell.controller
+    expected = invert_transform(ctl.uframes[1]) @ ctl.arm.fk(ctl.q_servo) @ ctl.utools[1]
+    np.testing.assert_allclose(ctl.current_pose(), expected, atol=1e-15)
+    np.testing.assert_allclose(ctl.joints_fanuc(), cell.spec.home_joints, atol=1e-12)
+
+
+@pytest.mark.parametrize("robot", ["lrmate200ic", "m20ia"])
+def test_pr_moves_end_within_repeatability(robot: str) -> None:
+    cell = _cell(robot, seed=3)
+    ctl = cell.controller
+    start = ctl.current_pose()
+    target = start @ pose_from_xyzwpr_mmdeg([30, -20, 25, 2, -3, 5])
+    ctl.write_register(1, target)
+    ctl.write_register(2, start)
+    arrivals_nominal, arrivals_true = [], []
+    for _ in range(40):
+        ctl.move_to_register(1, 0.25)
+        _wait_done(cell)
+        assert ctl.do[cell.spec.controller.io.do_done]
+        # The encoders read the target: the stop error is on the load side.
+        np.testing.assert_allclose(ctl.current_pose()[:3, 3], target[:3, 3], atol=2e-6)
+        q_load = ctl.q_servo + ctl.stop_error
+        arrivals_nominal.append((ctl.arm.fk(q_load) @ ctl.utools[1])[:3, 3])
+        arrivals_true.append(cell.true_tool_pose()[:3, 3])
+        ctl.move_to_register(2, 0.25)
+        _wait_done(cell)
+    rp = cell.spec.repeatability
+    nominal = np.array(arrivals_nominal)
+    # Every stop lands within a few σ of the nominal target, and the ISO figure is the datasheet's.
+    target_B = (ctl.uframes[1] @ target)[:3, 3]
+    assert np.max(np.linalg.norm(nominal - target_B, axis=1)) < 1.6 * rp
+    assert _iso_rp(nominal) == pytest.approx(rp, rel=0.25)
+    # The true arm is inaccurate but just as repeatable.
+    assert _iso_rp(np.array(arrivals_true)) == pytest.approx(rp, rel=0.25)
+
+
+def test_linear_move_timing_by_hand() -> None:
+    cell = _cell()
+    ctl, spec = cell.controller, cell.spec.controller
+    start = ctl.current_pose()
+    ctl.move_linear(start @ pose_from_xyzwpr_mmdeg([0, 0, -100, 0, 0, 0]), 0.1)
+    duration = _wait_done(cell)
+    # 100 mm at 100 mm/s, 4000 mm/s²: 1.025 s of interpolation, then servo lag to the in-position
+    # band (a few time constants) and the settling time.
+    t_interp = 0.1 / 0.1 + 0.1 / spec.linear_accel
+    assert (
+        t_interp + spec.settle_time < duration < t_interp + spec.settle_time + 10 * spec.servo_tau
+    )
+    np.testing.assert_allclose(ctl.current_pose()[2, 3], start[2, 3] + 0.1, atol=2e-6)
+
+
+def test_servo_lag_is_speed_times_tau() -> None:
+    cell = _cell()
+    ctl, spec = cell.controller, cell.spec.controller
+    start = ctl.current_pose()
+    ctl.move_linear(start @ pose_from_xyzwpr_mmdeg([0, 250, 0, 0, 0, 0]), 0.2)
+    cell.advance(1.0)  # cruising at 200 mm/s
+    cmd = ctl.arm.fk(ctl.q_cmd)[:3, 3]
+    act = ctl.arm.fk(ctl.q_servo)[:3, 3]
+    # A first-order servo follows a ramp with a lag of v·τ (discretised: v·(τ − itp/2) to v·τ).
+    lag = np.linalg.norm(cmd - act)
+    assert 0.2 * (spec.servo_tau - spec.itp) < lag < 0.2 * spec.servo_tau * 1.05
+
+
+def test_joint_speed_limit_slows_the_move(lrmate_spec) -> None:
+    # Joints at a tenth of their rated speed: J6 (72°/s) cannot follow a 360°/s tool rotation.
+    spec = replace(
+        lrmate_spec, controller=replace(lrmate_spec.controller, joint_speed_fraction=0.1)
+    )
+    cell = SimCell(spec, seed=1)
+    cell.set_tracking(False)
+    ctl = cell.controller
+    start = ctl.current_pose()
+    ctl.move_linear(start @ pose_from_xyzwpr_mmdeg([0, 0, 0, 0, 0, 170]), 2.0)  # J6 turns 170°
+    q_prev, peak = ctl.q_cmd.copy(), np.zeros(6)
+    while ctl.moving:
+        cell.advance(cell.spec.controller.itp)
+        peak = np.maximum(peak, np.abs(ctl.q_cmd - q_prev) / cell.spec.controller.itp)
+        q_prev = ctl.q_cmd.copy()
+    assert np.all(peak <= ctl.v_joint * 1.02)
+    assert peak[5] > 0.9 * ctl.v_joint[5]  # J6 leads, at its limit
+
+
+def test_out_of_reach_alarm_and_no_motion() -> None:
+    cell = _cell()
+    ctl = cell.controller
+    q0 = ctl.q_servo.copy()
+    far = ctl.current_pose() @ pose_from_xyzwpr_mmdeg([0, 0, -900, 0, 0, 0])
+    with pytest.raises(ControllerAlarm) as err:
+        ctl.move_linear(far, 0.1)
+    assert err.value.code == "MOTN-018"
+    cell.advance(0.2)
+    np.testing.assert_array_equal(ctl.q_servo, q0)
+    with pytest.raises(ControllerAlarm, match="reset"):  # alarm holds until RESET
+        ctl.move_linear(ctl.current_pose(), 0.1)
+    ctl.reset()
+    ctl.move_linear(ctl.current_pose() @ pose_from_xyzwpr_mmdeg([0, 0, -5, 0, 0, 0]), 0.1)
+
+
+def test_joint_limit_alarm() -> None:
+    ctl = _cell().controller
+    q = ctl.q_cmd.copy()
+    q[0] = np.radians(175)  # J1 limit is ±170°
+    with pytest.raises(ControllerAlarm) as err:
+        ctl.move_joint(q)
+    assert err.value.code == "MOTN-017" and "J1" in err.value.message
+
+
+def test_singularity_alarm() -> None:
+    cell = _cell()
+    ctl = cell.controller
+    # Straighten the wrist (J5 -> 0) along a linear path: the path crosses the wrist singularity.
+    q_sing = fanuc_to_urdf(np.radians([0, 10, -20, 0, 0, 0]))
+    T_U_T = invert_transform(ctl.uframes[1]) @ ctl.arm.fk(q_sing) @ ctl.utools[1]
+    with pytest.raises(ControllerAlarm) as err:
+        ctl.move_linear(T_U_T, 0.1)
+    assert err.value.code in ("MOTN-023", "MOTN-018")
+
+
+def test_estop_stops_at_once() -> None:
+    cell = _cell()
+    ctl = cell.controller
+    ctl.move_linear(ctl.current_pose() @ pose_from_xyzwpr_mmdeg([0, 200, 0, 0, 0, 0]), 0.2)
+    cell.advance(0.5)
+    ctl.estop()
+    assert ctl.alarm is not None and ctl.alarm.code == "SRVO-001"
+    q_at_stop = ctl.q_cmd.copy()
+    cell.advance(0.5)
+    np.testing.assert_array_equal(ctl.q_cmd, q_at_stop)
+    assert not ctl.moving
+
+
+def test_dpm_offset_moves_the_tool_in_the_user_frame() -> None:
+    cell = _cell()
+    ctl = cell.controller
+    before = ctl.current_pose()
+    ctl.dpm_enable()
+    offset = np.array([1e-3, -0.5e-3, 0.2e-3, np.radians(0.05), 0.0, np.radians(-0.1)])
+    ctl.dpm.write(offset)
+    cmd_prev = (ctl.arm.fk(ctl.q_cmd) @ ctl.utools[1])[:3, 3]
+    for _ in range(100):
+        cell.advance(cell.spec.controller.itp)
+        cmd = (ctl.arm.fk(ctl.q_cmd) @ ctl.utools[1])[:3, 3]
+        # The command never moves more than the per-period limit on an axis (in UF = World here).
+        per_axis = np.abs(ctl.uframes[1][:3, :3].T @ (cmd - cmd_prev))
+        assert np.all(per_axis <= ctl.dpm.per_itp[:3] * 1.001 + 1e-6)
+        cmd_prev = cmd
+    assert ctl.dpm.consumed
+    np.testing.assert_allclose(ctl.current_pose(), apply_offset(before, offset), atol=2e-7)
+    ctl.dpm_disable()
+    cell.advance(0.2)  # the robot stays where the offsets took it
+    np.testing.assert_allclose(ctl.current_pose(), apply_offset(before, offset), atol=2e-7)
+
+
+def test_bad_input_refused() -> None:
+    ctl = _cell().controller
+    with pytest.raises(RobotError, match="finite"):
+        ctl.write_register(1, np.full((4, 4), np.nan))
+    with pytest.raises(RobotError, match="not written"):
+        ctl.move_to_register(7, 0.1)
+    with pytest.raises(RobotError, match="speed"):
+        ctl.move_linear(ctl.current_pose(), 0.0)
+    with pytest.raises(RobotError, match="speed"):
+        ctl.move_linear(ctl.current_pose(), float("nan"))
+    with pytest.raises(RobotError, match="user frame number"):
+        ctl.set_user_frame(12, np.eye(4))
+    with pytest.raises(RobotError, match="finite"):
+        ctl.move_joint(np.full(6, np.nan))
+    assert not ctl.moving and ctl.alarm is None
+
+
+def test_controller_is_independent_of_the_cell(lrmate, lrmate_spec) -> None:
+    ctl = SimController(
+        lrmate_spec.controller,
+        lrmate,
+        fanuc_to_urdf(lrmate_spec.home_joints),
+        0.0,
+        np.random.default_rng(0),
+    )
+    ctl.move_joint(fanuc_to_urdf(np.radians([10, 10, -20, 0, -70, 0])))
+    while ctl.moving:
+        ctl.step()
+    np.testing.assert_allclose(
+        ctl.joints_fanuc(),
+        np.radians([10, 10, -20, 0, -70, 0]),
+        atol=lrmate_spec.controller.inpos_tolerance,
+    )
