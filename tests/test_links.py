@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from engine.errors import ControllerAlarm, DpmRefused, RobotError
+from engine.errors import ControllerAlarm, DpmRefused, RobotError, TrackerError
 from engine.geometry import pose_from_xyzwpr_mmdeg
 from engine.interfaces import RobotLink, TrackerStream
 from engine.sim.cell import SimCell
@@ -93,7 +93,7 @@ def test_tracking_off_and_on_resumes_on_the_grid() -> None:
     cell = SimCell("lrmate200ic", seed=0)
     stream = SimTrackerStream(cell)
     cell.set_tracking(False)
-    with pytest.raises(RobotError, match="tracker is off"):
+    with pytest.raises(TrackerError, match="tracker is off"):
         stream.next_frame()
     cell.advance(0.5)
     cell.set_tracking(True)

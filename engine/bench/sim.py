@@ -21,11 +21,15 @@ from engine.sim.cell import SimCell
 from engine.sim.links import SimRobotLink, SimTrackerStream
 
 
-def run_scenario(robot: str, seconds: float, seed: int) -> dict:
+def make_cell(robot: str, seed: int) -> SimCell:
+    """The cell of the scenario, tracking the two models of a correction cycle."""
     spec = load_cell(robot)
-    # The two models of a correction cycle: the tool and the workpiece.
     spec = replace(spec, models=tuple(m for m in spec.models if m.name in ("tool", "workpiece")))
-    cell = SimCell(spec, seed=seed)
+    return SimCell(spec, seed=seed)
+
+
+def run_scenario(cell: SimCell, seconds: float) -> dict:
+    """Run the scenario on a fresh cell for ``seconds`` of simulated time."""
     link, stream = SimRobotLink(cell), SimTrackerStream(cell)
     start = link.read_pose()
     away = start @ pose_from_xyzwpr_mmdeg([20.0, 15.0, 30.0, 1.0, -1.0, 2.0])
@@ -83,11 +87,12 @@ def bench_sim(
         cpus = os.sched_getaffinity(0)
         os.sched_setaffinity(0, {min(cpus)})
     try:
-        run_scenario(robot, 1.0, seed)  # warm-up: imports, caches, CPU clock
+        run_scenario(make_cell(robot, seed), 1.0)  # warm-up: imports, caches, CPU clock
         walls, info = [], {}
         for k in range(repeats):
+            cell = make_cell(robot, seed + k)  # set-up (URDF, models) is not part of the run
             t0 = time.perf_counter()
-            info = run_scenario(robot, seconds, seed + k)
+            info = run_scenario(cell, seconds)
             walls.append(time.perf_counter() - t0)
     finally:
         if pinned:

@@ -12,7 +12,7 @@ from typing import TypeVar
 
 from numpy.typing import NDArray
 
-from engine.errors import ControllerAlarm, RobotError
+from engine.errors import ControllerAlarm, RobotError, TrackerError
 from engine.sim.cell import SimCell
 from engine.tracker.frame import TrackerFrame
 
@@ -103,7 +103,7 @@ class SimTrackerStream:
         """Advance the simulation until the next unread frame is delivered, and return it."""
         cell = self.cell
         if not cell.tracking:
-            raise RobotError("tracker is off: turn it on with SimCell.set_tracking(True)")
+            raise TrackerError("tracker is off: turn it on with SimCell.set_tracking(True)")
         while True:
             if cell.frames and cell.frames[-1].index >= self._next_index:
                 # Oldest unread frame: scan back from the newest (usually one step).

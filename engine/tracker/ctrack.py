@@ -19,6 +19,7 @@ from engine.tracker.frame import MIN_TARGETS, ModelMeasurement, TrackerFrame
 from engine.tracker.noise import NoiseModel
 from engine.tracker.visibility import Occluders, TargetState, Volume, classify
 
+_VISIBLE, _OUT_OF_VIEW = int(TargetState.VISIBLE), int(TargetState.OUT_OF_VIEW)
 _STATE_WORDS = {
     TargetState.OUT_OF_VIEW: "out of view",
     TargetState.BAD_INCIDENCE: "facing away",
@@ -41,10 +42,12 @@ class OccluderGeometry:
         self.names = tuple(p.link for p in prims)
         self.rows = np.array([link_index[p.link] for p in prims], dtype=np.intp)
         self.T_link_geom = np.array([p.T_link_geom for p in prims]).reshape(-1, 4, 4)
-        kinds = np.array([order[p.kind] for p in prims])
-        self.box = kinds == 0
-        self.cyl = kinds == 1
-        self.sph = kinds == 2
+        kinds = [order[p.kind] for p in prims]
+        nb, nc = kinds.count(0), kinds.count(1)
+        # Sorted by kind: each kind is a contiguous slice (views, not copies, every frame).
+        self.box = slice(0, nb)
+        self.cyl = slice(nb, nb + nc)
+        self.sph = slice(nb + nc, len(prims))
         sizes = np.array([p.size for p in prims]).reshape(-1, 3)
         self.box_h = sizes[self.box]
         self.cyl_rh = sizes[self.cyl, :2]
@@ -154,9 +157,9 @@ class SimTracker:
         nrm = self._normals @ R_t
         valid = self._valid
         states_flat, blockers_flat = classify(pts[valid], nrm[valid], self.volume, occluders)
-        states = np.full(valid.shape, TargetState.OUT_OF_VIEW, dtype=np.int8)
+        states = np.full(valid.shape, _OUT_OF_VIEW, dtype=np.int8)
         states[valid] = states_flat
-        visible = states == TargetState.VISIBLE  # padding rows are never visible
+        visible = states == _VISIBLE  # padding rows are never visible
         measured = np.full_like(pts, np.nan)
         measured[visible] = self.noise.measure(pts[visible], t_exposure)
         tracked = visible.sum(axis=1) >= MIN_TARGETS

@@ -13,6 +13,8 @@ Three parts, each with a physical cause:
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -26,6 +28,7 @@ class NoiseModel:
         self.spec = spec
         self.rng = rng
         self._sigma_ref = np.array([*spec.sigma_lateral, spec.sigma_depth])
+        self._powers = np.array([1.0, 1.0, 2.0])
         self._drift = rng.normal(0.0, 1.0, 3) * spec.drift_sigma  # start in steady state
         self._t_drift: float | None = None
         # Systematic field: for each axis a plane wave along a random direction.
@@ -40,11 +43,9 @@ class NoiseModel:
 
     def sigma(self, points_C: NDArray[np.float64]) -> NDArray[np.float64]:
         """(N, 3) standard deviation of the white noise of targets at ``points_C``."""
-        scale = points_C[:, 2:3] / self.spec.reference_distance
-        out = np.empty_like(points_C)
-        out[:, :2] = self._sigma_ref[:2] * scale
-        out[:, 2:] = self._sigma_ref[2] * scale * scale
-        return out
+        scale = points_C[:, 2:3] * (1.0 / self.spec.reference_distance)
+        # [s, s, s²] per target: lateral ∝ range, depth ∝ range².
+        return self._sigma_ref * scale ** self._powers
 
     def systematic(self, points_C: NDArray[np.float64]) -> NDArray[np.float64]:
         """(N, 3) static error of the measuring volume at ``points_C``."""
@@ -55,8 +56,8 @@ class NoiseModel:
     def drift(self, t: float) -> NDArray[np.float64]:
         """The common drift at time ``t`` (the process advances to ``t``; t must not go back)."""
         if self._t_drift is not None and t > self._t_drift:
-            phi = np.exp(-(t - self._t_drift) / self.spec.drift_tau)
-            self._drift = phi * self._drift + np.sqrt(1 - phi * phi) * self.spec.drift_sigma * (
+            phi = math.exp(-(t - self._t_drift) / self.spec.drift_tau)
+            self._drift = phi * self._drift + math.sqrt(1 - phi * phi) * self.spec.drift_sigma * (
                 self.rng.normal(size=3)
             )
         self._t_drift = t

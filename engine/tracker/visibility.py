@@ -76,6 +76,9 @@ class Occluders:
 
 
 T_EPS = 1e-9  # segments start just off the target
+_ONES3 = np.ones(3)
+_VISIBLE, _OUT_OF_VIEW, _BAD_INCIDENCE = (int(TargetState.VISIBLE), int(TargetState.OUT_OF_VIEW),
+                                          int(TargetState.BAD_INCIDENCE))
 
 
 def _hits_boxes(
@@ -161,32 +164,35 @@ def classify(
     in_view = (z >= volume.range_min) & (z <= volume.range_max)
     in_view &= np.abs(points_C[:, 0]) <= volume.tan_half_x * z
     in_view &= np.abs(points_C[:, 1]) <= volume.tan_half_y * z
-    # Lines of sight target -> camera: (N, 2, 3).
+    # Lines of sight target -> camera, (N, 2, 3). Sums over the 3 coordinates are written as
+    # products with a ones vector: numpy reduces a length-3 axis slowly.
     d = volume.cameras_C[None] - points_C[:, None]
-    dist2 = (d * d).sum(axis=2)
-    cos_inc = (normals_C[:, None] * d).sum(axis=2)
+    dist2 = (d * d) @ _ONES3
+    cos_inc = (normals_C[:, None] * d) @ _ONES3
     facing = (cos_inc >= volume.cos_max_incidence * np.sqrt(dist2)).all(axis=1)
-    state = np.where(
-        in_view,
-        np.where(facing, TargetState.VISIBLE, TargetState.BAD_INCIDENCE),
-        TargetState.OUT_OF_VIEW,
-    ).astype(np.int8)
+    state = np.where(in_view, np.where(facing, _VISIBLE, _BAD_INCIDENCE), _OUT_OF_VIEW)
+    state = state.astype(np.int8)
     blocker: list[str | None] = [None] * n
     candidates = in_view & facing
     if occluders is None or not candidates.any():
         return state, blocker
     # Cull: a primitive matters only if some line of sight passes through its bounding
-    # sphere. Distance² of a centre from the ray: |w|² − max(w·d, 0)² / |d|².
-    w = occluders.bound_c[:, None, None, :] - points_C[None, :, None, :]  # (K, N, 2, 3)
-    wd = np.maximum((w * d).sum(axis=3), 0.0)
-    gap2 = (w * w).sum(axis=3) - wd * wd / dist2
-    near = (gap2 <= occluders.bound_r2[:, None, None]).any(axis=2) & candidates
+    # sphere. With w = c − p: distance² from the ray = |w|² − max(w·d, 0)² / |d|², and both
+    # dot products expand into matrix products (no (K, N, 2, 3) temporaries).
+    c = occluders.bound_c  # (K, 3)
+    d_flat = d.reshape(-1, 3)  # (2N, 3)
+    pd = (np.repeat(points_C, 2, axis=0) * d_flat) @ _ONES3  # (2N,)
+    wd = np.maximum(c @ d_flat.T - pd, 0.0)  # (K, 2N)
+    ww = (c * c) @ _ONES3  # (K,)
+    pp = (points_C * points_C) @ _ONES3  # (N,)
+    w2 = ww[:, None] - 2.0 * (c @ points_C.T) + pp  # (K, N)
+    gap2 = np.repeat(w2, 2, axis=1) - wd * wd / dist2.reshape(-1)
+    near = (gap2 <= occluders.bound_r2[:, None]).reshape(len(c), n, 2).any(axis=2) & candidates
     keep = near.any(axis=1)
     if not keep.any():
         return state, blocker
     occ = occluders.subset(keep)
     a = np.repeat(points_C, 2, axis=0)
-    d_flat = d.reshape(-1, 3)
     hits = np.vstack(
         [
             _hits_boxes(a, d_flat, occ),
