@@ -28,12 +28,12 @@
       <mass value="8"/>
       <inertia ixx="0.02472" ixy="0" ixz="0" iyy="0.02472" iyz="0" izz="0.0361"/>
     </inertial>
-    <visual name="base">
+    <visual name="plinth">
       <origin xyz="0 0 0.05" rpy="0 0 0"/>
       <geometry><cylinder radius="0.095" length="0.1"/></geometry>
       <material name="fanuc_dark_grey"/>
     </visual>
-    <collision name="base">
+    <collision name="plinth">
       <origin xyz="0 0 0.05" rpy="0 0 0"/>
       <geometry><cylinder radius="0.095" length="0.1"/></geometry>
     </collision>
@@ -208,12 +208,12 @@
       <mass value="0.15"/>
       <inertia ixx="4.688e-05" ixy="0" ixz="0" iyy="2.469e-05" iyz="0" izz="2.469e-05"/>
     </inertial>
-    <visual name="flange">
+    <visual name="flange_disc">
       <origin xyz="-0.005 0 0" rpy="0 1.5707963268 0"/>
       <geometry><cylinder radius="0.025" length="0.01"/></geometry>
       <material name="flange_steel"/>
     </visual>
-    <collision name="flange">
+    <collision name="flange_disc">
       <origin xyz="-0.005 0 0" rpy="0 1.5707963268 0"/>
       <geometry><cylinder radius="0.025" length="0.01"/></geometry>
     </collision>

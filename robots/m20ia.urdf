@@ -28,12 +28,12 @@
       <mass value="70"/>
       <inertia ixx="1.115" ixy="0" ixz="0" iyy="1.115" iyz="0" izz="1.852"/>
     </inertial>
-    <visual name="base">
+    <visual name="plinth">
       <origin xyz="0 0 0.09" rpy="0 0 0"/>
       <geometry><cylinder radius="0.23" length="0.18"/></geometry>
       <material name="fanuc_dark_grey"/>
     </visual>
-    <collision name="base">
+    <collision name="plinth">
       <origin xyz="0 0 0.09" rpy="0 0 0"/>
       <geometry><cylinder radius="0.23" length="0.18"/></geometry>
     </collision>
@@ -208,12 +208,12 @@
       <mass value="1.5"/>
       <inertia ixx="0.00293" ixy="0" ixz="0" iyy="0.001515" iyz="0" izz="0.001515"/>
     </inertial>
-    <visual name="flange">
+    <visual name="flange_disc">
       <origin xyz="-0.01 0 0" rpy="0 1.5707963268 0"/>
       <geometry><cylinder radius="0.0625" length="0.02"/></geometry>
       <material name="flange_steel"/>
     </visual>
-    <collision name="flange">
+    <collision name="flange_disc">
       <origin xyz="-0.01 0 0" rpy="0 1.5707963268 0"/>
       <geometry><cylinder radius="0.0625" length="0.02"/></geometry>
     </collision>

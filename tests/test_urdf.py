@@ -416,3 +416,13 @@ def test_nothing_in_front_of_the_flange_face_at_zero_pose(urdf: yourdfpy.URDF) -
     disc = urdf.link_map["link_6"].collisions[0]
     T_bl_disc = urdf.get_transform("link_6", "base_link") @ disc.origin
     assert primitive_x_extent(disc.geometry, T_bl_disc) == pytest.approx(x_face, abs=1e-9)
+
+
+def test_geometry_names_differ_from_link_names(robot: str) -> None:
+    # Viewers (viser's ViserUrdf) name a geometry's scene node after it: a visual called like
+    # a link would replace that link's frame in the scene.
+    root = ET.parse(URDF_PATHS[robot]).getroot()
+    links = {link.get("name") for link in root.findall("link")}
+    for tag in ("visual", "collision"):
+        names = [e.get("name") for e in root.iter(tag)]
+        assert not links & set(names), f"{tag} named like a link: {links & set(names)}"

@@ -10,6 +10,7 @@ import argparse
 import json
 import sys
 from collections.abc import Sequence
+from importlib.metadata import entry_points
 
 from engine.cell.description import CELLS
 from engine.errors import DpcError
@@ -64,6 +65,12 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--seed", type=int, default=0)
     bench.add_argument("--json", action="store_true", help="print one JSON object")
     bench.set_defaults(run=_bench, show=lambda r: print(json.dumps(r, indent=2)))
+
+    # Other layers add their subcommands (the HMI adds `dpc hmi`) through the entry-point group
+    # "dpc.commands": each entry is a function that takes the subparsers object. The engine
+    # never imports them by name.
+    for entry in entry_points(group="dpc.commands"):
+        entry.load()(sub)
     return parser
 
 
@@ -77,6 +84,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     except DpcError as exc:
         print(f"dpc: error: {exc}", file=sys.stderr)
         return 2
+    if result is None:
+        return 0
     if args.json:
         print(json.dumps(result))
     else:

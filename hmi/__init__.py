@@ -1,0 +1,1 @@
+"""The operator interface in the browser (viser): presents the engine's state, sends commands."""
