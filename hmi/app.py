@@ -21,8 +21,14 @@ from hmi.scene import CellScene
 SCENE_PERIOD = 0.05  # [s], 20 Hz
 
 
-def serve(robot: str = "lrmate200ic", host: str = "127.0.0.1", port: int = 8080,
-          *, seed: int = 0, duration: float | None = None) -> None:
+def serve(
+    robot: str = "lrmate200ic",
+    host: str = "127.0.0.1",
+    port: int = 8080,
+    *,
+    seed: int = 0,
+    duration: float | None = None,
+) -> None:
     """Start the server and run until interrupted (or for ``duration`` seconds)."""
     cell = SimCell(robot, seed=seed, realtime=True)
     stream = SimTrackerStream(cell)
@@ -31,8 +37,9 @@ def serve(robot: str = "lrmate200ic", host: str = "127.0.0.1", port: int = 8080,
     server.initial_camera.position = (1.3, -1.1, 0.7)
     server.initial_camera.look_at = (0.4, 0.0, -0.05)
     scene = CellScene(server, cell)
-    server.gui.add_markdown(f"**{cell.spec.robot_model}** — simulated cell, "
-                            f"tracker at {cell.spec.tracker.rate:g} Hz")
+    server.gui.add_markdown(
+        f"**{cell.spec.robot_model}** — simulated cell, tracker at {cell.spec.tracker.rate:g} Hz"
+    )
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
     lock = threading.Lock()

@@ -49,34 +49,69 @@ class CellScene:
         # The URDF root is base_link, below World B by the J2 height.
         T_B_root = cell.nominal.T_B_root
         scene.add_frame("/cell", show_axes=False)
-        self.root = scene.add_frame("/cell/robot", show_axes=False,
-                                    position=T_B_root[:3, 3], wxyz=wxyz(T_B_root[:3, :3]))
-        self.urdf = ViserUrdf(server, yourdfpy.URDF.load(str(spec.urdf), load_meshes=False),
-                              root_node_name="/cell/robot")
-        self._joint_order = [cell.nominal.model.getJointId(n) - 1
-                             for n in self.urdf.get_actuated_joint_names()]
-        scene.add_grid("/cell/floor", width=4.0, height=4.0, cell_size=0.25,
-                       position=(0.0, 0.0, T_B_root[2, 3]))  # the floor: base_link's plane
+        self.root = scene.add_frame(
+            "/cell/robot", show_axes=False, position=T_B_root[:3, 3], wxyz=wxyz(T_B_root[:3, :3])
+        )
+        self.urdf = ViserUrdf(
+            server,
+            yourdfpy.URDF.load(str(spec.urdf), load_meshes=False),
+            root_node_name="/cell/robot",
+        )
+        self._joint_order = [
+            cell.nominal.model.getJointId(n) - 1 for n in self.urdf.get_actuated_joint_names()
+        ]
+        scene.add_grid(
+            "/cell/floor",
+            width=4.0,
+            height=4.0,
+            cell_size=0.25,
+            position=(0.0, 0.0, T_B_root[2, 3]),
+        )  # the floor: base_link's plane
         wp = spec.workpiece
         self.workpiece = scene.add_frame("/cell/workpiece", axes_length=0.05, axes_radius=0.002)
-        scene.add_box("/cell/workpiece/cube", dimensions=(wp.size,) * 3, color=(120, 140, 170),
-                      position=(wp.size / 2, wp.size / 2, -wp.size / 2))
-        scene.add_cylinder("/cell/workpiece/hole", radius=wp.hole_diameter / 2,
-                           height=wp.hole_depth, color=(20, 20, 20),
-                           position=wp.hole_W - (0, 0, wp.hole_depth / 2 - 0.0005))
+        scene.add_box(
+            "/cell/workpiece/cube",
+            dimensions=(wp.size,) * 3,
+            color=(120, 140, 170),
+            position=(wp.size / 2, wp.size / 2, -wp.size / 2),
+        )
+        scene.add_cylinder(
+            "/cell/workpiece/hole",
+            radius=wp.hole_diameter / 2,
+            height=wp.hole_depth,
+            color=(20, 20, 20),
+            position=wp.hole_W - (0, 0, wp.hole_depth / 2 - 0.0005),
+        )
         self.tool = scene.add_frame("/cell/tool", axes_length=0.04, axes_radius=0.0015)
-        scene.add_cylinder("/cell/tool/pin", radius=spec.tool.pin_diameter / 2,
-                           height=spec.tool.pin_length, color=(180, 180, 190),
-                           position=(0.0, 0.0, -spec.tool.pin_length / 2))
+        scene.add_cylinder(
+            "/cell/tool/pin",
+            radius=spec.tool.pin_diameter / 2,
+            height=spec.tool.pin_length,
+            color=(180, 180, 190),
+            position=(0.0, 0.0, -spec.tool.pin_length / 2),
+        )
         T_B_C = spec.tracker.T_B_C
-        scene.add_frame("/cell/tracker", axes_length=0.15, axes_radius=0.005,
-                        position=T_B_C[:3, 3], wxyz=wxyz(T_B_C[:3, :3]))
-        scene.add_box("/cell/tracker/bar", dimensions=(spec.tracker.baseline + 0.1, 0.08, 0.08),
-                      color=(40, 40, 40))
+        scene.add_frame(
+            "/cell/tracker",
+            axes_length=0.15,
+            axes_radius=0.005,
+            position=T_B_C[:3, 3],
+            wxyz=wxyz(T_B_C[:3, :3]),
+        )
+        scene.add_box(
+            "/cell/tracker/bar",
+            dimensions=(spec.tracker.baseline + 0.1, 0.08, 0.08),
+            color=(40, 40, 40),
+        )
         scene.add_label("/cell/tracker/label", "C-Track (C)")
-        self.targets = scene.add_point_cloud("/cell/targets", np.zeros((1, 3)),
-                                             np.zeros((1, 3), dtype=np.uint8), point_size=0.008,
-                                             point_shape="circle", precision="float32")
+        self.targets = scene.add_point_cloud(
+            "/cell/targets",
+            np.zeros((1, 3)),
+            np.zeros((1, 3), dtype=np.uint8),
+            point_size=0.008,
+            point_shape="circle",
+            precision="float32",
+        )
 
     def update(self, frame: TrackerFrame | None) -> None:
         """Move the robot and the bodies to the truth, colour the targets from ``frame``."""

@@ -22,7 +22,12 @@ from engine.cell.description import NoiseSpec
 
 
 class NoiseModel:
-    """Seeded noise generator; one instance per tracker."""
+    """Seeded noise generator; one instance per tracker.
+
+    Args:
+        spec: Magnitudes; ``spec.seed`` draws the static systematic field of the instrument.
+        rng: Draws the white noise and the drift of a run.
+    """
 
     def __init__(self, spec: NoiseSpec, rng: np.random.Generator) -> None:
         self.spec = spec
@@ -31,21 +36,23 @@ class NoiseModel:
         self._powers = np.array([1.0, 1.0, 2.0])
         self._drift = rng.normal(0.0, 1.0, 3) * spec.drift_sigma  # start in steady state
         self._t_drift: float | None = None
-        # Systematic field: for each axis a plane wave along a random direction.
-        directions = rng.normal(size=(3, 3))
+        # Systematic field: for each axis a plane wave along a random direction. It belongs to
+        # the instrument, not to a run: drawn from the cell file's noise seed.
+        field_rng = np.random.default_rng(spec.seed)
+        directions = field_rng.normal(size=(3, 3))
         self._k = (
             2
             * np.pi
             / spec.systematic_wavelength
             * (directions / np.linalg.norm(directions, axis=1, keepdims=True))
         )
-        self._phase = rng.uniform(0, 2 * np.pi, 3)
+        self._phase = field_rng.uniform(0, 2 * np.pi, 3)
 
     def sigma(self, points_C: NDArray[np.float64]) -> NDArray[np.float64]:
         """(N, 3) standard deviation of the white noise of targets at ``points_C``."""
         scale = points_C[:, 2:3] * (1.0 / self.spec.reference_distance)
         # [s, s, s²] per target: lateral ∝ range, depth ∝ range².
-        return self._sigma_ref * scale ** self._powers
+        return self._sigma_ref * scale**self._powers
 
     def systematic(self, points_C: NDArray[np.float64]) -> NDArray[np.float64]:
         """(N, 3) static error of the measuring volume at ``points_C``."""

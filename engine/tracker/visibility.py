@@ -77,8 +77,11 @@ class Occluders:
 
 T_EPS = 1e-9  # segments start just off the target
 _ONES3 = np.ones(3)
-_VISIBLE, _OUT_OF_VIEW, _BAD_INCIDENCE = (int(TargetState.VISIBLE), int(TargetState.OUT_OF_VIEW),
-                                          int(TargetState.BAD_INCIDENCE))
+_VISIBLE, _OUT_OF_VIEW, _BAD_INCIDENCE = (
+    int(TargetState.VISIBLE),
+    int(TargetState.OUT_OF_VIEW),
+    int(TargetState.BAD_INCIDENCE),
+)
 
 
 def _hits_boxes(
