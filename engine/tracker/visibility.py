@@ -179,21 +179,36 @@ def classify(
     candidates = in_view & facing
     if occluders is None or not candidates.any():
         return state, blocker
+    # Only the candidates' lines of sight are tested from here on: (M, 2, 3), M <= N.
+    idx = np.flatnonzero(candidates)
+    p = points_C[idx]
+    d_flat = d[idx].reshape(-1, 3)  # (2M, 3)
+    a = np.repeat(p, 2, axis=0)  # (2M, 3) segment starts
     # Cull: a primitive matters only if some line of sight passes through its bounding
-    # sphere. With w = c − p: distance² from the ray = |w|² − max(w·d, 0)² / |d|², and both
-    # dot products expand into matrix products (no (K, N, 2, 3) temporaries).
+    # sphere. With w = c − a: distance² from the ray = |w|² − max(w·d, 0)² / |d|², and both
+    # dot products expand into matrix products (no (K, M, 2, 3) temporaries).
     c = occluders.bound_c  # (K, 3)
-    d_flat = d.reshape(-1, 3)  # (2N, 3)
-    pd = (np.repeat(points_C, 2, axis=0) * d_flat) @ _ONES3  # (2N,)
-    wd = np.maximum(c @ d_flat.T - pd, 0.0)  # (K, 2N)
-    ww = (c * c) @ _ONES3  # (K,)
-    pp = (points_C * points_C) @ _ONES3  # (N,)
-    w2 = ww[:, None] - 2.0 * (c @ points_C.T) + pp  # (K, N)
-    gap2 = np.repeat(w2, 2, axis=1) - wd * wd / dist2.reshape(-1)
-    near = (gap2 <= occluders.bound_r2[:, None]).reshape(len(c), n, 2).any(axis=2) & candidates
-    keep = near.any(axis=1)
+    ad = (a * d_flat) @ _ONES3  # (2M,)
+    wd = np.maximum(c @ d_flat.T - ad, 0.0)  # (K, 2M)
+    w2 = ((c * c) @ _ONES3)[:, None] - 2.0 * (c @ a.T) + ((a * a) @ _ONES3)  # (K, 2M)
+    gap2 = w2 - wd * wd / dist2[idx].reshape(-1)
+    keep = (gap2 <= occluders.bound_r2[:, None]).any(axis=1)
     if not keep.any():
         return state, blocker
+    occ = occluders.subset(keep)
+    hits = np.vstack(
+        [
+            _hits_boxes(a, d_flat, occ),
+            _hits_cylinders(a, d_flat, occ),
+            _hits_spheres(a, d_flat, occ),
+        ]
+    )  # (K', 2M)
+    per_target = hits.reshape(len(hits), len(idx), 2).any(axis=2)  # (K', M)
+    blocked = per_target.any(axis=0)
+    state[idx[blocked]] = TargetState.OCCLUDED
+    for j in np.flatnonzero(blocked):
+        blocker[idx[j]] = occ.names[int(np.argmax(per_target[:, j]))]
+    return state, blocker
     occ = occluders.subset(keep)
     a = np.repeat(points_C, 2, axis=0)
     hits = np.vstack(
