@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from engine.errors import GeometryError
 from engine.geometry import pose_from_xyzwpr_mmdeg
 from engine.sim.cell import SimCell
 from engine.sim.clock import SimClock
@@ -52,8 +53,10 @@ def test_moving_the_workpiece() -> None:
     assert np.linalg.norm(after[:3, 3] - before[:3, 3]) == pytest.approx(
         np.hypot(20, 10) * 1e-3, abs=0.2e-3
     )
-    with pytest.raises(ValueError, match="finite"):
+    with pytest.raises(GeometryError, match="finite"):
         cell.move_workpiece(np.full((4, 4), np.nan))
+    with pytest.raises(GeometryError, match="orthonormal"):
+        cell.move_workpiece(np.diag([1.0, 1.0, -1.0, 1.0]))
 
 
 def test_trical_reads_the_truth() -> None:

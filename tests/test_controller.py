@@ -148,6 +148,7 @@ def test_joint_limit_alarm() -> None:
     with pytest.raises(ControllerAlarm) as err:
         ctl.move_joint(q)
     assert err.value.code == "MOTN-017" and "J1" in err.value.message
+    assert "allowed -170.000 to 170.000 deg" in err.value.message
 
 
 def test_singularity_alarm() -> None:
@@ -208,6 +209,12 @@ def test_bad_input_refused() -> None:
         ctl.move_linear(ctl.current_pose(), float("nan"))
     with pytest.raises(RobotError, match="user frame number"):
         ctl.set_user_frame(12, np.eye(4))
+    with pytest.raises(RobotError, match=r"UFRAME\[2\].*finite"):
+        ctl.set_user_frame(2, np.full((4, 4), np.nan))
+    with pytest.raises(RobotError, match="orthonormal"):
+        ctl.set_tool_frame(2, np.diag([2.0, 1.0, 1.0, 1.0]))
+    with pytest.raises(RobotError, match=r"linear move target.*finite"):
+        ctl.move_linear(np.full((4, 4), np.inf), 0.1)
     with pytest.raises(RobotError, match="finite"):
         ctl.move_joint(np.full(6, np.nan))
     assert not ctl.moving and ctl.alarm is None

@@ -11,6 +11,7 @@ from engine.geometry.probing import (
 )
 from engine.geometry.registration import Registration, register, register_masked
 from engine.geometry.transforms import (
+    check_transform,
     exp_so3,
     invert_transform,
     log_so3,
@@ -31,6 +32,7 @@ __all__ = [
     "PivotResult",
     "Registration",
     "apply_pose_error",
+    "check_transform",
     "desired_tool_pose",
     "exp_so3",
     "frame_from_321",

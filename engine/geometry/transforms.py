@@ -54,6 +54,25 @@ def make_transform(R: ArrayLike, p: ArrayLike) -> Array:
     return T
 
 
+def check_transform(T: ArrayLike, name: str = "pose", *, tol: float = 1e-6) -> Array:
+    """``T`` as a rigid 4x4 transform, or GeometryError saying what is wrong with it.
+
+    Checks the shape, finiteness, the bottom row and that the rotation is proper and
+    orthonormal to ``tol``.
+    """
+    a = _as_array(T, (4, 4), name)
+    if np.abs(a[3] - _BOTTOM_ROW).max() > tol:
+        raise GeometryError(f"{name}: bottom row must be [0, 0, 0, 1], got {a[3].tolist()}")
+    R = a[:3, :3]
+    err = float(np.abs(R.T @ R - np.eye(3)).max())
+    if err > tol or np.linalg.det(R) < 0:
+        raise GeometryError(
+            f"{name}: rotation must be orthonormal with det +1 "
+            f"(|RᵀR − I| = {err:.2g}, det = {np.linalg.det(R):.3f})"
+        )
+    return a
+
+
 def invert_transform(T: ArrayLike) -> Array:
     """Invert a rigid transform with ``R^T``: ``invert_transform(T_a_b)`` is ``T_b_a``."""
     T = _as_array(T, (4, 4), "T")

@@ -14,8 +14,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from engine.cell.description import ControllerSpec
-from engine.errors import ControllerAlarm, RobotError
-from engine.geometry import invert_transform, wpr_to_matrix
+from engine.errors import ControllerAlarm, GeometryError, RobotError
+from engine.geometry import check_transform, invert_transform, wpr_to_matrix
 from engine.robot.dpm import DpmChannel
 from engine.robot.joints import urdf_to_fanuc
 from engine.robot.model import ArmModel, IkFailure
@@ -36,6 +36,14 @@ class PositionRegister:
     T_U_T: NDArray[np.float64]
     uframe: int
     utool: int
+
+
+def _pose(T: NDArray[np.float64], what: str) -> NDArray[np.float64]:
+    """A finite rigid transform, or RobotError naming what is wrong (nothing reaches motion)."""
+    try:
+        return check_transform(T, what).copy()
+    except GeometryError as exc:
+        raise RobotError(str(exc)) from None
 
 
 def apply_offset(T_U_T: NDArray[np.float64], offset: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -96,13 +104,13 @@ class SimController:
         """UFRAME[n] = ``T_B_U`` (1..9; 0 is World)."""
         if not 1 <= n <= 9:
             raise RobotError(f"user frame number {n} out of range; allowed 1..9")
-        self.uframes[n] = np.array(T_B_U, dtype=np.float64)
+        self.uframes[n] = _pose(T_B_U, f"UFRAME[{n}]")
 
     def set_tool_frame(self, n: int, T_F_T: NDArray[np.float64]) -> None:
         """UTOOL[n] = ``T_F_T`` (1..10; 0 is the faceplate)."""
         if not 1 <= n <= 10:
             raise RobotError(f"tool frame number {n} out of range; allowed 1..10")
-        self.utools[n] = np.array(T_F_T, dtype=np.float64)
+        self.utools[n] = _pose(T_F_T, f"UTOOL[{n}]")
 
     def select_frames(self, uframe: int, utool: int) -> None:
         """$MNUFRAMENUM / $MNUTOOLNUM: the active user and tool frames."""
@@ -130,12 +138,9 @@ class SimController:
 
     def write_register(self, i: int, T_U_T: NDArray[np.float64]) -> None:
         """PR[i] = ``T_U_T`` in the active frames."""
-        T = np.asarray(T_U_T, dtype=np.float64)
-        if T.shape != (4, 4) or not np.all(np.isfinite(T)):
-            raise RobotError(f"PR[{i}]: a pose must be a finite 4x4 transform")
         if not 1 <= i <= 100:
             raise RobotError(f"PR[{i}]: register number out of range; allowed 1..100")
-        self.registers[i] = PositionRegister(T.copy(), self.uframe, self.utool)
+        self.registers[i] = PositionRegister(_pose(T_U_T, f"PR[{i}]"), self.uframe, self.utool)
 
     # -- motion -------------------------------------------------------------------------
 
@@ -160,8 +165,13 @@ class SimController:
         bad = np.flatnonzero((q < self.arm.lower) | (q > self.arm.upper))
         if bad.size:
             j = int(bad[0])
-            j_fanuc = np.degrees(urdf_to_fanuc(q))[j]
-            self._raise("MOTN-017", f"Limit error (G:1^A:{j + 1}): J{j + 1} = {j_fanuc:.3f} deg")
+            lo, hi = np.degrees(self.arm.lower[j]), np.degrees(self.arm.upper[j])
+            where = "URDF J3 (= FANUC J3 + J2)" if j == 2 else f"J{j + 1}"
+            self._raise(
+                "MOTN-017",
+                f"Limit error (G:1^A:{j + 1}): {where} = "
+                f"{np.degrees(q[j]):.3f} deg, allowed {lo:.3f} to {hi:.3f} deg",
+            )
 
     def _ik(self, T_B_T: NDArray[np.float64], q0: NDArray[np.float64]) -> NDArray[np.float64]:
         T_B_F = T_B_T @ invert_transform(self.utools[self.utool])
@@ -181,6 +191,7 @@ class SimController:
                 singularity on the path. The robot does not move.
         """
         self._check_ready()
+        T_U_T = _pose(T_U_T, "linear move target")
         if not np.isfinite(speed) or not 0 < speed <= self.spec.linear_speed:
             raise RobotError(
                 f"speed {speed * 1e3} mm/s out of range; allowed > 0 and "

@@ -11,7 +11,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from engine.cell.description import CellSpec, load_cell
-from engine.geometry import exp_so3, make_transform
+from engine.geometry import check_transform, exp_so3, make_transform
 from engine.robot.controller import SimController
 from engine.robot.joints import fanuc_to_urdf
 from engine.robot.model import ArmModel
@@ -109,10 +109,7 @@ class SimCell:
 
     def move_workpiece(self, T_B_W: NDArray[np.float64]) -> None:
         """Put the cube in a new configuration (an operator moves it)."""
-        T = np.asarray(T_B_W, dtype=np.float64)
-        if T.shape != (4, 4) or not np.all(np.isfinite(T)):
-            raise ValueError("workpiece pose must be a finite 4x4 transform")
-        self.T_B_W = T.copy()
+        self.T_B_W = check_transform(T_B_W, "workpiece pose T_B_W").copy()
 
     def trical_read(self) -> NDArray[np.float64]:
         """TriCal readings [m] of the true TCP (zero it first with `trical_zero`)."""
