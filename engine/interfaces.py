@@ -4,8 +4,10 @@ The correction loop talks to the robot and to the tracker only through these pro
 simulation implements both (`engine.sim.links`); a FANUC driver (PCDK, RMI) or a replay of
 recorded data implements the same methods and slots in without touching the loop.
 
-Units are SI (m, rad, s). Poses are 4x4 ``T_a_b``. Cartesian positions are ``T_U_T``: the
-active tool frame in the active user frame, as the pendant shows them.
+Units are SI (m, rad, s): speeds in m/s, DPM offsets in m and rad, joint angles in rad in the
+FANUC convention (J3 from the horizontal). Poses are 4x4 ``T_a_b``. Cartesian positions are
+``T_U_T``: the active tool frame in the active user frame, as the pendant shows them. Refusals
+raise `engine.errors.RobotError` (`DpmRefused` for DPM); alarms raise `ControllerAlarm`.
 """
 
 from __future__ import annotations
@@ -31,12 +33,15 @@ class RobotLink(Protocol):
     def read_pose(self) -> NDArray: ...
     def read_joints(self) -> NDArray: ...
 
-    # Position registers and motion: write PR[i], move there (L PR[i] speed FINE).
+    # Position registers and motion: write PR[i], move there (L PR[i] speed FINE, speed in
+    # m/s); motion_done() is True once the move is complete and raises the alarm that
+    # stopped it, if any.
     def write_pr(self, i: int, T_U_T: NDArray) -> None: ...
     def move_pr(self, i: int, speed: float) -> None: ...
     def motion_done(self) -> bool: ...
 
-    # DPM: incremental X, Y, Z, W, P, R offsets in the user frame.
+    # DPM: incremental offsets [x, y, z (m), w, p, r (rad)] in the user frame; a write is
+    # refused until the previous offset is consumed (dpm_consumed()).
     def dpm_enable(self) -> None: ...
     def dpm_write(self, offset: NDArray) -> None: ...
     def dpm_consumed(self) -> bool: ...

@@ -7,7 +7,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from engine.errors import ControllerAlarm, RobotError
+from engine.errors import ControllerAlarm, DpmRefused, RobotError
 from engine.geometry import invert_transform, pose_from_xyzwpr_mmdeg
 from engine.robot.controller import RP_PER_SIGMA, SimController, apply_offset
 from engine.robot.joints import fanuc_to_urdf
@@ -181,7 +181,7 @@ def test_dpm_offset_moves_the_tool_in_the_user_frame() -> None:
     before = ctl.current_pose()
     ctl.dpm_enable()
     offset = np.array([1e-3, -0.5e-3, 0.2e-3, np.radians(0.05), 0.0, np.radians(-0.1)])
-    ctl.dpm.write(offset)
+    ctl.dpm_write(offset)
     cmd_prev = (ctl.arm.fk(ctl.q_cmd) @ ctl.utools[1])[:3, 3]
     for _ in range(100):
         cell.advance(cell.spec.controller.itp)
@@ -236,3 +236,109 @@ def test_controller_is_independent_of_the_cell(lrmate, lrmate_spec) -> None:
         np.radians([10, 10, -20, 0, -70, 0]),
         atol=lrmate_spec.controller.inpos_tolerance,
     )
+
+
+# -- DPM state and its invariant: no jump beyond the per-period limit, whatever the sequence ----
+
+
+def _max_tcp_step(cell: SimCell, ticks: int) -> float:
+    """Largest move of the commanded TCP in one interpolation period over ``ticks`` periods."""
+    ctl = cell.controller
+    prev = ctl._tool_in_world(ctl.q_cmd)[:3, 3]
+    worst = 0.0
+    for _ in range(ticks):
+        cell.advance(cell.spec.controller.itp)
+        now = ctl._tool_in_world(ctl.q_cmd)[:3, 3]
+        worst = max(worst, float(np.linalg.norm(now - prev)))
+        prev = now
+    return worst
+
+
+def _offset_5mm(cell: SimCell) -> None:
+    ctl = cell.controller
+    ctl.dpm_enable()
+    ctl.dpm_write(np.array([5e-3, 0, 0, 0, 0, 0]))
+    cell.advance(0.5)
+    assert ctl.dpm.consumed
+
+
+def test_alarm_ends_tracking_without_a_jump() -> None:
+    cell = _cell()
+    ctl = cell.controller
+    _offset_5mm(cell)
+    held = ctl.current_pose()
+    ctl.estop()
+    assert not ctl.dpm.enabled
+    with pytest.raises(DpmRefused, match="alarm"):
+        ctl.dpm_write(np.zeros(6))
+    ctl.reset()
+    ctl.dpm_enable()
+    ctl.dpm_write(np.array([0.1e-3, 0, 0, 0, 0, 0]))
+    limit = np.linalg.norm(ctl.dpm.per_itp[:3])
+    assert _max_tcp_step(cell, 60) <= limit * 1.01
+    moved = ctl.current_pose()[:3, 3] - held[:3, 3]
+    np.testing.assert_allclose(np.linalg.norm(moved), 0.1e-3, atol=2e-6)
+
+
+def test_refused_move_under_dpm_does_not_double_the_offset() -> None:
+    cell = _cell()
+    ctl = cell.controller
+    _offset_5mm(cell)
+    ctl.write_register(1, ctl.current_pose() @ pose_from_xyzwpr_mmdeg([0, 0, -2000, 0, 0, 0]))
+    with pytest.raises(ControllerAlarm):
+        ctl.move_to_register(1, 0.1)
+    ctl.reset()
+    ctl.dpm_enable()
+    ctl.dpm_write(np.array([0.01e-3, 0, 0, 0, 0, 0]))
+    assert _max_tcp_step(cell, 40) < 0.05e-3
+
+
+def test_dpm_state_changes_refused_when_they_would_break_the_command() -> None:
+    cell = _cell()
+    ctl = cell.controller
+    ctl.dpm_enable()
+    with pytest.raises(DpmRefused, match="already active"):
+        ctl.dpm_enable()
+    with pytest.raises(RobotError, match="frames can only be changed"):
+        ctl.select_frames(1, 1)
+    with pytest.raises(RobotError, match="DPM tracking is active"):
+        ctl.move_joint(ctl.q_cmd)
+    ctl.move_linear(ctl.current_pose() @ pose_from_xyzwpr_mmdeg([0, 20, 0, 0, 0, 0]), 0.1)
+    cell.advance(0.05)
+    with pytest.raises(DpmRefused, match="during motion"):
+        ctl.dpm_disable()
+    _wait_done(cell)
+    ctl.dpm_disable()
+    ctl.move_joint(ctl.q_cmd + np.radians([5, 0, 0, 0, 0, 0]))
+    with pytest.raises(DpmRefused, match="joint move"):
+        ctl.dpm_enable()
+
+
+def test_modal_dpm_offset_rides_along_a_linear_move() -> None:
+    cell = _cell()
+    ctl = cell.controller
+    _offset_5mm(cell)
+    start = ctl.current_pose()
+    target = start @ pose_from_xyzwpr_mmdeg([0, 30, 0, 0, 0, 0])
+    ctl.move_linear(target, 0.1)
+    assert _max_tcp_step(cell, 200) < 0.1 * 0.008 * 1.05  # no jump at the start
+    _wait_done(cell)
+    # Modal DPM: the path's end is offset too.
+    np.testing.assert_allclose(ctl.current_pose(), apply_offset(target, ctl.dpm.total), atol=2e-6)
+
+
+def test_pr_frame_mismatch_refused() -> None:
+    ctl = _cell().controller
+    ctl.write_register(4, ctl.current_pose())
+    ctl.set_user_frame(2, np.eye(4))
+    ctl.select_frames(2, 1)
+    with pytest.raises(RobotError, match="frame mismatch: written in UF1/UT1, active UF2/UT1"):
+        ctl.move_to_register(4, 0.1)
+
+
+def test_numbers_must_be_integers() -> None:
+    ctl = _cell().controller
+    with pytest.raises(RobotError, match=r"allowed integers 1\.\.9"):
+        ctl.set_user_frame(1.5, np.eye(4))  # type: ignore[arg-type]
+    with pytest.raises(RobotError, match=r"allowed integers 1\.\.100"):
+        ctl.write_register(True, np.eye(4))  # type: ignore[arg-type]

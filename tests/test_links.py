@@ -61,8 +61,14 @@ def test_errors_pass_through() -> None:
     with pytest.raises(ControllerAlarm):
         link.move_pr(1, 0.1)
     assert link.alarm() is not None
+    with pytest.raises(ControllerAlarm, match="MOTN-018"):  # a poll never hangs on an alarm
+        link.motion_done()
     link.reset()
-    assert link.alarm() is None
+    assert link.alarm() is None and link.motion_done()
+    with pytest.raises(RobotError, match="DI"):
+        link.set_di(101, "no")  # type: ignore[arg-type]
+    with pytest.raises(RobotError, match="DO"):
+        link.get_do(99999)
 
 
 def test_frames_in_order_with_latency() -> None:

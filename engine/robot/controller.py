@@ -8,13 +8,14 @@ are URDF values [rad]; `read_joints` returns FANUC angles.
 
 from __future__ import annotations
 
+import contextlib
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
 from engine.cell.description import ControllerSpec
-from engine.errors import ControllerAlarm, GeometryError, RobotError
+from engine.errors import ControllerAlarm, DpmRefused, GeometryError, RobotError
 from engine.geometry import check_transform, invert_transform, wpr_to_matrix
 from engine.robot.dpm import DpmChannel
 from engine.robot.joints import urdf_to_fanuc
@@ -24,8 +25,11 @@ from engine.robot.motion import JointPath, LinearPath
 # ISO 9283 RP = mean + 3·sd of the distances to the barycentre; for an isotropic 3-D normal
 # error of σ per axis the distance is Maxwell distributed: mean 1.596σ, sd 0.673σ.
 RP_PER_SIGMA = 2 * np.sqrt(2 / np.pi) + 3 * np.sqrt(3 - 8 / np.pi)
-SINGULARITY_LIMIT = 2e-3  # smallest Jacobian singular value [m/rad] before MOTN-023
-JOINT_ACCEL_TIME = 0.25  # [s] to full joint speed in a joint move
+# MOTN-023 when the smallest singular value of the faceplate Jacobian falls below this
+# [m/rad]: there a 1 mm/s TCP speed in the worst direction needs 0.5 rad/s at some joint, so
+# any useful linear speed would exceed the joint speed limits (and IK loses accuracy).
+SINGULARITY_LIMIT = 2e-3
+JOINT_ACCEL_TIME = 0.25  # [s] to full speed in a joint move (FANUC ACC 100 order)
 N_PLAN_SAMPLES = 16  # IK samples that check a linear path before it starts
 
 
@@ -38,6 +42,12 @@ class PositionRegister:
     utool: int
 
 
+def _number(n: object, lo: int, hi: int, what: str) -> None:
+    """An integer register, frame or signal number in ``lo..hi``, or RobotError."""
+    if isinstance(n, bool) or not isinstance(n, int | np.integer) or not lo <= n <= hi:
+        raise RobotError(f"{what} {n!r} invalid; allowed integers {lo}..{hi}")
+
+
 def _pose(T: NDArray[np.float64], what: str) -> NDArray[np.float64]:
     """A finite rigid transform, or RobotError naming what is wrong (nothing reaches motion)."""
     try:
@@ -48,7 +58,9 @@ def _pose(T: NDArray[np.float64], what: str) -> NDArray[np.float64]:
 
 def apply_offset(T_U_T: NDArray[np.float64], offset: NDArray[np.float64]) -> NDArray[np.float64]:
     """Apply an X, Y, Z, W, P, R offset in the user frame: translate in U, rotate about U's axes
-    around the TCP (as DPM does)."""
+    around the TCP, as DPM does. The W, P, R of the offset are the per-channel sums of the DPM
+    increments, applied as one rotation Rz(R)·Ry(P)·Rx(W); for the small corrections DPM makes
+    this equals composing the increments to second order."""
     out = T_U_T.copy()
     out[:3, 3] += offset[:3]
     out[:3, :3] = wpr_to_matrix(*offset[3:]) @ T_U_T[:3, :3]
@@ -57,6 +69,12 @@ def apply_offset(T_U_T: NDArray[np.float64], offset: NDArray[np.float64]) -> NDA
 
 class SimController:
     """One simulated controller with its arm.
+
+    State invariant: ``_base_B_T`` is the commanded tool pose in World *without* the DPM
+    offsets (the path's pose while moving, the held pose at rest); the command sent to the
+    servos is that pose with ``dpm.total`` applied in the user frame. Every operation that
+    could break it (changing frames, enabling DPM twice, ending tracking mid-motion, joint
+    moves under DPM) is refused; an alarm ends DPM tracking and holds the robot where it is.
 
     Args:
         spec: Controller limits and timing from the cell file.
@@ -79,9 +97,8 @@ class SimController:
         self.rng = rng
         self.sigma_stop = repeatability / RP_PER_SIGMA  # [m] per axis at the TCP
         self.alpha = 1.0 - np.exp(-spec.itp / spec.servo_tau) if spec.servo_tau > 0 else 1.0
-        self.v_joint = nominal.velocity_limit * spec.joint_speed_fraction
-        self.time = 0.0
-        self.q_cmd = nominal.check_q(q_start).copy()
+        self.v_joint = nominal.velocity_limit * spec.joint_speed_fraction  # [rad/s]
+        self.q_cmd = nominal.check_q(q_start).copy()  # URDF values [rad]
         self.q_servo = self.q_cmd.copy()  # motor side, what the encoders read
         self.stop_error = np.zeros(6)  # load-side error of the last FINE stop [rad]
         self.uframes: dict[int, NDArray[np.float64]] = {0: np.eye(4)}
@@ -94,52 +111,67 @@ class SimController:
         self.dpm = DpmChannel(spec.dpm)
         self.alarm: ControllerAlarm | None = None
         self._path: LinearPath | JointPath | None = None
-        self._t_path = 0.0
-        self._settle = 0.0
-        self._hold_B_T = self._current_B_T(self.q_cmd)  # pose held when not moving
+        self._t_path = 0.0  # [s] into the path
+        self._settle = 0.0  # [s] in position so far
+        self._base_B_T = self._tool_in_world(self.q_cmd)
 
     # -- frames -------------------------------------------------------------------------
 
     def set_user_frame(self, n: int, T_B_U: NDArray[np.float64]) -> None:
-        """UFRAME[n] = ``T_B_U`` (1..9; 0 is World)."""
-        if not 1 <= n <= 9:
-            raise RobotError(f"user frame number {n} out of range; allowed 1..9")
+        """UFRAME[n] = ``T_B_U`` (1..9; 0 is World). Not the active frame while it is in use."""
+        _number(n, 1, 9, "user frame number")
+        if n == self.uframe and (self.moving or self.dpm.enabled):
+            raise RobotError(f"UFRAME[{n}] is in use by the motion or DPM; change it at rest")
         self.uframes[n] = _pose(T_B_U, f"UFRAME[{n}]")
 
     def set_tool_frame(self, n: int, T_F_T: NDArray[np.float64]) -> None:
         """UTOOL[n] = ``T_F_T`` (1..10; 0 is the faceplate)."""
-        if not 1 <= n <= 10:
-            raise RobotError(f"tool frame number {n} out of range; allowed 1..10")
+        _number(n, 1, 10, "tool frame number")
+        if n == self.utool and (self.moving or self.dpm.enabled):
+            raise RobotError(f"UTOOL[{n}] is in use by the motion or DPM; change it at rest")
         self.utools[n] = _pose(T_F_T, f"UTOOL[{n}]")
+        if n == self.utool:
+            self._base_B_T = self._tool_in_world(self.q_cmd)
 
     def select_frames(self, uframe: int, utool: int) -> None:
-        """$MNUFRAMENUM / $MNUTOOLNUM: the active user and tool frames."""
+        """$MNUFRAMENUM / $MNUTOOLNUM: the active user and tool frames (at rest only)."""
+        _number(uframe, 0, 9, "user frame number")
+        _number(utool, 0, 10, "tool frame number")
         if uframe not in self.uframes or utool not in self.utools:
             raise RobotError(
                 f"UFRAME[{uframe}] / UTOOL[{utool}] not defined; "
                 f"defined: UF {sorted(self.uframes)}, UT {sorted(self.utools)}"
             )
+        if self.moving or self.dpm.enabled:
+            raise RobotError("frames can only be changed at rest, with DPM tracking ended")
         self.uframe, self.utool = uframe, utool
-        self._hold_B_T = self._current_B_T(self.q_cmd)
+        self._base_B_T = self._tool_in_world(self.q_cmd)
 
     # -- positions ----------------------------------------------------------------------
 
-    def _current_B_T(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
+    def _tool_in_world(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
+        """``T_B_T`` of the active tool with the joints at ``q``, by the nominal model."""
         return self.arm.fk(q) @ self.utools[self.utool]
+
+    def _commanded_B_T(self, base_B_T: NDArray[np.float64]) -> NDArray[np.float64]:
+        """The base pose with the DPM offsets applied in the active user frame."""
+        if not (self.dpm.enabled and self.dpm.total.any()):
+            return base_B_T
+        T_B_U = self.uframes[self.uframe]
+        return T_B_U @ apply_offset(invert_transform(T_B_U) @ base_B_T, self.dpm.total)
 
     def current_pose(self) -> NDArray[np.float64]:
         """Current position ``T_U_T`` in the active frames, from the encoders and the nominal
         model (what the pendant shows)."""
-        return invert_transform(self.uframes[self.uframe]) @ self._current_B_T(self.q_servo)
+        return invert_transform(self.uframes[self.uframe]) @ self._tool_in_world(self.q_servo)
 
     def joints_fanuc(self) -> NDArray[np.float64]:
         """Current joint angles J1..J6 in the FANUC convention [rad]."""
         return urdf_to_fanuc(self.q_servo)
 
     def write_register(self, i: int, T_U_T: NDArray[np.float64]) -> None:
-        """PR[i] = ``T_U_T`` in the active frames."""
-        if not 1 <= i <= 100:
-            raise RobotError(f"PR[{i}]: register number out of range; allowed 1..100")
+        """PR[i] = ``T_U_T``, recorded with the active frame numbers."""
+        _number(i, 1, 100, "PR number")
         self.registers[i] = PositionRegister(_pose(T_U_T, f"PR[{i}]"), self.uframe, self.utool)
 
     # -- motion -------------------------------------------------------------------------
@@ -149,10 +181,12 @@ class SimController:
         return self._path is not None
 
     def _raise(self, code: str, message: str) -> None:
+        """Raise an alarm: motion stops where the motors are, DPM tracking ends."""
         self.alarm = ControllerAlarm(code, message)
         self._path = None
         self.q_cmd = self.q_servo.copy()  # servo stop: hold where the motors are
-        self._hold_B_T = self._current_B_T(self.q_cmd)
+        self.dpm.disable()
+        self._base_B_T = self._tool_in_world(self.q_cmd)
         raise self.alarm
 
     def _check_ready(self) -> None:
@@ -162,15 +196,17 @@ class SimController:
             raise RobotError("a motion is already in progress")
 
     def _check_limits(self, q: NDArray[np.float64]) -> None:
-        bad = np.flatnonzero((q < self.arm.lower) | (q > self.arm.upper))
+        """MOTN-017 unless every FANUC joint angle is inside its limits (the manuals' limits,
+        which the URDFs carry, are in the FANUC convention: J3 from the horizontal)."""
+        j = urdf_to_fanuc(q)
+        bad = np.flatnonzero((j < self.arm.lower) | (j > self.arm.upper))
         if bad.size:
-            j = int(bad[0])
-            lo, hi = np.degrees(self.arm.lower[j]), np.degrees(self.arm.upper[j])
-            where = "URDF J3 (= FANUC J3 + J2)" if j == 2 else f"J{j + 1}"
+            k = int(bad[0])
+            lo, hi = np.degrees(self.arm.lower[k]), np.degrees(self.arm.upper[k])
             self._raise(
                 "MOTN-017",
-                f"Limit error (G:1^A:{j + 1}): {where} = "
-                f"{np.degrees(q[j]):.3f} deg, allowed {lo:.3f} to {hi:.3f} deg",
+                f"Limit error (G:1^A:{k + 1}): J{k + 1} = "
+                f"{np.degrees(j[k]):.3f} deg, allowed {lo:.3f} to {hi:.3f} deg",
             )
 
     def _ik(self, T_B_T: NDArray[np.float64], q0: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -178,13 +214,14 @@ class SimController:
         try:
             return self.arm.ik(T_B_F, q0)
         except IkFailure:
-            self._raise(
-                "MOTN-018", f"Position not reachable: TCP {np.round(T_B_T[:3, 3] * 1e3, 3)} mm"
-            )
+            mm = np.round(T_B_T[:3, 3] * 1e3, 3)
+            self._raise("MOTN-018", f"Position not reachable: TCP at {mm} mm in World")
         raise AssertionError  # unreachable
 
     def move_linear(self, T_U_T: NDArray[np.float64], speed: float) -> None:
         """``L P[...] speed FINE`` to ``T_U_T`` in the active frames; speed in m/s.
+
+        With DPM tracking active the offsets stay applied along the path (modal DPM).
 
         Raises:
             ControllerAlarm: MOTN-018 out of reach, MOTN-017 joint limit, MOTN-023
@@ -197,55 +234,48 @@ class SimController:
                 f"speed {speed * 1e3} mm/s out of range; allowed > 0 and "
                 f"<= {self.spec.linear_speed * 1e3} mm/s"
             )
-        target_B_T = self.uframes[self.uframe] @ T_U_T
+        spec = self.spec
         path = LinearPath.plan(
-            self._hold_B_T,
-            target_B_T,
+            self._base_B_T,
+            self.uframes[self.uframe] @ T_U_T,
             speed,
-            self.spec.linear_accel,
-            self.spec.rotation_speed,
-            self.spec.rotation_accel,
+            spec.linear_accel,
+            spec.rotation_speed,
+            spec.rotation_accel,
         )
         # Check the path before moving: reach, joint limits, singularity, joint speeds.
         q = self.q_cmd.copy()
         s_grid = np.linspace(0.0, 1.0, N_PLAN_SAMPLES + 1)
-        qs = []
+        qs = [q]
         for s in s_grid[1:]:
-            q = self._ik(path.pose_at(s), q)
+            q = self._ik(self._commanded_B_T(path.pose_at(s)), q)
             self._check_limits(q)
             if self.arm.singularity_measure(q) < SINGULARITY_LIMIT:
                 self._raise("MOTN-023", f"In singularity on the path at s = {s:.2f}")
             qs.append(q)
-        self._start(path, np.array(qs), s_grid)
-
-    def _start(
-        self,
-        path: LinearPath | JointPath,
-        qs: NDArray[np.float64] | None = None,
-        s_grid: NDArray[np.float64] | None = None,
-    ) -> None:
-        if (
-            isinstance(path, LinearPath)
-            and qs is not None
-            and s_grid is not None
-            and path.profile.duration > 0
-        ):
-            # Joint speed: the largest dq/ds along the path times the profile's peak ds/dt.
-            dq_ds = np.abs(np.diff(np.vstack([self.q_cmd, qs]), axis=0)) / np.diff(s_grid)[:, None]
+        if path.profile.duration > 0:
+            # The largest dq/ds along the path times the profile's peak ds/dt: slow the whole
+            # move down if a joint would exceed its speed (and again per period if needed).
+            dq_ds = np.abs(np.diff(np.array(qs), axis=0)) / np.diff(s_grid)[:, None]
             ratio = float(np.max(dq_ds.max(axis=0) * path.profile.v_peak / self.v_joint))
             if ratio > 1.0:
                 path = path.with_profile(path.profile.scaled(1.0 / ratio))
+        self._start(path)
+
+    def _start(self, path: LinearPath | JointPath) -> None:
         self.do[self.spec.io.do_done] = False
         self._path = path
         self._t_path = 0.0
         self._settle = 0.0
 
     def move_joint(self, q_target_urdf: NDArray[np.float64], speed_fraction: float = 1.0) -> None:
-        """``J P[...] speed% FINE`` to URDF joint values [rad]."""
+        """``J P[...] speed% FINE`` to URDF joint values [rad] (not under DPM tracking)."""
         self._check_ready()
         q1 = self.arm.check_q(q_target_urdf)
         if not 0 < speed_fraction <= 1:
             raise RobotError(f"joint speed {speed_fraction * 100}% out of range; allowed 0–100 %")
+        if self.dpm.enabled:
+            raise RobotError("joint motion refused: DPM tracking is active (Track End first)")
         self._check_limits(q1)
         self._start(
             JointPath.plan(
@@ -254,20 +284,22 @@ class SimController:
         )
 
     def move_to_register(self, i: int, speed: float) -> None:
-        """``L PR[i] speed FINE`` in the frames the register was written in."""
+        """``L PR[i] speed FINE``; the register must be in the active frames, as on FANUC."""
+        _number(i, 1, 100, "PR number")
         if i not in self.registers:
             raise RobotError(f"PR[{i}] is not written; written: {sorted(self.registers)}")
         pr = self.registers[i]
         if (pr.uframe, pr.utool) != (self.uframe, self.utool):
-            self.select_frames(pr.uframe, pr.utool)
+            raise RobotError(
+                f"PR[{i}] frame mismatch: written in UF{pr.uframe}/UT{pr.utool}, "
+                f"active UF{self.uframe}/UT{self.utool}"
+            )
         self.move_linear(pr.T_U_T, speed)
 
     def estop(self) -> None:
         """Emergency stop: motion stops at once, SRVO-001."""
-        try:
+        with contextlib.suppress(ControllerAlarm):
             self._raise("SRVO-001", "Operator panel E-stop")
-        except ControllerAlarm:
-            pass
 
     def reset(self) -> None:
         """RESET: clear the alarm (the cause must be gone)."""
@@ -277,12 +309,9 @@ class SimController:
 
     def step(self) -> None:
         """Advance one interpolation period."""
-        self.time += self.spec.itp
         if self.alarm is None:
-            try:
+            with contextlib.suppress(ControllerAlarm):  # recorded in self.alarm; motion stopped
                 self._interpolate()
-            except ControllerAlarm:
-                pass  # recorded in self.alarm; motion stopped
         if self.alpha >= 1.0:
             self.q_servo = self.q_cmd.copy()
         else:
@@ -298,21 +327,26 @@ class SimController:
         step = self.dpm.consume()
         if path is None and step is None:
             return
-        if isinstance(path, JointPath):
-            self._t_path += self.spec.itp
+        itp = self.spec.itp
+        if isinstance(path, JointPath):  # never under DPM (refused)
+            self._t_path += itp
             self.q_cmd = path.q(self._t_path)
-            self._hold_B_T = self._current_B_T(self.q_cmd)
             return
-        if path is not None:
-            self._t_path += self.spec.itp
-            self._hold_B_T = path.pose(self._t_path)
-        T_B_T = self._hold_B_T
-        if self.dpm.enabled and self.dpm.total.any():
-            T_B_U = self.uframes[self.uframe]
-            T_U_T = invert_transform(T_B_U) @ T_B_T
-            T_B_T = T_B_U @ apply_offset(T_U_T, self.dpm.total)
-        q = self._ik(T_B_T, self.q_cmd)
+        if path is None:  # at rest, a DPM increment
+            self.q_cmd = self._ik(self._commanded_B_T(self._base_B_T), self.q_cmd)
+            self._check_limits(self.q_cmd)
+            return
+        t = min(self._t_path + itp, path.profile.duration)
+        q = self._ik(self._commanded_B_T(path.pose(t)), self.q_cmd)
+        # Joint speed at run time too (DPM offsets, samples between the planning checks):
+        # take a shorter step along the path when a joint would exceed its speed.
+        ratio = float(np.max(np.abs(q - self.q_cmd) / (self.v_joint * itp)))
+        if ratio > 1.0 and t < path.profile.duration:
+            t = self._t_path + itp / ratio
+            q = self._ik(self._commanded_B_T(path.pose(t)), self.q_cmd)
         self._check_limits(q)
+        self._t_path = t
+        self._base_B_T = path.pose(t)
         self.q_cmd = q
 
     def _finish(self) -> None:
@@ -321,7 +355,11 @@ class SimController:
         self.stop_error = self._draw_stop_error()
 
     def _draw_stop_error(self) -> NDArray[np.float64]:
-        """Joint error that moves the TCP by an isotropic normal error of σ per axis."""
+        """Joint error that moves the TCP by an isotropic normal error of σ per axis.
+
+        Position only (the orientation part of repeatability is not modelled); drawn at each
+        FINE stop and kept until the next one, on the load side (the encoders do not see it).
+        """
         if self.sigma_stop <= 0:
             return np.zeros(6)
         J = self.arm.jacobian(self.q_servo)
@@ -331,13 +369,29 @@ class SimController:
         dx = np.concatenate([self.rng.normal(0.0, self.sigma_stop, 3), np.zeros(3)])
         return np.linalg.solve(J_tcp, dx)
 
+    # -- DPM ------------------------------------------------------------------------------
+
     def dpm_enable(self) -> None:
+        """``Track DPM[n]``: start tracking (at rest or on a linear move)."""
+        if self.alarm is not None:
+            raise DpmRefused(f"DPM refused: alarm {self.alarm.code} active (reset it first)")
+        if self.dpm.enabled:
+            raise DpmRefused("DPM tracking is already active")
+        if isinstance(self._path, JointPath):
+            raise DpmRefused("DPM refused during a joint move: DPM works in Cartesian space")
         self.dpm.enable()
 
+    def dpm_write(self, offset: NDArray[np.float64]) -> None:
+        """Write an incremental offset (X, Y, Z [m], W, P, R [rad], in the user frame)."""
+        if self.alarm is not None:
+            raise DpmRefused(f"DPM offset refused: alarm {self.alarm.code} active")
+        self.dpm.write(offset)
+
     def dpm_disable(self) -> None:
-        """End tracking; the robot stays where the offsets took it."""
-        if self.dpm.enabled and self.dpm.total.any():
-            T_B_U = self.uframes[self.uframe]
-            T_U_T = invert_transform(T_B_U) @ self._hold_B_T
-            self._hold_B_T = T_B_U @ apply_offset(T_U_T, self.dpm.total)
+        """``Track End`` at rest: the robot stays where the offsets took it."""
+        if not self.dpm.enabled:
+            return
+        if self.moving:
+            raise DpmRefused("Track End refused during motion: end tracking at rest")
+        self._base_B_T = self._commanded_B_T(self._base_B_T)
         self.dpm.disable()

@@ -10,6 +10,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import TypeVar
 
+import numpy as np
 from numpy.typing import NDArray
 
 from engine.errors import ControllerAlarm, RobotError, TrackerError
@@ -17,6 +18,14 @@ from engine.sim.cell import SimCell
 from engine.tracker.frame import TrackerFrame
 
 R = TypeVar("R")
+
+
+def _signal(n: object, kind: str) -> None:
+    if isinstance(n, bool) or not isinstance(n, int | np.integer) or not 1 <= n <= N_SIGNALS:
+        raise RobotError(f"{kind}[{n!r}] invalid; allowed integers 1..{N_SIGNALS}")
+
+
+N_SIGNALS = 1024  # digital signals addressable on the controller (DI[1..1024], DO[1..1024])
 
 
 class SimRobotLink:
@@ -56,13 +65,18 @@ class SimRobotLink:
         self._call(lambda: self.ctl.move_to_register(i, speed))
 
     def motion_done(self) -> bool:
-        return self._call(lambda: not self.ctl.moving and self.ctl.alarm is None)
+        def done() -> bool:
+            if self.ctl.alarm is not None:
+                raise self.ctl.alarm
+            return not self.ctl.moving
+
+        return self._call(done)
 
     def dpm_enable(self) -> None:
         self._call(self.ctl.dpm_enable)
 
     def dpm_write(self, offset: NDArray) -> None:
-        self._call(lambda: self.ctl.dpm.write(offset))
+        self._call(lambda: self.ctl.dpm_write(offset))
 
     def dpm_consumed(self) -> bool:
         return self._call(lambda: self.ctl.dpm.consumed)
@@ -71,14 +85,13 @@ class SimRobotLink:
         self._call(self.ctl.dpm_disable)
 
     def set_di(self, n: int, value: bool) -> None:
-        def write() -> None:
-            if not 1 <= n <= 1024:
-                raise RobotError(f"DI[{n}] out of range; allowed 1..1024")
-            self.ctl.di[n] = bool(value)
-
-        self._call(write)
+        _signal(n, "DI")
+        if not isinstance(value, bool | np.bool_):
+            raise RobotError(f"DI[{n}] value {value!r} invalid; allowed True or False")
+        self._call(lambda: self.ctl.di.__setitem__(n, bool(value)))
 
     def get_do(self, n: int) -> bool:
+        _signal(n, "DO")
         return self._call(lambda: self.ctl.do.get(n, False))
 
     def alarm(self) -> ControllerAlarm | None:
