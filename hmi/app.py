@@ -6,16 +6,13 @@ about 20 Hz from the engine's state and never holds the engine up.
 
 from __future__ import annotations
 
-import argparse
 import signal
 import threading
 import time
-from typing import Any
 
 import viser
 
 from engine import SimCell, SimTrackerStream
-from engine.cell.description import CELLS
 from hmi.scene import CellScene
 
 SCENE_PERIOD = 0.05  # [s], 20 Hz
@@ -64,17 +61,3 @@ def serve(
         stop.set()
         engine.join(timeout=2.0)
         server.stop()
-
-
-def add_command(sub: Any) -> None:
-    """Register ``dpc hmi`` (entry point of the group ``dpc.commands``)."""
-    hmi = sub.add_parser("hmi", help="serve the live cell in the browser")
-    hmi.add_argument("--robot", choices=CELLS, default="lrmate200ic")
-    hmi.add_argument("--host", default="127.0.0.1", help="address to bind (default: loopback)")
-    hmi.add_argument("--port", type=int, default=8080)
-    hmi.add_argument("--seed", type=int, default=0)
-
-    def run(args: argparse.Namespace) -> None:
-        serve(args.robot, args.host, args.port, seed=args.seed)
-
-    hmi.set_defaults(run=run, show=None, json=False)

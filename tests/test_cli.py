@@ -26,9 +26,24 @@ def test_bench_sim_json(capsys: pytest.CaptureFixture[str]) -> None:
     assert out["realtime_factor"] > 0 and out["frames"] >= 28
 
 
-def test_bad_arguments(capsys: pytest.CaptureFixture[str]) -> None:
-    assert main(["reproduce", "noise", "--repeats", "0"]) == 2
-    assert "repeats" in capsys.readouterr().err
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["reproduce", "noise", "--repeats", "0"], "--repeats: 0 out of range"),
+        (["reproduce", "noise", "--robot", "kuka"], "neither a known cell"),
+        (["bench", "sim", "--seconds", "nan"], "--seconds: nan out of range"),
+        (["bench", "sim", "--seconds", "inf"], "--seconds: inf out of range"),
+    ],
+)
+def test_bad_arguments(args: list[str], message: str, capsys: pytest.CaptureFixture[str]) -> None:
     with pytest.raises(SystemExit) as exc:
-        main(["reproduce", "noise", "--robot", "kuka"])
+        main(args)
     assert exc.value.code == 2
+    assert message in capsys.readouterr().err
+
+
+def test_bad_cell_file_is_an_error_not_a_traceback(tmp_path, capsys) -> None:
+    bad = tmp_path / "cell.toml"
+    bad.write_text("name = 'x'\n")
+    assert main(["reproduce", "noise", "--robot", str(bad), "--repeats", "1"]) == 2
+    assert "cell.toml: field 'robot' is missing" in capsys.readouterr().err

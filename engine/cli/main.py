@@ -8,9 +8,11 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from importlib.metadata import entry_points
+from pathlib import Path
 
 from engine.cell.description import CELLS
 from engine.errors import DpcError
@@ -45,40 +47,82 @@ def _bench(args: argparse.Namespace) -> dict:
     raise AssertionError(args.item)
 
 
-def build_parser() -> argparse.ArgumentParser:
+def cell_argument(value: str) -> str:
+    """A cell name (``lrmate200ic``, ``m20ia``) or the path of a cell file."""
+    if value in CELLS or (value.endswith(".toml") and Path(value).is_file()):
+        return value
+    raise argparse.ArgumentTypeError(
+        f"{value!r} is neither a known cell ({', '.join(CELLS)}) nor an existing .toml file"
+    )
+
+
+def positive(kind: type, upper: float) -> Callable[[str], float]:
+    def parse(value: str) -> float:
+        try:
+            x = kind(value)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{value!r} is not a number") from None
+        if not math.isfinite(x) or not 0 < x <= upper:
+            raise argparse.ArgumentTypeError(f"{value} out of range; allowed > 0 and <= {upper}")
+        return x
+
+    return parse
+
+
+def build_parser(argv: Sequence[str] = ()) -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="dpc", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
 
     rep = sub.add_parser("reproduce", help="reproduce a figure of the paper on the simulated cell")
     rep.add_argument("item", choices=["noise"], help="which figure")
-    rep.add_argument("--robot", choices=CELLS, default="lrmate200ic")
-    rep.add_argument("--repeats", type=int, default=100, help="independent runs (default 100)")
+    rep.add_argument(
+        "--robot",
+        type=cell_argument,
+        default="lrmate200ic",
+        help="cell name or cell file (default lrmate200ic)",
+    )
+    rep.add_argument(
+        "--repeats", type=positive(int, 10_000), default=100, help="independent runs (default 100)"
+    )
     rep.add_argument("--seed", type=int, default=0)
     rep.add_argument("--json", action="store_true", help="print one JSON object")
     rep.set_defaults(run=_reproduce, show=_print_rows)
 
     bench = sub.add_parser("bench", help="benchmarks (speed targets)")
     bench.add_argument("item", choices=["sim"], help="which benchmark")
-    bench.add_argument("--robot", choices=CELLS, default="lrmate200ic")
-    bench.add_argument("--seconds", type=float, default=10.0, help="simulated scenario length")
-    bench.add_argument("--repeats", type=int, default=7)
+    bench.add_argument(
+        "--robot",
+        type=cell_argument,
+        default="lrmate200ic",
+        help="cell name or cell file (default lrmate200ic)",
+    )
+    bench.add_argument(
+        "--seconds",
+        type=positive(float, 3600.0),
+        default=10.0,
+        help="simulated scenario length [s]",
+    )
+    bench.add_argument("--repeats", type=positive(int, 1000), default=7)
     bench.add_argument("--seed", type=int, default=0)
     bench.add_argument("--json", action="store_true", help="print one JSON object")
     bench.set_defaults(run=_bench, show=lambda r: print(json.dumps(r, indent=2)))
 
     # Other layers add their subcommands (the HMI adds `dpc hmi`) through the entry-point group
-    # "dpc.commands": each entry is a function that takes the subparsers object. The engine
-    # never imports them by name.
+    # "dpc.commands": each entry is a function that takes the subparsers object. A plugin is
+    # imported only when its subcommand is the one asked for, so `dpc reproduce …` never
+    # loads the HMI or viser; otherwise it is listed by name.
+    chosen = next((a for a in argv if not a.startswith("-")), None)
     for entry in entry_points(group="dpc.commands"):
-        entry.load()(sub)
+        if entry.name == chosen:
+            entry.load()(sub)
+        else:
+            sub.add_parser(entry.name, help=f"(from {entry.value.split(':')[0]})")
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
-    if getattr(args, "repeats", 1) < 1:
-        print("dpc: error: --repeats must be >= 1", file=sys.stderr)
-        return 2
+    argv = list(sys.argv[1:] if argv is None else argv)
+    args = build_parser(argv).parse_args(argv)
     try:
         result = args.run(args)
     except DpcError as exc:

@@ -1,0 +1,32 @@
+"""``dpc hmi``: the HMI's subcommand, registered through the ``dpc.commands`` entry point.
+
+Kept apart from `hmi.app` so that listing the subcommand imports nothing of viser.
+"""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+from engine.cli.main import cell_argument
+
+
+def add_command(sub: Any) -> None:
+    """Register ``dpc hmi`` on the ``dpc`` subparsers."""
+    hmi = sub.add_parser("hmi", help="serve the live cell in the browser")
+    hmi.add_argument(
+        "--robot",
+        type=cell_argument,
+        default="lrmate200ic",
+        help="cell name or cell file (default lrmate200ic)",
+    )
+    hmi.add_argument("--host", default="127.0.0.1", help="address to bind (default: loopback)")
+    hmi.add_argument("--port", type=int, default=8080)
+    hmi.add_argument("--seed", type=int, default=0)
+
+    def run(args: argparse.Namespace) -> None:
+        from hmi.app import serve
+
+        serve(args.robot, args.host, args.port, seed=args.seed)
+
+    hmi.set_defaults(run=run, show=None, json=False)
