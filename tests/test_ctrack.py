@@ -136,10 +136,10 @@ def test_noise_free_frame_returns_tilted_poses() -> None:
 def test_noisy_residual_matches_the_linearised_expectation() -> None:
     """Residuals r = (I − P) e, P the projector onto the 6 rigid motions of the target set:
     E[N · rms²] = tr((I − P) Σ) with Σ the per-target, per-axis white variances. The drift is
-    a rigid translation and drops out; the systematic field is nearly rigid over 0.1 m."""
-    tool = SPEC.model("tool")  # eight targets on a plate, normals +x of T
-    R = np.column_stack([(0.0, 0.0, -1.0), (0.0, 1.0, 0.0), (1.0, 0.0, 0.0)])  # +x of T -> -z
-    T_C_M = make_transform(R, (0.1, -0.1, 2.6))
+    a rigid translation and drops out; the systematic field is nearly rigid over 0.25 m."""
+    tool = SPEC.model("tool")  # eight targets on a ring around the pin
+    cell = SimCell("lrmate200ic", seed=0)
+    T_C_M = cell.tracker.T_C_B @ cell.true_tool_pose()  # the home pose: every target faces C
     tracker = tracker_for((tool,), noisy=True, seed=41)
     p = points_in_C(tool, T_C_M)
     n = len(p)

@@ -86,8 +86,8 @@ def test_unknown_cell() -> None:
         ("[controller.dpm]", "[controller.dpmx]", "'controller.dpm' is missing"),
         ("range_mm = [1700.0, 3800.0]", "range_mm = [3800.0, 1700.0]", "near < far"),
         (
-            "[70.0, -40.0, -140.0], ",
-            "[70.0, inf, -140.0], ",
+            "[-49.9, -106.9, -62.0], ",
+            "[-49.9, inf, -62.0], ",
             r"'models\[0\].targets_mm' must be finite",
         ),
     ],

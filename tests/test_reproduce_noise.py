@@ -38,3 +38,12 @@ def test_filter_reduces_the_spread_by_the_papers_order(result: dict) -> None:
     filtered = [r["sim"] for r in result["rows"][3:]]
     reduction = 1 - np.array(filtered) / np.array(raw)
     assert np.all((reduction > 0.5) & (reduction < 0.85))  # the paper: "up to 75 %"
+
+
+def test_feedback_at_the_tcp_is_finer_than_the_papers_tolerance(result: dict) -> None:
+    # The loop feeds back the TCP: after equation 5 its spread must sit well inside the
+    # ±0.050 mm / ±0.050° the paper reaches, or no controller could verify convergence.
+    filtered = [r for r in result["tcp"] if "RMS of 10" in r["quantity"]]
+    assert len(filtered) == 6
+    for r in filtered:
+        assert r["sim_p95"] < 0.05, r["quantity"]

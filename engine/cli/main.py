@@ -19,16 +19,14 @@ from engine.errors import DpcError
 
 
 def _print_rows(result: dict) -> None:
-    rows = result["rows"]
+    rows = result["rows"] + result.get("tcp", [])
     print(f"{result['item']} — {result.get('robot', '')}")
     width = max(len(r["quantity"]) for r in rows)
     print(f"{'quantity':<{width}}  {'unit':<4}  {'paper':>8}  {'sim':>8}  {'sim/paper':>9}")
     for r in rows:
-        ratio = r["sim"] / r["paper"] if r["paper"] else float("nan")
-        print(
-            f"{r['quantity']:<{width}}  {r['unit']:<4}  {r['paper']:>8.4f}  {r['sim']:>8.4f}  "
-            f"{ratio:>9.2f}"
-        )
+        paper = f"{r['paper']:>8.4f}" if r["paper"] is not None else f"{'—':>8}"
+        ratio = f"{r['sim'] / r['paper']:>9.2f}" if r["paper"] else ""
+        print(f"{r['quantity']:<{width}}  {r['unit']:<4}  {paper}  {r['sim']:>8.4f}  {ratio}")
 
 
 def _reproduce(args: argparse.Namespace) -> dict:

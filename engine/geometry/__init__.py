@@ -9,7 +9,7 @@ from engine.geometry.probing import (
     frame_from_three_points,
     tcp_from_pivot,
 )
-from engine.geometry.registration import Registration, register, register_masked
+from engine.geometry.registration import Registration, register, register_masked, tre_factor
 from engine.geometry.transforms import (
     check_transform,
     exp_so3,
@@ -51,6 +51,7 @@ __all__ = [
     "rot_z",
     "rotation_angle",
     "tcp_from_pivot",
+    "tre_factor",
     "wpr_to_matrix",
     "xyzwpr_from_pose",
     "xyzwpr_mmdeg_from_pose",

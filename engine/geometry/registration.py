@@ -174,3 +174,24 @@ def register_masked(
     T[:, :3, 3] = c_meas - (R @ c_model[..., None])[..., 0]
     T[:, 3, 3] = 1.0
     return T, rms
+
+
+def tre_factor(points_model: ArrayLike, p: ArrayLike) -> float:
+    """How much a rigid fit magnifies target noise at the point ``p`` (model coordinates).
+
+    Fitzpatrick, West & Maurer (1998): for N targets with isotropic localisation error FLE,
+    ``<TRE²(p)> = <FLE²>/N · (1 + 1/3 Σ_k d_k²/f_k²)``, with d_k the distance of p from the
+    k-th principal axis of the target set and f_k the RMS distance of the targets from it.
+    Returns ``sqrt(1 + 1/3 Σ d_k²/f_k²)``: 1 at the centroid, growing with the lever arm.
+    """
+    P = _as_points(points_model, "points_model")
+    q = np.asarray(p, dtype=np.float64) - P.mean(axis=0)
+    Q = P - P.mean(axis=0)
+    _, axes = np.linalg.eigh(Q.T @ Q)
+    total = 0.0
+    for k in range(3):
+        u = axes[:, k]
+        d2 = q @ q - (q @ u) ** 2
+        f2 = float(np.mean((Q * Q).sum(axis=1) - (Q @ u) ** 2))
+        total += d2 / f2
+    return math.sqrt(1.0 + total / 3.0)
