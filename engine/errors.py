@@ -11,8 +11,16 @@ class ConfigError(DpcError, ValueError):
     """A cell file, URDF or other input file is malformed; the message names file and field."""
 
 
-class GeometryError(DpcError, ValueError):
+class InputError(DpcError, ValueError):
+    """A value handed to the engine is malformed: wrong shape, NaN or inf, out of range."""
+
+
+class GeometryError(InputError):
     """Degenerate geometric input: collinear points, too few targets, too little rotation."""
+
+
+class SimError(InputError):
+    """A request the simulation cannot meet (a time that is not finite)."""
 
 
 class RobotError(DpcError):

@@ -404,3 +404,32 @@ def test_the_arm_occludes_a_workpiece_moved_behind_it() -> None:
 
     clear = cell.tracker.measure(0, 10.0, cell.true_model_poses(), None).models["workpiece"]
     np.testing.assert_array_equal(clear.states[face], TargetState.VISIBLE)
+
+
+def test_collinear_visible_targets_lose_the_model() -> None:
+    # Six targets, four of them on one line and facing the cameras, two facing away: four
+    # are visible, enough in number, but the rotation about their line is undetermined.
+    pts = np.array(
+        [
+            [-0.09, 0.0, 0.0],
+            [-0.03, 0.0, 0.0],
+            [0.02, 0.0, 0.0],
+            [0.08, 0.0, 0.0],
+            [0.0, 0.06, 0.0],
+            [0.0, -0.06, 0.0],
+        ]
+    )
+    normals = np.tile(UP, (6, 1))
+    normals[4:] = -UP
+    model = ModelSpec("bar", "world", pts, normals)
+    tracker = tracker_for((model, plate("six")))
+    frame = tracker.measure(
+        0,
+        0.0,
+        {"bar": in_B(tracker, facing_pose(-0.3)), "six": in_B(tracker, facing_pose(0.3))},
+        None,
+    )
+    bar = frame.models["bar"]
+    assert bar.lost and bar.n_visible == 4
+    assert "within 0.0 mm of a line" in str(bar.lost_reason)
+    assert not frame.models["six"].lost

@@ -99,6 +99,19 @@ def test_bad_field_named(tmp_path: Path, old: str, new: str, message: str) -> No
     assert str(path) in str(err.value)
 
 
+def test_collinear_model_refused(tmp_path: Path) -> None:
+    path = _variant(
+        tmp_path,
+        """targets_mm = [
+    [600.0, 250.0, -120.0], [620.0, 330.0, -120.0], [560.0, 320.0, -120.0], [650.0, 270.0, -120.0],
+    [590.0, 290.0, -120.0],
+]""",
+        "targets_mm = [[600.0, 0.0, 0.0], [620.0, 0.0, 0.0], [640.0, 0.0, 0.0], [680.0, 0.1, 0.0]]",
+    )
+    with pytest.raises(ConfigError, match=r"models\[2\].targets_mm' are \(nearly\) collinear"):
+        load_cell(path)
+
+
 def test_not_toml(tmp_path: Path) -> None:
     path = tmp_path / "x.toml"
     path.write_text("name = \n")

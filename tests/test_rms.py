@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from engine.errors import InputError
 from engine.filters import rms_value
 
 
@@ -36,6 +37,8 @@ def test_breaks_at_the_angle_wrap() -> None:
     assert rms_value(V)[0] < 0 and rms_value(V[::-1])[0] > 0
 
 
-def test_bad_shape() -> None:
-    with pytest.raises(ValueError, match="N, K"):
+def test_bad_input() -> None:
+    with pytest.raises(InputError, match="N, K"):
         rms_value(np.zeros(3))
+    with pytest.raises(InputError, match="finite"):
+        rms_value(np.full((10, 6), np.nan))

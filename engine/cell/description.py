@@ -20,6 +20,9 @@ from engine.geometry import make_transform, pose_from_xyzwpr_mmdeg
 ROBOTS_DIR = Path(__file__).resolve().parents[2] / "robots"
 CELLS = ("lrmate200ic", "m20ia")
 ATTACHMENTS = ("tool", "workpiece", "world")
+# A target set whose targets lie within this of one line cannot fix the rotation about it
+# against the tracker's noise (tens of micrometres per target) [m].
+MIN_MODEL_SPREAD = 5e-3
 MM = 1e-3
 DEG = np.pi / 180
 
@@ -188,6 +191,12 @@ def _look_at(
     return make_transform(np.column_stack([x, y, z]), position)
 
 
+def _second_spread(points: NDArray[np.float64]) -> float:
+    """RMS distance of the points from their best-fit line [m] (0 when collinear)."""
+    q = points - points.mean(axis=0)
+    return float(np.sqrt(np.linalg.eigvalsh(q.T @ q)[1] / len(points)))
+
+
 def _models(root: Table) -> tuple[ModelSpec, ...]:
     out = []
     for t in root.tables("models"):
@@ -201,6 +210,13 @@ def _models(root: Table) -> tuple[ModelSpec, ...]:
         lengths = np.linalg.norm(normals, axis=1)
         if np.any(lengths < 1e-9):
             raise t._fail("normals", "must be non-zero vectors")
+        spread = _second_spread(pts)
+        if spread < MIN_MODEL_SPREAD:
+            raise t._fail(
+                "targets_mm",
+                f"are (nearly) collinear or coincident: {spread * 1e3:.2f} mm of spread off "
+                f"their line; at least {MIN_MODEL_SPREAD * 1e3:g} mm needed",
+            )
         out.append(
             ModelSpec(
                 t.string("name"),

@@ -12,6 +12,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from engine.errors import InputError
+
 
 def rms_value(samples: ArrayLike) -> NDArray[np.float64]:
     """RMS value of N measurements of a vector (equation 5).
@@ -24,5 +26,7 @@ def rms_value(samples: ArrayLike) -> NDArray[np.float64]:
     """
     V = np.asarray(samples, dtype=np.float64)
     if V.ndim != 2 or V.shape[0] < 1:
-        raise ValueError(f"rms_value needs an (N, K) array with N >= 1, got shape {V.shape}")
+        raise InputError(f"rms_value needs an (N, K) array with N >= 1, got shape {V.shape}")
+    if not np.all(np.isfinite(V)):
+        raise InputError("rms_value: measurements must be finite (NaN or inf found)")
     return np.sign(V[-1]) * np.sqrt(np.mean(V * V, axis=0))

@@ -135,7 +135,7 @@ def register(points_model: ArrayLike, points_measured: ArrayLike) -> Registratio
 
 def register_masked(
     points_model: Array, points_measured: Array, mask: Array
-) -> tuple[Array, Array]:
+) -> tuple[Array, Array, Array]:
     """Registration of several models at once, each on the targets its mask selects.
 
     The same SVD fit as `register`, batched for the tracker's hot path: one call per frame for
@@ -148,7 +148,9 @@ def register_masked(
         mask: (M, N) booleans: which targets take part.
 
     Returns:
-        ``T_meas_model`` (M, 4, 4) and the RMS residual of each fit (M,) [m].
+        ``T_meas_model`` (M, 4, 4), the RMS residual of each fit (M,) [m], and the RMS
+        distance of each model's selected targets from their best-fit line (M,) [m], from the
+        singular values of the fit (small: the rotation about that line is undetermined).
     """
     w = mask.astype(np.float64)[..., None]  # (M, N, 1)
     n = w.sum(axis=1)  # (M, 1)
@@ -158,8 +160,10 @@ def register_masked(
     B = (points_measured - c_meas[:, None]) * w
     H = np.swapaxes(A, 1, 2) @ B
     R = np.empty_like(H)
+    s2 = np.empty(len(H))
     for k in range(len(H)):  # LAPACK per 3x3 beats numpy's batched svd at these sizes
-        U, _, Vt, _ = dgesdd(H[k])
+        U, S, Vt, _ = dgesdd(H[k])
+        s2[k] = S[1]
         Rk = Vt.T @ U.T
         (a, b, c), (d, e, f), (g, h, i) = Rk.tolist()
         if a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g) < 0.0:
@@ -173,7 +177,7 @@ def register_masked(
     T[:, :3, :3] = R
     T[:, :3, 3] = c_meas - (R @ c_model[..., None])[..., 0]
     T[:, 3, 3] = 1.0
-    return T, rms
+    return T, rms, np.sqrt(np.maximum(s2, 0.0) / n[:, 0])
 
 
 def tre_factor(points_model: ArrayLike, p: ArrayLike) -> float:

@@ -11,15 +11,17 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from engine.errors import RobotError
+
 N_JOINTS = 6
 
 
 def _as_joints(values: ArrayLike, what: str) -> NDArray[np.float64]:
     q = np.array(values, dtype=np.float64)
     if q.shape != (N_JOINTS,):
-        from engine.errors import RobotError
-
         raise RobotError(f"{what}: expected {N_JOINTS} joint values, got shape {q.shape}")
+    if not np.all(np.isfinite(q)):
+        raise RobotError(f"{what} must be finite, got {q.tolist()}")
     return q
 
 

@@ -4,6 +4,7 @@ tracker at its frame rate, over the true robot, tool, workpiece and frames.
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from dataclasses import replace
 
@@ -11,6 +12,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from engine.cell.description import CellSpec, load_cell
+from engine.errors import SimError
 from engine.geometry import check_transform, exp_so3, make_transform
 from engine.robot.controller import SimController
 from engine.robot.joints import fanuc_to_urdf
@@ -94,6 +96,10 @@ class SimCell:
     def _q_true(self) -> NDArray[np.float64]:
         return self.controller.q_servo + self.controller.stop_error
 
+    def true_joint_values(self) -> NDArray[np.float64]:
+        """The URDF joint values the links really take (offsets, stop error, compliance)."""
+        return self.true_arm.effective_q(self._q_true())
+
     def true_tool_pose(self) -> NDArray[np.float64]:
         """Where the tool really is: ``T_B_T`` from the true arm and the true tool."""
         return self.true_arm.fk(self._q_true()) @ self.T_F_T_true
@@ -128,6 +134,8 @@ class SimCell:
 
     def advance_to(self, t: float) -> None:
         """Run the controller and the tracker up to time ``t`` [s]."""
+        if not math.isfinite(t):
+            raise SimError(f"simulation time must be finite, got {t}")
         itp = self.spec.controller.itp
         period = self.tracker.period
         while True:

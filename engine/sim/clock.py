@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
+
+from engine.errors import SimError
 
 
 class SimClock:
@@ -20,7 +23,7 @@ class SimClock:
         sleep: Callable[[float], None] = time.sleep,
     ) -> None:
         if not speed > 0:
-            raise ValueError(f"clock speed must be > 0, got {speed}")
+            raise SimError(f"clock speed must be > 0, got {speed}")
         self.realtime = realtime
         self.speed = speed
         self.now = 0.0
@@ -32,12 +35,14 @@ class SimClock:
     def set_realtime(self, realtime: bool, speed: float = 1.0) -> None:
         """Switch pacing; the current instant becomes the new reference."""
         if not speed > 0:
-            raise ValueError(f"clock speed must be > 0, got {speed}")
+            raise SimError(f"clock speed must be > 0, got {speed}")
         self.realtime, self.speed = realtime, speed
         self._wall0, self._sim0 = self._wall(), self.now
 
     def advance_to(self, t: float) -> None:
         """Move the clock to ``t`` (never backwards), waiting for the wall clock if paced."""
+        if not math.isfinite(t):
+            raise SimError(f"simulation time must be finite, got {t}")
         if t < self.now:
             return
         if self.realtime:

@@ -12,6 +12,7 @@ from collections import Counter
 import numpy as np
 from numpy.typing import NDArray
 
+from engine.cell.description import MIN_MODEL_SPREAD as MIN_SPREAD
 from engine.cell.description import ModelSpec, TrackerSpec
 from engine.geometry import invert_transform, register_masked
 from engine.robot.urdf_check import Primitive
@@ -164,11 +165,11 @@ class SimTracker:
         measured[visible] = self.noise.measure(pts[visible], t_exposure)
         tracked = visible.sum(axis=1) >= MIN_TARGETS
         if tracked.all():
-            T_fit, rms = register_masked(
+            T_fit, rms, spread = register_masked(
                 self._points, np.where(visible[..., None], measured, 0.0), visible
             )
         elif tracked.any():
-            T_fit, rms = register_masked(
+            T_fit, rms, spread = register_masked(
                 self._points[tracked],
                 np.where(visible[tracked, :, None], measured[tracked], 0.0),
                 visible[tracked],
@@ -177,19 +178,23 @@ class SimTracker:
         j = 0
         for k, model in enumerate(self.models):
             n = len(model.points)
+            reason = None
             if tracked[k]:
-                out[model.name] = ModelMeasurement(
-                    model.name, T_fit[j], float(rms[j]), states[k, :n], measured[k, :n], None
-                )
+                if spread[j] >= MIN_SPREAD:
+                    out[model.name] = ModelMeasurement(
+                        model.name, T_fit[j], float(rms[j]), states[k, :n], measured[k, :n], None
+                    )
+                else:
+                    reason = (
+                        f"the {int(visible[k].sum())} visible targets lie within "
+                        f"{spread[j] * 1e3:.1f} mm of a line: rotation undetermined"
+                    )
                 j += 1
             else:
                 first = int(self._offsets[k])
+                reason = lost_reason(states[k, :n], blockers_flat[first : first + n])
+            if reason is not None:
                 out[model.name] = ModelMeasurement(
-                    model.name,
-                    None,
-                    float("nan"),
-                    states[k, :n],
-                    measured[k, :n],
-                    lost_reason(states[k, :n], blockers_flat[first : first + n]),
+                    model.name, None, float("nan"), states[k, :n], measured[k, :n], reason
                 )
         return TrackerFrame(index, t_exposure, t_exposure + self.spec.latency, out)

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from engine.errors import TrackerError
 from engine.tracker.visibility import TargetState
 
 MIN_TARGETS = 4  # fewer visible targets and the model is lost (paper: "at least four")
@@ -62,5 +63,14 @@ class TrackerFrame:
     models: dict[str, ModelMeasurement]
 
     def pose(self, name: str) -> NDArray[np.float64] | None:
-        """``T_C_M`` of a model, or None if it is lost in this frame."""
-        return self.models[name].T_C_M
+        """``T_C_M`` of a model, or None if it is lost in this frame.
+
+        Raises:
+            TrackerError: No model of that name is tracked.
+        """
+        model = self.models.get(name)
+        if model is None:
+            raise TrackerError(
+                f"no model named {name!r} in the frame; tracked: {', '.join(self.models)}"
+            )
+        return model.T_C_M

@@ -209,18 +209,3 @@ def classify(
     for j in np.flatnonzero(blocked):
         blocker[idx[j]] = occ.names[int(np.argmax(per_target[:, j]))]
     return state, blocker
-    occ = occluders.subset(keep)
-    a = np.repeat(points_C, 2, axis=0)
-    hits = np.vstack(
-        [
-            _hits_boxes(a, d_flat, occ),
-            _hits_cylinders(a, d_flat, occ),
-            _hits_spheres(a, d_flat, occ),
-        ]
-    )  # (K', 2N)
-    per_target = hits.reshape(len(hits), n, 2).any(axis=2)  # (K', N)
-    blocked = per_target.any(axis=0) & candidates
-    state[blocked] = TargetState.OCCLUDED
-    for i in np.flatnonzero(blocked):
-        blocker[i] = occ.names[int(np.argmax(per_target[:, i]))]
-    return state, blocker
