@@ -112,6 +112,31 @@ def test_collinear_model_refused(tmp_path: Path) -> None:
         load_cell(path)
 
 
+@pytest.mark.parametrize(
+    ("old", "new", "message"),
+    [
+        (
+            "repeatability_mm = 0.02",
+            "repeatability_mm = 0.02\nrepeatabilty_mm = 0.03",
+            r"'robot.repeatabilty_mm' is not a known field here; known: \[.*'repeatability_mm'",
+        ),
+        (
+            "home_joints_deg = [0.0, 10.0, -20.0, 0.0, -70.0, 0.0]",
+            "home_joints_deg = [0.0, 150.0, -20.0, 0.0, -70.0, 0.0]",
+            r"'robot.home_joints_deg' J2 = 150.000 is outside the joint limits; allowed -60.000",
+        ),
+        (
+            "max_offset_per_itp_mm = 0.20",
+            "max_offset_per_itp_mm = 100.0",
+            "must not exceed the per-path limits",
+        ),
+    ],
+)
+def test_inconsistent_or_unknown_fields(tmp_path: Path, old: str, new: str, message: str) -> None:
+    with pytest.raises(ConfigError, match=message):
+        load_cell(_variant(tmp_path, old, new))
+
+
 def test_not_toml(tmp_path: Path) -> None:
     path = tmp_path / "x.toml"
     path.write_text("name = \n")

@@ -39,9 +39,40 @@ def test_not_xml(tmp_path: Path) -> None:
         ArmModel(path)
 
 
-def test_nan_origin_names_field(tmp_path: Path, lrmate: ArmModel) -> None:
+def test_nan_origin_names_joint_and_field(tmp_path: Path, lrmate: ArmModel) -> None:
     path = _broken(tmp_path, lrmate.urdf_path, 'xyz="0.075 0 0"', 'xyz="0.075 nan 0"')
-    with pytest.raises(ConfigError, match=r"broken\.urdf.*origin xyz.*finite"):
+    with pytest.raises(ConfigError, match=r"broken\.urdf: joint 'joint_2' <origin xyz>.*finite"):
+        ArmModel(path)
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "message"),
+    [
+        ('xyz="0.075 0 0"', 'xyz="0.075 0"', r"joint 'joint_2' <origin xyz>.*must have 3 numbers"),
+        ('rpy="0 0 0"', 'rpy="0 0"', r"<origin rpy>.*must have 3 numbers"),
+        ('<axis xyz="0 1 0"/>', '<axis xyz="0 0 0"/>', r"joint 'joint_2' <axis xyz>.*unit vector"),
+        (
+            '<mass value="5"/>',
+            '<mass value="-5"/>',
+            r"link 'link_2' <mass value> = -5.0 must be > 0",
+        ),
+    ],
+)
+def test_malformed_values_named(
+    tmp_path: Path, lrmate: ArmModel, old: str, new: str, message: str
+) -> None:
+    path = _broken(tmp_path, lrmate.urdf_path, old, new)
+    with pytest.raises(ConfigError, match=message):
+        ArmModel(path)
+
+
+def test_inertia_must_be_positive_definite(tmp_path: Path, lrmate: ArmModel) -> None:
+    text = lrmate.urdf_path.read_text()
+    start = text.index('<link name="link_2"')
+    i = text.index('ixx="', start) + len('ixx="')
+    path = tmp_path / "inertia.urdf"
+    path.write_text(text[:i] + "-" + text[i:])
+    with pytest.raises(ConfigError, match=r"link 'link_2' <inertia> must be positive definite"):
         ArmModel(path)
 
 

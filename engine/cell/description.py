@@ -16,6 +16,7 @@ from numpy.typing import NDArray
 from engine.cell.fields import Table
 from engine.errors import ConfigError
 from engine.geometry import make_transform, pose_from_xyzwpr_mmdeg
+from engine.robot.urdf_check import ARM_JOINTS, check_urdf
 
 ROBOTS_DIR = Path(__file__).resolve().parents[2] / "robots"
 CELLS = ("lrmate200ic", "m20ia")
@@ -266,7 +267,7 @@ def load_cell(name_or_path: str | Path) -> CellSpec:
     if not rng[0] < rng[1]:
         raise trk._fail("range_mm", f"= {(rng / MM).tolist()} must be [near, far] with near < far")
     position = trk.vector("position_mm", 3) * MM
-    return CellSpec(
+    spec = CellSpec(
         name=root.string("name"),
         path=path,
         urdf=urdf,
@@ -347,3 +348,26 @@ def load_cell(name_or_path: str | Path) -> CellSpec:
             ),
         ),
     )
+    root.check_unknown()
+    _check_consistency(spec, robot, dpm)
+    return spec
+
+
+def _check_consistency(spec: CellSpec, robot: Table, dpm: Table) -> None:
+    """Checks across fields and against the URDF: home inside the joint limits, DPM limits."""
+    root, _ = check_urdf(spec.urdf)
+    joints = {j.get("name"): j for j in root.findall("joint")}
+    for k, name in enumerate(ARM_JOINTS):
+        limit = joints[name].find("limit")
+        assert limit is not None  # check_urdf guarantees it
+        lo, hi = float(limit.get("lower", 0)), float(limit.get("upper", 0))
+        if not lo <= spec.home_joints[k] <= hi:
+            raise robot._fail(
+                "home_joints_deg",
+                f"J{k + 1} = {np.degrees(spec.home_joints[k]):.3f} is outside the joint limits; "
+                f"allowed {np.degrees(lo):.3f} to {np.degrees(hi):.3f} (FANUC convention)",
+            )
+    d = spec.controller.dpm
+    if d.max_per_itp_pos > d.max_per_path_pos or d.max_per_itp_rot > d.max_per_path_rot:
+        raise dpm._fail("max_offset_per_itp_mm",
+                        "and max_offset_per_itp_deg must not exceed the per-path limits")

@@ -19,6 +19,20 @@ class Table:
         self.data = data
         self.path = path
         self.where = where
+        self._used: set[str] = set()
+        self._children: list[Table] = []
+
+    def check_unknown(self) -> None:
+        """Raise ConfigError for a key no reader asked for (a misspelt field is not ignored)."""
+        for key in self.data:
+            if key not in self._used:
+                raise self._fail(key, f"is not a known field here; known: {sorted(self._used)}")
+        for child in self._children:
+            child.check_unknown()
+
+    def _get(self, key: str, default: Any = None) -> Any:
+        self._used.add(key)
+        return self.data.get(key, default)
 
     def _name(self, key: str) -> str:
         return f"{self.where}.{key}" if self.where else key
@@ -27,22 +41,27 @@ class Table:
         return ConfigError(f"{self.path}: field '{self._name(key)}' {problem}")
 
     def has(self, key: str) -> bool:
+        self._used.add(key)
         return key in self.data
 
     def table(self, key: str) -> Table:
-        value = self.data.get(key)
+        value = self._get(key)
         if not isinstance(value, dict):
             raise self._fail(key, "is missing or is not a table")
-        return Table(value, self.path, self._name(key))
+        child = Table(value, self.path, self._name(key))
+        self._children.append(child)
+        return child
 
     def tables(self, key: str) -> list[Table]:
-        value = self.data.get(key)
+        value = self._get(key)
         if not isinstance(value, list) or not all(isinstance(v, dict) for v in value):
             raise self._fail(key, "is missing or is not an array of tables ([[...]])")
-        return [Table(v, self.path, f"{self._name(key)}[{i}]") for i, v in enumerate(value)]
+        children = [Table(v, self.path, f"{self._name(key)}[{i}]") for i, v in enumerate(value)]
+        self._children += children
+        return children
 
     def string(self, key: str, default: str | None = None, *, choices: tuple[str, ...] = ()) -> str:
-        value = self.data.get(key, default)
+        value = self._get(key, default)
         if not isinstance(value, str):
             raise self._fail(key, f"must be a string, got {value!r}")
         if choices and value not in choices:
@@ -58,7 +77,7 @@ class Table:
         hi: float = math.inf,
         lo_open: bool = False,
     ) -> float:
-        value = self.data.get(key, default)
+        value = self._get(key, default)
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise self._fail(key, f"must be a number, got {value!r}")
         value = float(value)
@@ -70,7 +89,7 @@ class Table:
         return value
 
     def integer(self, key: str, default: int | None = None, *, lo: int = 0, hi: int = 2**31) -> int:
-        value = self.data.get(key, default)
+        value = self._get(key, default)
         if isinstance(value, bool) or not isinstance(value, int):
             raise self._fail(key, f"must be an integer, got {value!r}")
         if not lo <= value <= hi:
@@ -78,7 +97,7 @@ class Table:
         return value
 
     def boolean(self, key: str, default: bool | None = None) -> bool:
-        value = self.data.get(key, default)
+        value = self._get(key, default)
         if not isinstance(value, bool):
             raise self._fail(key, f"must be true or false, got {value!r}")
         return value
@@ -92,7 +111,7 @@ class Table:
         lo: float = -math.inf,
         hi: float = math.inf,
     ) -> NDArray[np.float64]:
-        value = self.data.get(key, default)
+        value = self._get(key, default)
         if not isinstance(value, list) or not all(
             isinstance(v, int | float) and not isinstance(v, bool) for v in value
         ):
@@ -107,7 +126,7 @@ class Table:
         return arr
 
     def points(self, key: str, *, min_count: int = 1) -> NDArray[np.float64]:
-        value = self.data.get(key)
+        value = self._get(key)
         if not isinstance(value, list) or len(value) < min_count:
             raise self._fail(key, f"must be a list of at least {min_count} [x, y, z] points")
         rows = []

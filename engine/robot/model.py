@@ -36,7 +36,7 @@ class ArmModel:
         self.name = root.get("name", path.stem)
         try:
             model = pin.buildModelFromUrdf(str(path))
-        except (RuntimeError, ValueError) as exc:
+        except Exception as exc:  # any failure of the parser means a malformed file
             raise ConfigError(f"{path}: pinocchio could not build the model ({exc})") from None
         names = [model.names[i] for i in range(1, model.njoints)]
         if names != list(ARM_JOINTS) or model.nq != 6:

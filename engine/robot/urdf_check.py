@@ -11,6 +11,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from engine.errors import ConfigError
+from engine.geometry import wpr_to_matrix
 
 REQUIRED_LINKS = (
     "base_link",
@@ -37,6 +38,7 @@ _NUMERIC = {
     "cylinder": ("radius", "length"),
     "sphere": ("radius",),
 }
+_COUNTS = {"xyz": 3, "rpy": 3, "size": 3}  # attributes with three numbers; the others one
 
 
 @dataclass(frozen=True)
@@ -56,45 +58,63 @@ class Primitive:
     size: NDArray[np.float64]
 
 
-def _floats(path: Path, where: str, text: str | None) -> list[float]:
+def _floats(path: Path, where: str, text: str | None, count: int | None = None) -> list[float]:
     if text is None:
         raise ConfigError(f"{path}: {where} is missing")
     try:
         values = [float(v) for v in text.split()]
     except ValueError:
         raise ConfigError(f"{path}: {where} = {text!r} is not a list of numbers") from None
+    if count is not None and len(values) != count:
+        raise ConfigError(
+            f"{path}: {where} = {text!r} must have {count} numbers, got {len(values)}"
+        )
     if not all(math.isfinite(v) for v in values):
         raise ConfigError(f"{path}: {where} = {text!r} must be finite (no NaN or inf)")
     return values
-
-
-def _rpy_matrix(r: float, p: float, y: float) -> NDArray[np.float64]:
-    cr, sr, cp, sp, cy, sy = (
-        math.cos(r),
-        math.sin(r),
-        math.cos(p),
-        math.sin(p),
-        math.cos(y),
-        math.sin(y),
-    )
-    return np.array(
-        [
-            [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-            [-sp, cp * sr, cp * cr],
-        ]
-    )
 
 
 def _origin(path: Path, where: str, elem: ET.Element | None) -> NDArray[np.float64]:
     T = np.eye(4)
     if elem is None:
         return T
-    xyz = _floats(path, f"{where} origin xyz", elem.get("xyz", "0 0 0"))
-    rpy = _floats(path, f"{where} origin rpy", elem.get("rpy", "0 0 0"))
-    T[:3, :3] = _rpy_matrix(*rpy)
+    xyz = _floats(path, f"{where} origin xyz", elem.get("xyz", "0 0 0"), 3)
+    rpy = _floats(path, f"{where} origin rpy", elem.get("rpy", "0 0 0"), 3)
+    T[:3, :3] = wpr_to_matrix(*rpy)  # URDF rpy is R = Rz(y)·Ry(p)·Rx(r): FANUC's WPR order
     T[:3, 3] = xyz
     return T
+
+
+def _check_numbers(path: Path, owner: str, elem: ET.Element) -> None:
+    """Every numeric attribute below ``elem``: the right count, finite; named by its owner."""
+    for sub in elem.iter():
+        for attr in _NUMERIC.get(sub.tag, ()):
+            if attr in sub.attrib:
+                _floats(path, f"{owner} <{sub.tag} {attr}>", sub.get(attr), _COUNTS.get(attr, 1))
+
+
+def _check_inertial(path: Path, name: str, link: ET.Element) -> None:
+    inertial = link.find("inertial")
+    if inertial is None:
+        return
+    mass_elem = inertial.find("mass")
+    text = None if mass_elem is None else mass_elem.get("value")
+    mass = _floats(path, f"link {name!r} <mass value>", text, 1)[0]
+    if mass <= 0:
+        raise ConfigError(f"{path}: link {name!r} <mass value> = {mass} must be > 0")
+    inertia = inertial.find("inertia")
+    if inertia is None:
+        raise ConfigError(f"{path}: link {name!r} <inertial> has no <inertia>")
+    ixx, ixy, ixz, iyy, iyz, izz = (
+        _floats(path, f"link {name!r} <inertia {k}>", inertia.get(k), 1)[0]
+        for k in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
+    )
+    eig = np.linalg.eigvalsh(np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]]))
+    if eig[0] <= 0 or eig[2] > eig[0] + eig[1] + 1e-12 * eig[2]:
+        raise ConfigError(
+            f"{path}: link {name!r} <inertia> must be positive definite with principal "
+            f"moments obeying the triangle inequality, got {eig.tolist()}"
+        )
 
 
 def check_urdf(path: Path) -> tuple[ET.Element, list[Primitive]]:
@@ -102,7 +122,8 @@ def check_urdf(path: Path) -> tuple[ET.Element, list[Primitive]]:
 
     Raises:
         ConfigError: The file is missing, not XML, lacks a required link or joint, or holds a
-            number that is not finite; the message names the file and the field.
+            malformed value (a count, a NaN, a zero axis, a non-positive mass or inertia); the
+            message names the file, the link or joint, and the field.
     """
     if not path.is_file():
         raise ConfigError(f"{path}: URDF file not found")
@@ -112,15 +133,16 @@ def check_urdf(path: Path) -> tuple[ET.Element, list[Primitive]]:
         raise ConfigError(f"{path}: not well-formed XML ({exc})") from None
     if root.tag != "robot":
         raise ConfigError(f"{path}: root element is <{root.tag}>, expected <robot>")
-    for elem in root.iter():
-        for attr in _NUMERIC.get(elem.tag, ()):
-            if attr in elem.attrib:
-                _floats(path, f"<{elem.tag} {attr}>", elem.get(attr))
-    links = {link.get("name") for link in root.findall("link")}
+    links = {link.get("name"): link for link in root.findall("link")}
+    for name, link in links.items():
+        _check_numbers(path, f"link {name!r}", link)
+        _check_inertial(path, str(name), link)
     missing = [name for name in REQUIRED_LINKS if name not in links]
     if missing:
         raise ConfigError(f"{path}: missing link(s) {missing}; required: {list(REQUIRED_LINKS)}")
     joints = {j.get("name"): j for j in root.findall("joint")}
+    for name, joint in joints.items():
+        _check_numbers(path, f"joint {name!r}", joint)
     for name in ARM_JOINTS:
         joint = joints.get(name)
         if joint is None:
@@ -128,6 +150,13 @@ def check_urdf(path: Path) -> tuple[ET.Element, list[Primitive]]:
         if joint.get("type") != "revolute":
             raise ConfigError(
                 f"{path}: joint {name!r} type={joint.get('type')!r}, expected 'revolute'"
+            )
+        axis_elem = joint.find("axis")
+        text = None if axis_elem is None else axis_elem.get("xyz")
+        axis = np.array(_floats(path, f"joint {name!r} <axis xyz>", text, 3))
+        if abs(np.linalg.norm(axis) - 1.0) > 1e-6:
+            raise ConfigError(
+                f"{path}: joint {name!r} <axis xyz> = {axis.tolist()} must be a unit vector"
             )
         limit = joint.find("limit")
         if limit is None or not {"lower", "upper", "velocity"} <= set(limit.attrib):
@@ -152,17 +181,17 @@ def _collision_primitives(path: Path, root: ET.Element) -> list[Primitive]:
             if shape is None:
                 raise ConfigError(f"{path}: {where} has no geometry")
             if shape.tag == "box":
-                size = np.array(_floats(path, f"{where} box size", shape.get("size"))) / 2
-                if size.shape != (3,) or np.any(size <= 0):
+                size = np.array(_floats(path, f"{where} box size", shape.get("size"), 3)) / 2
+                if np.any(size <= 0):
                     raise ConfigError(f"{path}: {where} box size must be 3 positive numbers")
             elif shape.tag == "cylinder":
-                r = _floats(path, f"{where} cylinder radius", shape.get("radius"))[0]
-                h = _floats(path, f"{where} cylinder length", shape.get("length"))[0]
+                r = _floats(path, f"{where} cylinder radius", shape.get("radius"), 1)[0]
+                h = _floats(path, f"{where} cylinder length", shape.get("length"), 1)[0]
                 if r <= 0 or h <= 0:
                     raise ConfigError(f"{path}: {where} cylinder radius and length must be > 0")
                 size = np.array([r, h / 2, 0.0])
             elif shape.tag == "sphere":
-                r = _floats(path, f"{where} sphere radius", shape.get("radius"))[0]
+                r = _floats(path, f"{where} sphere radius", shape.get("radius"), 1)[0]
                 if r <= 0:
                     raise ConfigError(f"{path}: {where} sphere radius must be > 0")
                 size = np.array([r, 0.0, 0.0])
