@@ -42,9 +42,13 @@ def serve(
     lock = threading.Lock()
 
     def engine_loop() -> None:
+        # One interpolation period at a time: wait for the wall clock outside the lock, then
+        # compute the period (already due, so it does not sleep) holding the lock briefly.
         while not stop.is_set():
+            t_next = cell.now + cell.spec.controller.itp
+            cell.clock.pace(t_next)
             with lock:
-                stream.next_frame()  # paced: returns when the frame is due in real time
+                cell.advance_to(t_next)
 
     engine = threading.Thread(target=engine_loop, name="engine", daemon=True)
     engine.start()

@@ -11,6 +11,7 @@ import viser
 import yourdfpy
 from numpy.typing import NDArray
 from viser.extras import ViserUrdf
+from viser.transforms import SO3
 
 from engine import SimCell, TrackerFrame
 from engine.tracker.visibility import TargetState
@@ -24,15 +25,8 @@ STATE_COLOURS = {  # RGB per target state
 
 
 def wxyz(R: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Unit quaternion (w, x, y, z) of a rotation matrix."""
-    w = np.sqrt(max(0.0, 1.0 + R[0, 0] + R[1, 1] + R[2, 2])) / 2
-    x = np.sqrt(max(0.0, 1.0 + R[0, 0] - R[1, 1] - R[2, 2])) / 2
-    y = np.sqrt(max(0.0, 1.0 - R[0, 0] + R[1, 1] - R[2, 2])) / 2
-    z = np.sqrt(max(0.0, 1.0 - R[0, 0] - R[1, 1] + R[2, 2])) / 2
-    x = np.copysign(x, R[2, 1] - R[1, 2])
-    y = np.copysign(y, R[0, 2] - R[2, 0])
-    z = np.copysign(z, R[1, 0] - R[0, 1])
-    return np.array([w, x, y, z])
+    """Unit quaternion (w, x, y, z) of a rotation matrix, as viser wants it."""
+    return SO3.from_matrix(R).wxyz
 
 
 class CellScene:
@@ -116,7 +110,7 @@ class CellScene:
     def update(self, frame: TrackerFrame | None) -> None:
         """Move the robot and the bodies to the truth, colour the targets from ``frame``."""
         cell = self.cell
-        q = cell.true_arm.effective_q(cell.controller.q_servo + cell.controller.stop_error)
+        q = cell.true_joint_values()
         T_B_T = cell.true_tool_pose()
         with self.server.atomic():
             self.urdf.update_cfg(q[self._joint_order])

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from engine.errors import GeometryError
+from engine.errors import GeometryError, SimError
 from engine.geometry import pose_from_xyzwpr_mmdeg
 from engine.sim.cell import SimCell
 from engine.sim.clock import SimClock
@@ -90,3 +90,11 @@ def test_realtime_pacing_same_results() -> None:
     free.advance_to(0.5)
     assert wall.slept == pytest.approx(0.5, abs=0.01)
     np.testing.assert_array_equal(paced.frames[-1].pose("tool"), free.frames[-1].pose("tool"))
+
+
+def test_bad_times_refused() -> None:
+    cell = SimCell("lrmate200ic", seed=0)
+    for t in (float("nan"), float("inf")):
+        with pytest.raises(SimError, match="finite"):
+            cell.advance_to(t)
+    assert cell.now == 0.0

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import pytest
 
+from engine.errors import SimError
 from engine.sim.clock import SimClock
 
 
@@ -51,3 +52,17 @@ def test_never_backwards_and_bad_speed() -> None:
     assert clock.now == 2.0
     with pytest.raises(ValueError, match="speed"):
         SimClock(speed=0.0)
+
+
+def test_pace_waits_without_moving_time() -> None:
+    wall = FakeWall()
+    clock = SimClock(realtime=True, wall=wall, sleep=wall.sleep)
+    clock.pace(0.25)
+    assert clock.now == 0.0 and sum(wall.sleeps) == pytest.approx(0.25)
+    clock.advance_to(0.25)  # already due: no further wait
+    assert sum(wall.sleeps) == pytest.approx(0.25)
+
+
+def test_time_must_be_finite() -> None:
+    with pytest.raises(SimError, match="finite"):
+        SimClock().advance_to(float("nan"))

@@ -95,12 +95,34 @@ def test_slow_reader_gets_the_frames_it_missed() -> None:
     assert stream.latest().index >= 29
 
 
+def test_a_reader_too_far_behind_is_told_what_it_lost() -> None:
+    cell = SimCell("lrmate200ic", seed=0)
+    stream = SimTrackerStream(cell)
+    stream.next_frame()
+    cell.advance(12.0)  # 348 frames: more than the queue keeps
+    first = stream.next_frame()
+    assert first.index > 1
+    assert stream.dropped == first.index - 1
+
+
+def test_frames_delivered_before_the_tracker_went_off_are_still_read() -> None:
+    cell = SimCell("lrmate200ic", seed=0)
+    stream = SimTrackerStream(cell)
+    cell.advance(0.2)
+    cell.set_tracking(False)
+    indices = []
+    with pytest.raises(TrackerError, match="tracker is off"):
+        while True:
+            indices.append(stream.next_frame().index)
+    assert indices == list(range(len(indices))) and len(indices) >= 5
+
+
 def test_tracking_off_and_on_resumes_on_the_grid() -> None:
     cell = SimCell("lrmate200ic", seed=0)
     stream = SimTrackerStream(cell)
     cell.set_tracking(False)
     with pytest.raises(TrackerError, match="tracker is off"):
-        stream.next_frame()
+        stream.next_frame()  # nothing was delivered before it went off
     cell.advance(0.5)
     cell.set_tracking(True)
     f = stream.next_frame()

@@ -369,5 +369,7 @@ def _check_consistency(spec: CellSpec, robot: Table, dpm: Table) -> None:
             )
     d = spec.controller.dpm
     if d.max_per_itp_pos > d.max_per_path_pos or d.max_per_itp_rot > d.max_per_path_rot:
-        raise dpm._fail("max_offset_per_itp_mm",
-                        "and max_offset_per_itp_deg must not exceed the per-path limits")
+        raise dpm._fail(
+            "max_offset_per_itp_mm",
+            "and max_offset_per_itp_deg must not exceed the per-path limits",
+        )

@@ -8,6 +8,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from engine.geometry import register
+from engine.robot.joints import fanuc_to_urdf
 from engine.robot.model import ArmModel
 from engine.robot.truth import TrueArm
 
@@ -28,10 +29,10 @@ def random_configurations(
     ±57° (the forearm roughly level: the part of the workspace a cell uses)."""
     out = []
     while len(out) < n:
-        q = arm.lower * span + (arm.upper - arm.lower) * span * rng.random(6)
-        q[2] = q[1] + rng.uniform(-1.0, 1.0)
-        if arm.within_limits(q):
-            out.append(q)
+        j = arm.lower * span + (arm.upper - arm.lower) * span * rng.random(6)  # FANUC angles
+        j[2] = rng.uniform(-1.0, 1.0)
+        if np.all(j >= arm.lower) and np.all(j <= arm.upper):
+            out.append(fanuc_to_urdf(j))
     return np.array(out)
 
 

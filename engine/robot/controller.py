@@ -16,7 +16,7 @@ from numpy.typing import NDArray
 
 from engine.cell.description import ControllerSpec
 from engine.errors import ControllerAlarm, DpmRefused, GeometryError, RobotError
-from engine.geometry import check_transform, invert_transform, wpr_to_matrix
+from engine.geometry import apply_pose_error, check_transform, invert_transform
 from engine.robot.dpm import DpmChannel
 from engine.robot.joints import urdf_to_fanuc
 from engine.robot.model import ArmModel, IkFailure
@@ -61,10 +61,7 @@ def apply_offset(T_U_T: NDArray[np.float64], offset: NDArray[np.float64]) -> NDA
     around the TCP, as DPM does. The W, P, R of the offset are the per-channel sums of the DPM
     increments, applied as one rotation Rz(R)·Ry(P)·Rx(W); for the small corrections DPM makes
     this equals composing the increments to second order."""
-    out = T_U_T.copy()
-    out[:3, 3] += offset[:3]
-    out[:3, :3] = wpr_to_matrix(*offset[3:]) @ T_U_T[:3, :3]
-    return out
+    return apply_pose_error(T_U_T, offset, np.eye(3))  # the paper's error, in U itself
 
 
 class SimController:

@@ -110,9 +110,6 @@ class ArmModel:
         """Joint torques [N·m] that hold the arm against gravity at ``q``."""
         return pin.computeGeneralizedGravity(self.model, self.data, q)
 
-    def within_limits(self, q: NDArray[np.float64]) -> bool:
-        return bool(np.all(q >= self.lower) and np.all(q <= self.upper))
-
     def ik(
         self,
         T_B_F: NDArray[np.float64],

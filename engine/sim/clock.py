@@ -39,14 +39,18 @@ class SimClock:
         self.realtime, self.speed = realtime, speed
         self._wall0, self._sim0 = self._wall(), self.now
 
+    def pace(self, t: float) -> None:
+        """When paced, wait until the wall clock reaches simulation time ``t``."""
+        if self.realtime:
+            delay = self._wall0 + (t - self._sim0) / self.speed - self._wall()
+            if delay > 0:
+                self._sleep(delay)
+
     def advance_to(self, t: float) -> None:
         """Move the clock to ``t`` (never backwards), waiting for the wall clock if paced."""
         if not math.isfinite(t):
             raise SimError(f"simulation time must be finite, got {t}")
         if t < self.now:
             return
-        if self.realtime:
-            delay = self._wall0 + (t - self._sim0) / self.speed - self._wall()
-            if delay > 0:
-                self._sleep(delay)
+        self.pace(t)
         self.now = t

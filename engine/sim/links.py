@@ -102,21 +102,28 @@ class SimRobotLink:
 
 
 class SimTrackerStream:
-    """`engine.interfaces.TrackerStream` on a `SimCell`: frames in delivery order."""
+    """`engine.interfaces.TrackerStream` on a `SimCell`: frames in delivery order.
+
+    A reader that falls more than the cell's queue behind loses the oldest frames; they are
+    counted in ``dropped``.
+    """
 
     def __init__(self, cell: SimCell) -> None:
         self.cell = cell
         self._next_index = 0
+        self.dropped = 0
 
     @property
     def rate(self) -> float:
         return self.cell.spec.tracker.rate
 
     def next_frame(self) -> TrackerFrame:
-        """Advance the simulation until the next unread frame is delivered, and return it."""
+        """Advance the simulation until the next unread frame is delivered, and return it.
+
+        Raises:
+            TrackerError: Every delivered frame is read and the tracker is off.
+        """
         cell = self.cell
-        if not cell.tracking:
-            raise TrackerError("tracker is off: turn it on with SimCell.set_tracking(True)")
         while True:
             if cell.frames and cell.frames[-1].index >= self._next_index:
                 # Oldest unread frame: scan back from the newest (usually one step).
@@ -124,8 +131,12 @@ class SimTrackerStream:
                 while i > 0 and cell.frames[i - 1].index >= self._next_index:
                     i -= 1
                 frame = cell.frames[i]
+                if i == 0 and frame.index > self._next_index and self._next_index > 0:
+                    self.dropped += frame.index - self._next_index
                 self._next_index = frame.index + 1
                 return frame
+            if not cell.tracking and not cell._in_flight:
+                raise TrackerError("tracker is off: turn it on with SimCell.set_tracking(True)")
             # The next frame that will exist: in flight, or still to be exposed.
             upcoming = cell._in_flight[0].index if cell._in_flight else cell._exposures
             k = max(self._next_index, upcoming)
@@ -133,4 +144,6 @@ class SimTrackerStream:
             cell.advance_to(max(cell.now, t) + 1e-9)
 
     def latest(self) -> TrackerFrame | None:
+        """The most recent delivered frame (check its ``t_exposure``: while the tracker is
+        off it grows old)."""
         return self.cell.frames[-1] if self.cell.frames else None
