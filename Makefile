@@ -20,6 +20,8 @@ run: setup
 
 test: setup
 	$(BIN)/ruff check engine hmi tests
+	$(BIN)/ruff format --check engine hmi tests
+	$(BIN)/mypy
 	$(BIN)/python -m pytest -q
 
 bench: setup

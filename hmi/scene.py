@@ -24,9 +24,9 @@ STATE_COLOURS = {  # RGB per target state
 }
 
 
-def wxyz(R: NDArray[np.float64]) -> NDArray[np.float64]:
+def wxyz(R: NDArray[np.floating]) -> NDArray[np.float64]:
     """Unit quaternion (w, x, y, z) of a rotation matrix, as viser wants it."""
-    return SO3.from_matrix(R).wxyz
+    return np.asarray(SO3.from_matrix(R).wxyz, dtype=np.float64)
 
 
 class CellScene:
@@ -125,5 +125,5 @@ class CellScene:
                     pts.append(model.points @ T[:3, :3].T + T[:3, 3])
                     states = frame.models[model.name].states
                     cols.append(np.array([STATE_COLOURS[TargetState(s)] for s in states]))
-                self.targets.points = np.vstack(pts)
+                self.targets.points = np.vstack(pts).astype(np.float32)
                 self.targets.colors = np.vstack(cols).astype(np.uint8)

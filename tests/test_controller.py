@@ -154,12 +154,16 @@ def test_joint_limit_alarm() -> None:
 def test_singularity_alarm() -> None:
     cell = _cell()
     ctl = cell.controller
-    # Straighten the wrist (J5 -> 0) along a linear path: the path crosses the wrist singularity.
-    q_sing = fanuc_to_urdf(np.radians([0, 10, -20, 0, 0, 0]))
+    # Straighten the wrist to J5 = -0.05° along a linear path: reachable, but the path ends
+    # next to the wrist singularity.
+    q_sing = fanuc_to_urdf(np.radians([0, 10, -20, 0, -0.05, 0]))
     T_U_T = invert_transform(ctl.uframes[1]) @ ctl.arm.fk(q_sing) @ ctl.utools[1]
+    q0 = ctl.q_servo.copy()
     with pytest.raises(ControllerAlarm) as err:
         ctl.move_linear(T_U_T, 0.1)
-    assert err.value.code in ("MOTN-023", "MOTN-018")
+    assert err.value.code == "MOTN-023"
+    cell.advance(0.1)
+    np.testing.assert_array_equal(ctl.q_servo, q0)  # refused before moving
 
 
 def test_estop_stops_at_once() -> None:

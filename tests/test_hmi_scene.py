@@ -19,8 +19,10 @@ def server():
 
 
 def test_quaternions_agree_with_scipy() -> None:
-    mats = [*Rotation.random(20, random_state=1).as_matrix(),
-            Rotation.from_rotvec(np.pi * np.array([1.0, -1.0, 0.0]) / np.sqrt(2)).as_matrix()]
+    mats = [
+        *Rotation.random(20, random_state=1).as_matrix(),
+        Rotation.from_rotvec(np.pi * np.array([1.0, -1.0, 0.0]) / np.sqrt(2)).as_matrix(),
+    ]
     for R in mats:
         q = wxyz(R)
         x, y, z, w = Rotation.from_matrix(R).as_quat()

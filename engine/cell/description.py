@@ -113,28 +113,32 @@ class TrackerSpec:
     rate: float  # [Hz]
     latency: float  # [s]
     baseline: float  # [m]
-    range_min: float
-    range_max: float
-    half_angle_x: float
-    half_angle_y: float
-    max_incidence: float
+    range_min: float  # [m] along C's z
+    range_max: float  # [m]
+    half_angle_x: float  # [rad]
+    half_angle_y: float  # [rad]
+    max_incidence: float  # [rad] between a target's normal and the line to a camera
     noise: NoiseSpec
 
 
 @dataclass(frozen=True)
 class ToolSpec:
+    """The tool: its TCP in the faceplate frame and the pin [m]."""
+
     T_F_T: NDArray[np.float64]
-    pin_diameter: float
-    pin_length: float
+    pin_diameter: float  # [m]
+    pin_length: float  # [m]
 
 
 @dataclass(frozen=True)
 class WorkpieceSpec:
+    """The cube: its frame W in World, edge, and the hole (mouth centre in W) [m]."""
+
     T_B_W: NDArray[np.float64]
-    size: float
-    hole_W: NDArray[np.float64]
-    hole_diameter: float
-    hole_depth: float
+    size: float  # [m]
+    hole_W: NDArray[np.float64]  # [m]
+    hole_diameter: float  # [m]
+    hole_depth: float  # [m]
 
 
 @dataclass(frozen=True)

@@ -162,5 +162,8 @@ def tcp_from_pivot(T_list_B_F: Sequence[ArrayLike]) -> PivotResult:
     tips = R @ t + p - q  # per-pose tip position minus the pivot point, (n, 3)
     rms = math.sqrt(float(np.einsum("ij,ij->", tips, tips)) / n)
     return PivotResult(
-        t_flange_tip=t, p_pivot=q, rms_residual=rms, max_rotation_deg=max_rotation_deg
+        t_flange_tip=np.asarray(t, dtype=np.float64),
+        p_pivot=np.asarray(q, dtype=np.float64),
+        rms_residual=rms,
+        max_rotation_deg=max_rotation_deg,
     )

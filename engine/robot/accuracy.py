@@ -27,7 +27,7 @@ def random_configurations(
 ) -> NDArray[np.float64]:
     """``n`` URDF joint vectors inside ``span`` of each joint range, with FANUC J3 within
     ±57° (the forearm roughly level: the part of the workspace a cell uses)."""
-    out = []
+    out: list[NDArray[np.float64]] = []
     while len(out) < n:
         j = arm.lower * span + (arm.upper - arm.lower) * span * rng.random(6)  # FANUC angles
         j[2] = rng.uniform(-1.0, 1.0)

@@ -12,7 +12,7 @@ from numpy.typing import NDArray
 from engine.errors import RobotError
 
 RESOLUTION = 1e-6  # [m], 0.001 mm dial indicators
-TRAVEL = 12.5e-3  # [m], ± half an inch of plunger travel
+TRAVEL = 6.35e-3  # [m] each way: a 12.7 mm (0.5 in) indicator zeroed at mid-travel
 
 
 class TriCal:

@@ -144,21 +144,21 @@ def check_urdf(path: Path) -> tuple[ET.Element, list[Primitive]]:
     for name, joint in joints.items():
         _check_numbers(path, f"joint {name!r}", joint)
     for name in ARM_JOINTS:
-        joint = joints.get(name)
-        if joint is None:
+        arm_joint = joints.get(name)
+        if arm_joint is None:
             raise ConfigError(f"{path}: missing joint {name!r}; required: {list(ARM_JOINTS)}")
-        if joint.get("type") != "revolute":
+        if arm_joint.get("type") != "revolute":
             raise ConfigError(
-                f"{path}: joint {name!r} type={joint.get('type')!r}, expected 'revolute'"
+                f"{path}: joint {name!r} type={arm_joint.get('type')!r}, expected 'revolute'"
             )
-        axis_elem = joint.find("axis")
+        axis_elem = arm_joint.find("axis")
         text = None if axis_elem is None else axis_elem.get("xyz")
         axis = np.array(_floats(path, f"joint {name!r} <axis xyz>", text, 3))
         if abs(np.linalg.norm(axis) - 1.0) > 1e-6:
             raise ConfigError(
                 f"{path}: joint {name!r} <axis xyz> = {axis.tolist()} must be a unit vector"
             )
-        limit = joint.find("limit")
+        limit = arm_joint.find("limit")
         if limit is None or not {"lower", "upper", "velocity"} <= set(limit.attrib):
             raise ConfigError(f"{path}: joint {name!r} needs <limit lower upper velocity>")
         lo, hi = float(limit.get("lower", 0)), float(limit.get("upper", 0))

@@ -192,7 +192,7 @@ def classify(
     wd = np.maximum(c @ d_flat.T - ad, 0.0)  # (K, 2M)
     w2 = ((c * c) @ _ONES3)[:, None] - 2.0 * (c @ a.T) + ((a * a) @ _ONES3)  # (K, 2M)
     gap2 = w2 - wd * wd / dist2[idx].reshape(-1)
-    keep = (gap2 <= occluders.bound_r2[:, None]).any(axis=1)
+    keep: NDArray[np.bool_] = np.asarray((gap2 <= occluders.bound_r2[:, None]).any(axis=1))
     if not keep.any():
         return state, blocker
     occ = occluders.subset(keep)
@@ -203,7 +203,7 @@ def classify(
             _hits_spheres(a, d_flat, occ),
         ]
     )  # (K', 2M)
-    per_target = hits.reshape(len(hits), len(idx), 2).any(axis=2)  # (K', M)
+    per_target = np.asarray(hits.reshape(len(hits), len(idx), 2).any(axis=2))  # (K', M)
     blocked = per_target.any(axis=0)
     state[idx[blocked]] = TargetState.OCCLUDED
     for j in np.flatnonzero(blocked):
