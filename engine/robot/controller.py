@@ -31,6 +31,8 @@ RP_PER_SIGMA = 2 * np.sqrt(2 / np.pi) + 3 * np.sqrt(3 - 8 / np.pi)
 SINGULARITY_LIMIT = 2e-3
 JOINT_ACCEL_TIME = 0.25  # [s] to full speed in a joint move (FANUC ACC 100 order)
 N_PLAN_SAMPLES = 16  # IK samples that check a linear path before it starts
+# Below this the servo has caught up with its command [rad]: 1e-12 rad is a picometre at 1 m.
+SERVO_AT_REST = 1e-12
 
 
 @dataclass(frozen=True)
@@ -111,6 +113,7 @@ class SimController:
         self._t_path = 0.0  # [s] into the path
         self._settle = 0.0  # [s] in position so far
         self._base_B_T = self._tool_in_world(self.q_cmd)
+        self._servo_busy = False  # the servos still move toward q_cmd
 
     # -- frames -------------------------------------------------------------------------
 
@@ -260,6 +263,7 @@ class SimController:
         self._start(path)
 
     def _start(self, path: LinearPath | JointPath) -> None:
+        self._servo_busy = True
         self.do[self.spec.io.do_done] = False
         self._path = path
         self._t_path = 0.0
@@ -309,12 +313,15 @@ class SimController:
         if self.alarm is None:
             with contextlib.suppress(ControllerAlarm):  # recorded in self.alarm; motion stopped
                 self._interpolate()
-        if self.alpha >= 1.0:
-            self.q_servo = self.q_cmd.copy()
-        else:
-            self.q_servo += self.alpha * (self.q_cmd - self.q_servo)
+        if self._servo_busy:
+            gap = self.q_cmd - self.q_servo
+            if self.alpha >= 1.0 or np.abs(gap).max() < SERVO_AT_REST:
+                self.q_servo = self.q_cmd.copy()
+                self._servo_busy = False
+            else:
+                self.q_servo += self.alpha * gap
         if self._path is not None and self._t_path >= self._path.profile.duration:
-            if np.max(np.abs(self.q_cmd - self.q_servo)) < self.spec.inpos_tolerance:
+            if np.abs(self.q_cmd - self.q_servo).max() < self.spec.inpos_tolerance:
                 self._settle += self.spec.itp
                 if self._settle >= self.spec.settle_time - 1e-12:
                     self._finish()
@@ -324,6 +331,7 @@ class SimController:
         step = self.dpm.consume()
         if path is None and step is None:
             return
+        self._servo_busy = True
         itp = self.spec.itp
         if isinstance(path, JointPath):  # never under DPM (refused)
             self._t_path += itp
@@ -337,7 +345,7 @@ class SimController:
         q = self._ik(self._commanded_B_T(path.pose(t)), self.q_cmd)
         # Joint speed at run time too (DPM offsets, samples between the planning checks):
         # take a shorter step along the path when a joint would exceed its speed.
-        ratio = float(np.max(np.abs(q - self.q_cmd) / (self.v_joint * itp)))
+        ratio = float((np.abs(q - self.q_cmd) / (self.v_joint * itp)).max())
         if ratio > 1.0 and t < path.profile.duration:
             t = self._t_path + itp / ratio
             q = self._ik(self._commanded_B_T(path.pose(t)), self.q_cmd)

@@ -26,6 +26,7 @@ class DpmChannel:
         self.per_path = np.array([limits.max_per_path_pos] * 3 + [limits.max_per_path_rot] * 3)
         self.enabled = False
         self.pending = np.zeros(6)  # $INI_OFS not yet consumed
+        self._busy = False  # pending is non-zero (a flag: checked every period)
         self.total = np.zeros(6)  # offset applied on this path so far
         self.clamped = False  # an offset was cut at the per-path limit
 
@@ -33,6 +34,7 @@ class DpmChannel:
         """Start tracking (``Track DPM[n]``): the path's total offset starts at zero."""
         self.enabled = True
         self.pending[:] = 0.0
+        self._busy = False
         self.total[:] = 0.0
         self.clamped = False
 
@@ -40,6 +42,7 @@ class DpmChannel:
         """End tracking (``Track End``); returns the total offset applied on this path."""
         self.enabled = False
         self.pending[:] = 0.0
+        self._busy = False
         total = self.total.copy()
         self.total[:] = 0.0
         return total
@@ -47,7 +50,7 @@ class DpmChannel:
     @property
     def consumed(self) -> bool:
         """True when ``$INI_OFS`` reads zero again (the last offset was applied)."""
-        return not self.pending.any()
+        return not self._busy
 
     def write(self, offset: ArrayLike) -> None:
         """Write an incremental offset.
@@ -57,7 +60,7 @@ class DpmChannel:
                 offset is not six finite numbers.
         """
         d = np.asarray(offset, dtype=np.float64)
-        if d.shape != (6,) or not np.all(np.isfinite(d)):
+        if d.shape != (6,) or not np.isfinite(d).all():
             raise DpmRefused(
                 f"DPM offset must be 6 finite numbers (x, y, z, w, p, r), got {offset!r}"
             )
@@ -72,15 +75,17 @@ class DpmChannel:
         room_hi = self.per_path - self.total
         room_lo = -self.per_path - self.total
         cut = np.clip(d, room_lo, room_hi)
-        self.clamped |= bool(np.any(cut != d))
+        self.clamped |= bool((cut != d).any())
         self.pending = cut
+        self._busy = bool(cut.any())
 
     def consume(self) -> NDArray[np.float64] | None:
         """Apply one interpolation period's share; returns it, or None when nothing is pending."""
-        if not self.enabled or not self.pending.any():
+        if not self.enabled or not self._busy:
             return None
         step = np.clip(self.pending, -self.per_itp, self.per_itp)
         self.pending = self.pending - step
         self.pending[np.abs(self.pending) < 1e-15] = 0.0
+        self._busy = bool(self.pending.any())
         self.total = self.total + step
         return step
