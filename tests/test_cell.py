@@ -98,3 +98,9 @@ def test_bad_times_refused() -> None:
         with pytest.raises(SimError, match="finite"):
             cell.advance_to(t)
     assert cell.now == 0.0
+
+
+@pytest.mark.parametrize("seed", [-1, 1.5, float("nan"), True])
+def test_seeds_must_be_non_negative_integers(seed: object) -> None:
+    with pytest.raises(SimError, match="seed"):
+        SimCell("lrmate200ic", seed=seed)  # type: ignore[arg-type]

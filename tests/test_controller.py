@@ -10,7 +10,7 @@ import pytest
 from engine.errors import ControllerAlarm, DpmRefused, RobotError
 from engine.geometry import invert_transform, pose_from_xyzwpr_mmdeg
 from engine.robot.controller import RP_PER_SIGMA, SimController, apply_offset
-from engine.robot.joints import fanuc_to_urdf
+from engine.robot.joints import fanuc_to_urdf, urdf_to_fanuc
 from engine.sim.cell import SimCell
 
 
@@ -119,7 +119,8 @@ def test_joint_speed_limit_slows_the_move(lrmate_spec) -> None:
     q_prev, peak = ctl.q_cmd.copy(), np.zeros(6)
     while ctl.moving:
         cell.advance(cell.spec.controller.itp)
-        peak = np.maximum(peak, np.abs(ctl.q_cmd - q_prev) / cell.spec.controller.itp)
+        dj = urdf_to_fanuc(ctl.q_cmd - q_prev)  # the FANUC axes' speeds are limited
+        peak = np.maximum(peak, np.abs(dj) / cell.spec.controller.itp)
         q_prev = ctl.q_cmd.copy()
     assert np.all(peak <= ctl.v_joint * 1.02)
     assert peak[5] > 0.9 * ctl.v_joint[5]  # J6 leads, at its limit
@@ -346,3 +347,60 @@ def test_numbers_must_be_integers() -> None:
         ctl.set_user_frame(1.5, np.eye(4))  # type: ignore[arg-type]
     with pytest.raises(RobotError, match=r"allowed integers 1\.\.100"):
         ctl.write_register(True, np.eye(4))  # type: ignore[arg-type]
+
+
+def test_joint_move_then_cartesian_motion_does_not_jump() -> None:
+    cell = _cell()
+    ctl = cell.controller
+    ctl.move_joint(fanuc_to_urdf(np.radians([20, 10, -20, 0, -60, 0])))
+    _wait_done(cell)
+    ctl.dpm_enable()
+    ctl.dpm_write(np.array([1e-5, 0, 0, 0, 0, 0]))
+    assert _max_tcp_step(cell, 20) < 0.05e-3
+    ctl.dpm_disable()
+    ctl.move_linear(ctl.current_pose(), 0.1)
+    assert _max_tcp_step(cell, 40) < 1e-5
+
+
+def test_fanuc_j3_speed_limited_in_a_joint_move() -> None:
+    cell = _cell()
+    ctl = cell.controller
+    itp = cell.spec.controller.itp
+    ctl.move_joint(fanuc_to_urdf(np.radians([0, 50, -100, 0, -70, 0])))
+    q_prev, peak = ctl.q_cmd.copy(), np.zeros(6)
+    while ctl.moving:
+        cell.advance(itp)
+        peak = np.maximum(peak, np.abs(urdf_to_fanuc(ctl.q_cmd - q_prev)) / itp)
+        q_prev = ctl.q_cmd.copy()
+    assert np.all(peak <= ctl.v_joint * 1.001)
+
+
+def test_dpm_into_the_wrist_singularity_alarms() -> None:
+    cell = _cell()
+    ctl = cell.controller
+    ctl.move_joint(fanuc_to_urdf(np.radians([0, 10, -20, 0.5, -3, 0])))
+    _wait_done(cell)
+    ctl.dpm_enable()
+    itp = cell.spec.controller.itp
+    q_prev = ctl.q_cmd.copy()
+    for _ in range(2000):
+        if ctl.alarm is not None:
+            break
+        if ctl.dpm.consumed:
+            # Turn the tool about J5's axis, toward J5 = 0, in user-frame WPR increments.
+            J = ctl.arm.jacobian(ctl.q_cmd)
+            w = J[3:, 4] / np.linalg.norm(J[3:, 4])
+            w_U = ctl.uframes[1][:3, :3].T @ w
+            ctl.dpm_write(np.concatenate([np.zeros(3), np.radians(0.02) * w_U]))
+        cell.advance(itp)
+        dj = urdf_to_fanuc(ctl.q_cmd - q_prev)
+        assert np.all(np.abs(dj) <= ctl.v_joint * itp * 1.06)  # never beyond the speed limits
+        q_prev = ctl.q_cmd.copy()
+    assert ctl.alarm is not None and ctl.alarm.code == "MOTN-023"
+
+
+@pytest.mark.parametrize("speed", ["fast", None, True, -0.1])
+def test_speed_must_be_a_number(speed: object) -> None:
+    ctl = _cell().controller
+    with pytest.raises(RobotError, match="speed"):
+        ctl.move_linear(ctl.current_pose(), speed)  # type: ignore[arg-type]

@@ -128,3 +128,27 @@ def test_tracking_off_and_on_resumes_on_the_grid() -> None:
     f = stream.next_frame()
     assert f.t_exposure >= 0.5 - 1e-9
     assert f.t_exposure * 29.0 == pytest.approx(round(f.t_exposure * 29.0))
+
+
+def test_frames_never_exposed_are_not_counted_as_dropped() -> None:
+    cell = SimCell("lrmate200ic", seed=0)
+    stream = SimTrackerStream(cell)
+    stream.next_frame()
+    cell.set_tracking(False)
+    cell.advance(10.0)  # no exposures: nothing to lose
+    cell.set_tracking(True)
+    cell.advance(1.0)
+    stream.next_frame()
+    assert stream.dropped == 0
+
+
+def test_tracking_toggle_never_repeats_an_index() -> None:
+    cell = SimCell("lrmate200ic", seed=0)
+    stream = SimTrackerStream(cell)
+    cell.advance_to(29 * cell.tracker.period)
+    cell.set_tracking(False)
+    cell.set_tracking(True)
+    cell.advance(0.5)
+    indices = [f.index for f in cell.frames]
+    assert len(indices) == len(set(indices))
+    del stream

@@ -66,6 +66,15 @@ def test_malformed_values_named(
         ArmModel(path)
 
 
+def test_names_and_links_checked(tmp_path: Path, lrmate: ArmModel) -> None:
+    path = _broken(tmp_path, lrmate.urdf_path, '<child link="link_3"/>', '<child link="link_9"/>')
+    with pytest.raises(ConfigError, match=r"joint 'joint_3' <child link='link_9'> names no link"):
+        ArmModel(path)
+    path = _broken(tmp_path, lrmate.urdf_path, 'name="joint_3"', 'name="joint_2"')
+    with pytest.raises(ConfigError, match=r"joint name\(s\) \['joint_2'\] appear more than once"):
+        ArmModel(path)
+
+
 def test_inertia_must_be_positive_definite(tmp_path: Path, lrmate: ArmModel) -> None:
     text = lrmate.urdf_path.read_text()
     start = text.index('<link name="link_2"')

@@ -30,3 +30,12 @@ def test_not_zeroed_and_out_of_travel() -> None:
     tc.zero(np.zeros(3))
     with pytest.raises(RobotError, match="travel"):
         tc.read(np.array([0.02, 0.0, 0.0]))
+
+
+def test_nan_refused() -> None:
+    tc = TriCal()
+    with pytest.raises(RobotError, match="finite"):
+        tc.zero(np.array([np.nan, 0.0, 0.0]))
+    tc.zero(np.zeros(3))
+    with pytest.raises(RobotError, match="finite"):
+        tc.read(np.array([0.0, np.inf, 0.0]))

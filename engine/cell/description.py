@@ -353,11 +353,11 @@ def load_cell(name_or_path: str | Path) -> CellSpec:
         ),
     )
     root.check_unknown()
-    _check_consistency(spec, robot, dpm)
+    _check_consistency(spec, robot, dpm, io)
     return spec
 
 
-def _check_consistency(spec: CellSpec, robot: Table, dpm: Table) -> None:
+def _check_consistency(spec: CellSpec, robot: Table, dpm: Table, io: Table) -> None:
     """Checks across fields and against the URDF: home inside the joint limits, DPM limits."""
     root, _ = check_urdf(spec.urdf)
     joints = {j.get("name"): j for j in root.findall("joint")}
@@ -371,6 +371,13 @@ def _check_consistency(spec: CellSpec, robot: Table, dpm: Table) -> None:
                 f"J{k + 1} = {np.degrees(spec.home_joints[k]):.3f} is outside the joint limits; "
                 f"allowed {np.degrees(lo):.3f} to {np.degrees(hi):.3f} (FANUC convention)",
             )
+    sig = spec.controller.io
+    if sig.di_start == sig.di_finish or sig.do_ready == sig.do_done:
+        raise io._fail(
+            "di_start",
+            f"and the other handshake signals must differ: DI start/finish "
+            f"{sig.di_start}/{sig.di_finish}, DO ready/done {sig.do_ready}/{sig.do_done}",
+        )
     d = spec.controller.dpm
     if d.max_per_itp_pos > d.max_per_path_pos or d.max_per_itp_rot > d.max_per_path_rot:
         raise dpm._fail(

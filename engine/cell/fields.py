@@ -32,6 +32,8 @@ class Table:
 
     def _get(self, key: str, default: Any = None) -> Any:
         self._used.add(key)
+        if key not in self.data and default is None:
+            raise self._fail(key, "is missing")
         return self.data.get(key, default)
 
     def _name(self, key: str) -> str:
@@ -47,7 +49,7 @@ class Table:
     def table(self, key: str) -> Table:
         value = self._get(key)
         if not isinstance(value, dict):
-            raise self._fail(key, "is missing or is not a table")
+            raise self._fail(key, "is not a table")
         child = Table(value, self.path, self._name(key))
         self._children.append(child)
         return child
@@ -55,7 +57,7 @@ class Table:
     def tables(self, key: str) -> list[Table]:
         value = self._get(key)
         if not isinstance(value, list) or not all(isinstance(v, dict) for v in value):
-            raise self._fail(key, "is missing or is not an array of tables ([[...]])")
+            raise self._fail(key, "is not an array of tables ([[...]])")
         children = [Table(v, self.path, f"{self._name(key)}[{i}]") for i, v in enumerate(value)]
         self._children += children
         return children

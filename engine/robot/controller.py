@@ -18,7 +18,7 @@ from engine.cell.description import ControllerSpec
 from engine.errors import ControllerAlarm, DpmRefused, GeometryError, RobotError
 from engine.geometry import apply_pose_error, check_transform, invert_transform
 from engine.robot.dpm import DpmChannel
-from engine.robot.joints import urdf_to_fanuc
+from engine.robot.joints import fanuc_to_urdf, urdf_to_fanuc
 from engine.robot.model import ArmModel, IkFailure
 from engine.robot.motion import JointPath, LinearPath
 
@@ -229,10 +229,15 @@ class SimController:
         """
         self._check_ready()
         T_U_T = _pose(T_U_T, "linear move target")
-        if not np.isfinite(speed) or not 0 < speed <= self.spec.linear_speed:
+        if (
+            isinstance(speed, bool)
+            or not isinstance(speed, int | float | np.floating)
+            or not np.isfinite(speed)
+            or not 0 < speed <= self.spec.linear_speed
+        ):
             raise RobotError(
-                f"speed {speed * 1e3} mm/s out of range; allowed > 0 and "
-                f"<= {self.spec.linear_speed * 1e3} mm/s"
+                f"speed {speed!r} m/s invalid; allowed a number > 0 and "
+                f"<= {self.spec.linear_speed} m/s ({self.spec.linear_speed * 1e3:g} mm/s)"
             )
         spec = self.spec
         path = LinearPath.plan(
@@ -256,8 +261,9 @@ class SimController:
         if path.profile.duration > 0:
             # The largest dq/ds along the path times the profile's peak ds/dt: slow the whole
             # move down if a joint would exceed its speed (and again per period if needed).
-            dq_ds = np.abs(np.diff(np.array(qs), axis=0)) / np.diff(s_grid)[:, None]
-            ratio = float(np.max(dq_ds.max(axis=0) * path.profile.v_peak / self.v_joint))
+            dj = urdf_to_fanuc(np.diff(np.array(qs), axis=0))  # FANUC axes' motions
+            dj_ds = np.abs(dj) / np.diff(s_grid)[:, None]
+            ratio = float((dj_ds.max(axis=0) * path.profile.v_peak / self.v_joint).max())
             if ratio > 1.0:
                 path = path.with_profile(path.profile.scaled(1.0 / ratio))
         self._start(path)
@@ -278,9 +284,13 @@ class SimController:
         if self.dpm.enabled:
             raise RobotError("joint motion refused: DPM tracking is active (Track End first)")
         self._check_limits(q1)
+        # Joint interpolation in the FANUC axes, whose speeds the limits are for.
         self._start(
             JointPath.plan(
-                self.q_cmd.copy(), q1.copy(), self.v_joint * speed_fraction, JOINT_ACCEL_TIME
+                urdf_to_fanuc(self.q_cmd),
+                urdf_to_fanuc(q1),
+                self.v_joint * speed_fraction,
+                JOINT_ACCEL_TIME,
             )
         )
 
@@ -333,28 +343,55 @@ class SimController:
             return
         self._servo_busy = True
         itp = self.spec.itp
-        if isinstance(path, JointPath):  # never under DPM (refused)
+        if isinstance(path, JointPath):  # never under DPM (refused); planned in FANUC angles
             self._t_path += itp
-            self.q_cmd = path.q(self._t_path)
+            self.q_cmd = fanuc_to_urdf(path.q(self._t_path))
             return
-        if path is None:  # at rest, a DPM increment
-            self.q_cmd = self._ik(self._commanded_B_T(self._base_B_T), self.q_cmd)
-            self._check_limits(self.q_cmd)
-            return
-        t = min(self._t_path + itp, path.profile.duration)
-        q = self._ik(self._commanded_B_T(path.pose(t)), self.q_cmd)
-        # Joint speed at run time too (DPM offsets, samples between the planning checks):
-        # take a shorter step along the path when a joint would exceed its speed.
-        ratio = float((np.abs(q - self.q_cmd) / (self.v_joint * itp)).max())
-        if ratio > 1.0 and t < path.profile.duration:
-            t = self._t_path + itp / ratio
-            q = self._ik(self._commanded_B_T(path.pose(t)), self.q_cmd)
+        # Cartesian: the path's pose (or the held pose) with the DPM offsets.
+        t0 = self._t_path
+        t = t0 if path is None else min(t0 + itp, path.profile.duration)
+        q = self._cartesian_q(path, t)
+        ratio = self._speed_ratio(q)
+        if ratio > 1.0:
+            # A joint would exceed its speed (DPM offsets, or between the planning samples):
+            # take a shorter step along the path and only part of the DPM increment, the rest
+            # staying pending for the next periods.
+            if path is not None:
+                t = t0 + (t - t0) / ratio
+            if step is not None:
+                self.dpm.give_back(step * (1.0 - 1.0 / ratio))
+            q = self._cartesian_q(path, t)
+            ratio = self._speed_ratio(q)
+            if ratio > 1.05:
+                self._raise(
+                    "MOTN-023",
+                    f"In singularity: a joint would move at {ratio:.1f} times its speed limit",
+                )
+        if self.arm.singularity_measure(q) < SINGULARITY_LIMIT:
+            self._raise(
+                "MOTN-023",
+                "In singularity (smallest Jacobian singular value "
+                f"{self.arm.singularity_measure(q):.1e} m/rad)",
+            )
         self._check_limits(q)
         self._t_path = t
-        self._base_B_T = path.pose(t)
+        if path is not None:
+            self._base_B_T = path.pose(t)
         self.q_cmd = q
 
+    def _cartesian_q(self, path: LinearPath | None, t: float) -> NDArray[np.float64]:
+        base = self._base_B_T if path is None else path.pose(t)
+        return self._ik(self._commanded_B_T(base), self.q_cmd)
+
+    def _speed_ratio(self, q: NDArray[np.float64]) -> float:
+        """Largest joint speed of a step from ``q_cmd`` to ``q``, as a fraction of its limit
+        (FANUC axes: J3's motor turns with J3 − J2 of the URDF)."""
+        dj = urdf_to_fanuc(q - self.q_cmd)
+        return float((np.abs(dj) / (self.v_joint * self.spec.itp)).max())
+
     def _finish(self) -> None:
+        if isinstance(self._path, JointPath):  # the base pose follows joint motion at its end
+            self._base_B_T = self._tool_in_world(self.q_cmd)
         self._path = None
         self.do[self.spec.io.do_done] = True
         self.stop_error = self._draw_stop_error()

@@ -59,7 +59,10 @@ class DpmChannel:
             DpmRefused: DPM is not enabled, the previous offset is not consumed yet, or the
                 offset is not six finite numbers.
         """
-        d = np.asarray(offset, dtype=np.float64)
+        try:
+            d = np.asarray(offset, dtype=np.float64)
+        except (TypeError, ValueError):
+            d = np.full(1, np.nan)
         if d.shape != (6,) or not np.isfinite(d).all():
             raise DpmRefused(
                 f"DPM offset must be 6 finite numbers (x, y, z, w, p, r), got {offset!r}"
@@ -78,6 +81,13 @@ class DpmChannel:
         self.clamped |= bool((cut != d).any())
         self.pending = cut
         self._busy = bool(cut.any())
+
+    def give_back(self, part: NDArray[np.float64]) -> None:
+        """Return part of the last consumed step to ``$INI_OFS`` (the controller could not
+        apply it in this period: a joint would exceed its speed)."""
+        self.pending = self.pending + part
+        self.total = self.total - part
+        self._busy = bool(self.pending.any())
 
     def consume(self) -> NDArray[np.float64] | None:
         """Apply one interpolation period's share; returns it, or None when nothing is pending."""

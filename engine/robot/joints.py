@@ -18,7 +18,7 @@ N_JOINTS = 6
 
 def _as_joints(values: ArrayLike, what: str) -> NDArray[np.float64]:
     q = np.array(values, dtype=np.float64)
-    if q.shape != (N_JOINTS,):
+    if q.ndim == 0 or q.shape[-1] != N_JOINTS:
         raise RobotError(f"{what}: expected {N_JOINTS} joint values, got shape {q.shape}")
     if not np.all(np.isfinite(q)):
         raise RobotError(f"{what} must be finite, got {q.tolist()}")
@@ -26,14 +26,16 @@ def _as_joints(values: ArrayLike, what: str) -> NDArray[np.float64]:
 
 
 def fanuc_to_urdf(joints_fanuc: ArrayLike) -> NDArray[np.float64]:
-    """Convert FANUC joint angles J1..J6 to URDF joint values (same unit)."""
+    """Convert FANUC joint angles J1..J6 to URDF joint values (same unit; also rates and
+    differences, and arrays of shape (..., 6))."""
     q = _as_joints(joints_fanuc, "FANUC joint angles")
-    q[2] += q[1]
+    q[..., 2] += q[..., 1]
     return q
 
 
 def urdf_to_fanuc(q_urdf: ArrayLike) -> NDArray[np.float64]:
-    """Convert URDF joint values to FANUC joint angles J1..J6 (same unit)."""
+    """Convert URDF joint values to FANUC joint angles J1..J6 (same unit; also rates and
+    differences, and arrays of shape (..., 6))."""
     j = _as_joints(q_urdf, "URDF joint values")
-    j[2] -= j[1]
+    j[..., 2] -= j[..., 1]
     return j

@@ -28,7 +28,10 @@ class TriCal:
 
     def zero(self, p_B: NDArray[np.float64]) -> None:
         """Set the indicators to zero with the tool's sphere centre at ``p_B`` (World, m)."""
-        self._zero_B = np.asarray(p_B, dtype=np.float64).copy()
+        p = np.asarray(p_B, dtype=np.float64)
+        if p.shape != (3,) or not np.isfinite(p).all():
+            raise RobotError(f"TriCal zero: position must be 3 finite numbers [m], got {p_B!r}")
+        self._zero_B = p.copy()
 
     def read(self, p_B: NDArray[np.float64]) -> NDArray[np.float64]:
         """Readings E_x, E_y, E_z [m], quantised to 0.001 mm.
@@ -38,7 +41,10 @@ class TriCal:
         """
         if self._zero_B is None:
             raise RobotError("TriCal is not zeroed: zero it at the reference pose first")
-        d = self.R_B_I.T @ (np.asarray(p_B) - self._zero_B)
+        p = np.asarray(p_B, dtype=np.float64)
+        if p.shape != (3,) or not np.isfinite(p).all():
+            raise RobotError(f"TriCal read: position must be 3 finite numbers [m], got {p_B!r}")
+        d = self.R_B_I.T @ (p - self._zero_B)
         if np.any(np.abs(d) > TRAVEL):
             raise RobotError(
                 f"TriCal out of travel: displacement {np.round(d * 1e3, 3)} mm, "

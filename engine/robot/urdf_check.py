@@ -133,6 +133,11 @@ def check_urdf(path: Path) -> tuple[ET.Element, list[Primitive]]:
         raise ConfigError(f"{path}: not well-formed XML ({exc})") from None
     if root.tag != "robot":
         raise ConfigError(f"{path}: root element is <{root.tag}>, expected <robot>")
+    for tag in ("link", "joint"):
+        names = [e.get("name") for e in root.findall(tag)]
+        dups = sorted({str(n) for n in names if names.count(n) > 1})
+        if dups:
+            raise ConfigError(f"{path}: {tag} name(s) {dups} appear more than once")
     links = {link.get("name"): link for link in root.findall("link")}
     for name, link in links.items():
         _check_numbers(path, f"link {name!r}", link)
@@ -143,6 +148,13 @@ def check_urdf(path: Path) -> tuple[ET.Element, list[Primitive]]:
     joints = {j.get("name"): j for j in root.findall("joint")}
     for name, joint in joints.items():
         _check_numbers(path, f"joint {name!r}", joint)
+        for end in ("parent", "child"):
+            elem = joint.find(end)
+            target = None if elem is None else elem.get("link")
+            if target not in links:
+                raise ConfigError(
+                    f"{path}: joint {name!r} <{end} link={target!r}> names no link of the file"
+                )
     for name in ARM_JOINTS:
         arm_joint = joints.get(name)
         if arm_joint is None:

@@ -51,6 +51,11 @@ class SimCell:
         robot_seed: int | None = None,
         realtime: bool = False,
     ) -> None:
+        for name, value in (("seed", seed), ("robot_seed", robot_seed)):
+            if value is not None and (
+                isinstance(value, bool) or not isinstance(value, int) or value < 0
+            ):
+                raise SimError(f"{name} must be a non-negative integer, got {value!r}")
         self.spec = spec if isinstance(spec, CellSpec) else load_cell(spec)
         spec = self.spec
         self.seed = seed
@@ -86,6 +91,7 @@ class SimCell:
         self._exposures = 0
         self._in_flight: deque[TrackerFrame] = deque()
         self.frames: deque[TrackerFrame] = deque(maxlen=FRAME_QUEUE)
+        self.n_delivered = 0  # frames delivered so far; the queue holds the last FRAME_QUEUE
 
     # -- ground truth -------------------------------------------------------------------
 
@@ -148,6 +154,7 @@ class SimCell:
                     break
                 self.clock.advance_to(t_next)
                 self.frames.append(self._in_flight.popleft())
+                self.n_delivered += 1
                 continue
             if t_next > t:
                 break
@@ -166,5 +173,7 @@ class SimCell:
     def set_tracking(self, on: bool) -> None:
         """Turn tracker frames on or off; when on again, exposures resume on the 29 Hz grid."""
         if on and not self.tracking:
-            self._exposures = int(np.ceil(self.clock.now / self.tracker.period))
+            self._exposures = max(
+                self._exposures, int(np.ceil(self.clock.now / self.tracker.period))
+            )
         self.tracking = on

@@ -110,7 +110,7 @@ class SimTrackerStream:
 
     def __init__(self, cell: SimCell) -> None:
         self.cell = cell
-        self._next_index = 0
+        self._next = cell.n_delivered - len(cell.frames)  # sequence number of the next read
         self.dropped = 0
 
     @property
@@ -125,22 +125,19 @@ class SimTrackerStream:
         """
         cell = self.cell
         while True:
-            if cell.frames and cell.frames[-1].index >= self._next_index:
-                # Oldest unread frame: scan back from the newest (usually one step).
-                i = len(cell.frames) - 1
-                while i > 0 and cell.frames[i - 1].index >= self._next_index:
-                    i -= 1
-                frame = cell.frames[i]
-                if i == 0 and frame.index > self._next_index and self._next_index > 0:
-                    self.dropped += frame.index - self._next_index
-                self._next_index = frame.index + 1
+            oldest = cell.n_delivered - len(cell.frames)  # sequence number of frames[0]
+            if self._next < oldest:  # fell behind the queue: those frames are gone
+                self.dropped += oldest - self._next
+                self._next = oldest
+            if self._next < cell.n_delivered:
+                frame = cell.frames[self._next - oldest]
+                self._next += 1
                 return frame
             if not cell.tracking and not cell._in_flight:
                 raise TrackerError("tracker is off: turn it on with SimCell.set_tracking(True)")
             # The next frame that will exist: in flight, or still to be exposed.
             upcoming = cell._in_flight[0].index if cell._in_flight else cell._exposures
-            k = max(self._next_index, upcoming)
-            t = k * cell.tracker.period + cell.spec.tracker.latency
+            t = upcoming * cell.tracker.period + cell.spec.tracker.latency
             cell.advance_to(max(cell.now, t) + 1e-9)
 
     def latest(self) -> TrackerFrame | None:

@@ -100,7 +100,8 @@ def fit_noise(
         block_ptp: (3,) peak-to-peak of the block RMS values [m].
         points_model: (N, 3) the model's targets in its frame [m] (all visible).
         T_C_M: Pose of the model in C during the record.
-        p_M: The point whose position was recorded, in the model frame (the TCP).
+        p_M: The point whose position was recorded, in the model frame (for the paper's
+            record, the centroid of the targets: where the C-Track puts a model's frame).
         reference_distance: Range at which the per-target σ are given [m].
         rate: Frame rate [Hz]. drift_tau: Drift correlation time [s].
 
