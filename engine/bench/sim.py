@@ -78,6 +78,16 @@ def run_scenario(cell: SimCell, seconds: float) -> dict:
     }
 
 
+def cpu_reference() -> float:
+    """Seconds for a fixed pure-Python loop (10⁶ additions): the machine's speed at the time
+    of the run, so that results from a slow and a fast moment can be compared."""
+    t0 = time.perf_counter()
+    total = 0
+    for i in range(1_000_000):
+        total += i
+    return time.perf_counter() - t0
+
+
 def bench_sim(
     robot: str = "lrmate200ic", *, seconds: float = 10.0, repeats: int = 3, seed: int = 0
 ) -> dict:
@@ -88,9 +98,10 @@ def bench_sim(
         os.sched_setaffinity(0, {min(cpus)})
     try:
         run_scenario(make_cell(robot, seed), 1.0)  # warm-up: imports, caches, CPU clock
-        walls, info = [], {}
+        walls, refs, info = [], [], {}
         for k in range(repeats):
             cell = make_cell(robot, seed + k)  # set-up (URDF, models) is not part of the run
+            refs.append(cpu_reference())
             t0 = time.perf_counter()
             info = run_scenario(cell, seconds)
             walls.append(time.perf_counter() - t0)
@@ -104,6 +115,7 @@ def bench_sim(
         "realtime_factor": round(float(np.median(factors)), 1),
         "realtime_factor_best": round(max(factors), 1),
         "wall_seconds": [round(w, 4) for w in walls],
+        "cpu_reference_s": round(float(np.median(refs)), 4),
         "target": 100.0,
         **info,
         "python": platform.python_version(),

@@ -180,6 +180,12 @@ class SimController:
     def moving(self) -> bool:
         return self._path is not None
 
+    @property
+    def idle(self) -> bool:
+        """At rest with nothing to do: no motion, no DPM offset pending, servos caught up, so
+        an interpolation period changes nothing."""
+        return self._path is None and self.dpm.consumed and not self._servo_busy
+
     def _raise(self, code: str, message: str) -> None:
         """Raise an alarm: motion stops where the motors are, DPM tracking ends."""
         self.alarm = ControllerAlarm(code, message)
@@ -367,11 +373,10 @@ class SimController:
                     "MOTN-023",
                     f"In singularity: a joint would move at {ratio:.1f} times its speed limit",
                 )
-        if self.arm.singularity_measure(q) < SINGULARITY_LIMIT:
+        # A planned path was checked at its samples; a DPM offset can take the arm anywhere.
+        if step is not None and (sigma := self.arm.singularity_measure(q)) < SINGULARITY_LIMIT:
             self._raise(
-                "MOTN-023",
-                "In singularity (smallest Jacobian singular value "
-                f"{self.arm.singularity_measure(q):.1e} m/rad)",
+                "MOTN-023", f"In singularity (smallest Jacobian singular value {sigma:.1e} m/rad)"
             )
         self._check_limits(q)
         self._t_path = t
@@ -386,7 +391,8 @@ class SimController:
     def _speed_ratio(self, q: NDArray[np.float64]) -> float:
         """Largest joint speed of a step from ``q_cmd`` to ``q``, as a fraction of its limit
         (FANUC axes: J3's motor turns with J3 − J2 of the URDF)."""
-        dj = urdf_to_fanuc(q - self.q_cmd)
+        dj = q - self.q_cmd
+        dj[2] -= dj[1]  # urdf_to_fanuc of a difference, inline: this runs every period
         return float((np.abs(dj) / (self.v_joint * self.spec.itp)).max())
 
     def _finish(self) -> None:

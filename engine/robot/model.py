@@ -115,13 +115,14 @@ class ArmModel:
         T_B_F: NDArray[np.float64],
         q0: NDArray[np.float64],
         *,
-        tol: float = 1e-9,
+        tol: float = 1e-8,
         max_iter: int = 50,
     ) -> NDArray[np.float64]:
         """Joint values that put the faceplate at ``T_B_F``, by Newton iterations from ``q0``.
 
         From a nearby ``q0`` (one interpolation period away) it converges in one or two steps.
-        ``tol`` bounds the norm of the residual [m and rad combined].
+        ``tol`` bounds the norm of the residual [m and rad combined]: 1e-8 is 10 nm, far below
+        a FANUC axis encoder's resolution (about 6 µrad, 2²⁰ counts a turn).
 
         Raises:
             IkFailure: No convergence within ``max_iter`` (out of reach or singular).

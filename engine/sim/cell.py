@@ -160,8 +160,16 @@ class SimCell:
                 break
             self.clock.advance_to(t_next)
             if t_itp <= t_exp:
-                self.controller.step()
-                self._ticks += 1
+                if self.controller.idle:
+                    # Periods of a controller at rest change nothing: skip to the last one
+                    # before the next exposure, delivery or ``t`` (exact, and cheap).
+                    t_stop = min(
+                        t_exp, t, self._in_flight[0].t_delivery if self._in_flight else np.inf
+                    )
+                    self._ticks = max(self._ticks + 1, int(t_stop / itp + 1e-9))
+                else:
+                    self.controller.step()
+                    self._ticks += 1
             else:
                 self._in_flight.append(self._expose(t_exp))
                 self._exposures += 1
