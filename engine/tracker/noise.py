@@ -33,7 +33,6 @@ class NoiseModel:
         self.spec = spec
         self.rng = rng
         self._sigma_ref = np.array([*spec.sigma_lateral, spec.sigma_depth])
-        self._powers = np.array([1.0, 1.0, 2.0])
         self._drift = rng.normal(0.0, 1.0, 3) * spec.drift_sigma  # start in steady state
         self._t_drift: float | None = None
         # Systematic field: for each axis a plane wave along a random direction. It belongs to
@@ -51,8 +50,9 @@ class NoiseModel:
     def sigma(self, points_C: NDArray[np.float64]) -> NDArray[np.float64]:
         """(N, 3) standard deviation of the white noise of targets at ``points_C``."""
         scale = points_C[:, 2:3] * (1.0 / self.spec.reference_distance)
-        # [s, s, s²] per target: lateral ∝ range, depth ∝ range².
-        return self._sigma_ref * scale**self._powers
+        out = self._sigma_ref * scale  # lateral ∝ range ...
+        out[:, 2:] *= scale  # ... depth ∝ range²
+        return out
 
     def systematic(self, points_C: NDArray[np.float64]) -> NDArray[np.float64]:
         """(N, 3) static error of the measuring volume at ``points_C``."""
@@ -72,5 +72,5 @@ class NoiseModel:
 
     def measure(self, points_C: NDArray[np.float64], t: float) -> NDArray[np.float64]:
         """Measured positions of targets truly at ``points_C`` in a frame exposed at ``t``."""
-        white = self.rng.normal(size=points_C.shape) * self.sigma(points_C)
+        white = self.rng.standard_normal(points_C.shape) * self.sigma(points_C)
         return points_C + self.systematic(points_C) + self.drift(t) + white
