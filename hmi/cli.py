@@ -8,21 +8,15 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from engine.cli.main import cell_argument
+from engine.cli.main import add_cell_arguments
 
 
 def add_command(sub: Any) -> None:
     """Register ``dpc hmi`` on the ``dpc`` subparsers."""
     hmi = sub.add_parser("hmi", help="serve the live cell in the browser")
-    hmi.add_argument(
-        "--robot",
-        type=cell_argument,
-        default="lrmate200ic",
-        help="cell name or cell file (default lrmate200ic)",
-    )
+    add_cell_arguments(hmi)
     hmi.add_argument("--host", default="127.0.0.1", help="address to bind (default: loopback)")
     hmi.add_argument("--port", type=int, default=8080)
-    hmi.add_argument("--seed", type=int, default=0)
 
     def run(args: argparse.Namespace) -> None:
         from hmi.app import serve

@@ -67,33 +67,33 @@ def positive(kind: type, upper: float) -> Callable[[str], float]:
     return parse
 
 
+def add_cell_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--robot`` and ``--seed``, shared by every subcommand that runs a cell."""
+    parser.add_argument(
+        "--robot",
+        type=cell_argument,
+        default="lrmate200ic",
+        help="cell name or cell file (default lrmate200ic)",
+    )
+    parser.add_argument("--seed", type=int, default=0, help="seed of the run (default 0)")
+
+
 def build_parser(argv: Sequence[str] = ()) -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="dpc", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
 
     rep = sub.add_parser("reproduce", help="reproduce a figure of the paper on the simulated cell")
     rep.add_argument("item", choices=["noise"], help="which figure")
-    rep.add_argument(
-        "--robot",
-        type=cell_argument,
-        default="lrmate200ic",
-        help="cell name or cell file (default lrmate200ic)",
-    )
+    add_cell_arguments(rep)
     rep.add_argument(
         "--repeats", type=positive(int, 10_000), default=100, help="independent runs (default 100)"
     )
-    rep.add_argument("--seed", type=int, default=0)
     rep.add_argument("--json", action="store_true", help="print one JSON object")
     rep.set_defaults(run=_reproduce, show=_print_rows)
 
     bench = sub.add_parser("bench", help="benchmarks (speed targets)")
     bench.add_argument("item", choices=["sim"], help="which benchmark")
-    bench.add_argument(
-        "--robot",
-        type=cell_argument,
-        default="lrmate200ic",
-        help="cell name or cell file (default lrmate200ic)",
-    )
+    add_cell_arguments(bench)
     bench.add_argument(
         "--seconds",
         type=positive(float, 3600.0),
@@ -101,7 +101,6 @@ def build_parser(argv: Sequence[str] = ()) -> argparse.ArgumentParser:
         help="simulated scenario length [s]",
     )
     bench.add_argument("--repeats", type=positive(int, 1000), default=7)
-    bench.add_argument("--seed", type=int, default=0)
     bench.add_argument("--json", action="store_true", help="print one JSON object")
     bench.set_defaults(run=_bench, show=lambda r: print(json.dumps(r, indent=2)))
 
