@@ -1,0 +1,5 @@
+"""The control law: the paper's PID (equation 15) on the six pose-error components."""
+
+from engine.control.pid import Pid, PidGains
+
+__all__ = ["Pid", "PidGains"]
