@@ -26,7 +26,7 @@ def test_every_call_takes_the_latency() -> None:
         link.read_pose,
         link.read_joints,
         lambda: link.get_do(101),
-        lambda: link.set_di(101, True),
+        lambda: link.set_di(7, True),
         link.dpm_enable,
         link.dpm_consumed,
     ):

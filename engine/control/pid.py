@@ -43,14 +43,18 @@ class PidGains:
         InputError: A gain is negative, NaN, or Kp is so large that the loop diverges.
     """
 
-    kp: NDArray[np.float64]
-    ki: NDArray[np.float64] = field(default_factory=lambda: np.zeros(6))  # [1/s]
-    kd: NDArray[np.float64] = field(default_factory=lambda: np.zeros(6))  # [s]
+    kp: ArrayLike
+    ki: ArrayLike = field(default_factory=lambda: np.zeros(6))  # [1/s]
+    kd: ArrayLike = field(default_factory=lambda: np.zeros(6))  # [s]
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "kp", _axes(self.kp, "Kp", 0.0, KP_MAX))
         object.__setattr__(self, "ki", _axes(self.ki, "Ki [1/s]", 0.0, 50.0))
         object.__setattr__(self, "kd", _axes(self.kd, "Kd [s]", 0.0, 5.0))
+
+    def arrays(self) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+        """(Kp, Ki, Kd), each (6,)."""
+        return np.asarray(self.kp), np.asarray(self.ki), np.asarray(self.kd)
 
 
 class Pid:
@@ -82,17 +86,17 @@ class Pid:
             raise InputError(f"PID error must be 6 finite numbers, got {error!r}")
         if not math.isfinite(dt) or dt <= 0:
             raise InputError(f"PID dt {dt} invalid; allowed > 0 s")
-        g = self.gains
-        if self._e_prev is not None and g.kd.any():
+        kp, ki, kd = self.gains.arrays()
+        if self._e_prev is not None and kd.any():
             alpha = dt / (self.derivative_tau + dt)
             self._d += alpha * ((e - self._e_prev) / dt - self._d)
         self._e_prev = e
         # Conditional integration: not on an axis already saturated in the error's direction.
-        u_pi = g.kp * e + g.ki * self.integral + g.kd * self._d
+        u_pi = kp * e + ki * self.integral + kd * self._d
         saturated = (np.abs(u_pi) >= self.u_max) & (np.sign(u_pi) == np.sign(e))
         self.integral = np.where(saturated, self.integral, self.integral + e * dt)
         with np.errstate(divide="ignore", invalid="ignore"):
-            bound = np.where(g.ki > 0, self.u_max / g.ki, np.inf)
+            bound = np.where(ki > 0, self.u_max / ki, np.inf)
         self.integral = np.clip(self.integral, -bound, bound)
-        u = g.kp * e + g.ki * self.integral + g.kd * self._d
+        u = kp * e + ki * self.integral + kd * self._d
         return np.clip(u, -self.u_max, self.u_max)

@@ -114,6 +114,7 @@ class SimController:
         self._settle = 0.0  # [s] in position so far
         self._base_B_T = self._tool_in_world(self.q_cmd)
         self._servo_busy = False  # the servos still move toward q_cmd
+        self._tp_tracking = False  # the TP program's DPM tracking is on
 
     # -- frames -------------------------------------------------------------------------
 
@@ -184,7 +185,12 @@ class SimController:
     def idle(self) -> bool:
         """At rest with nothing to do: no motion, no DPM offset pending, servos caught up, so
         an interpolation period changes nothing."""
-        return self._path is None and self.dpm.consumed and not self._servo_busy
+        return (
+            self._path is None
+            and self.dpm.consumed
+            and not self._servo_busy
+            and not self._tp_waiting()
+        )
 
     def _raise(self, code: str, message: str) -> None:
         """Raise an alarm: motion stops where the motors are, DPM tracking ends."""
@@ -192,6 +198,8 @@ class SimController:
         self._path = None
         self.q_cmd = self.q_servo.copy()  # servo stop: hold where the motors are
         self.dpm.disable()
+        self._tp_tracking = False  # the TP program is aborted with the alarm
+        self.do[self.spec.io.do_ready] = False
         self._base_B_T = self._tool_in_world(self.q_cmd)
         raise self.alarm
 
@@ -324,8 +332,37 @@ class SimController:
 
     # -- the interpolation period ---------------------------------------------------------
 
+    def _tp_program(self) -> None:
+        """The TP program of DPC with DPM (the paper's Figure 11a): DI[start] starts tracking
+        and answers DO[ready]; DI[finish] ends it at rest (offsets consumed), DO[ready] off."""
+        io = self.spec.io
+        if self.alarm is not None:
+            return
+        if not self._tp_tracking and self.di.get(io.di_start, False) and not self.moving:
+            if not self.di.get(io.di_finish, False):
+                self.dpm_enable()
+                self._tp_tracking = True
+                self.do[io.do_ready] = True
+        elif (
+            self._tp_tracking
+            and self.di.get(io.di_finish, False)
+            and not self.moving
+            and self.dpm.consumed
+        ):
+            self.dpm_disable()
+            self._tp_tracking = False
+            self.do[io.do_ready] = False
+
+    def _tp_waiting(self) -> bool:
+        """The TP program would act at the next period."""
+        io = self.spec.io
+        start, finish = self.di.get(io.di_start, False), self.di.get(io.di_finish, False)
+        return (not self._tp_tracking and start and not finish) or (self._tp_tracking and finish)
+
     def step(self) -> None:
         """Advance one interpolation period."""
+        if self._tp_tracking or self.di:
+            self._tp_program()
         if self.alarm is None:
             with contextlib.suppress(ControllerAlarm):  # recorded in self.alarm; motion stopped
                 self._interpolate()

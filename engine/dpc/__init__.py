@@ -1,0 +1,1 @@
+"""Dynamic pose correction: the correction cycles of the paper, on any robot link and tracker."""

@@ -1,0 +1,67 @@
+"""The pose error of a cycle: the desired tool pose follows the measured workpiece (eq. 6)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from engine.errors import TrackerError
+from engine.filters import average_poses
+from engine.geometry import desired_tool_pose, invert_transform, pose_error
+from engine.interfaces import TrackerStream
+
+
+@dataclass(frozen=True)
+class TaughtPose:
+    """A desired pose taught at the cell: the tool in the workpiece frame, ``T_W_Tdes``."""
+
+    T_W_Tdes: NDArray[np.float64]
+    frames: int  # how many tracker frames were averaged
+
+
+def catch_up(stream: TrackerStream) -> None:
+    """Read and drop every frame already delivered, so that the next one is fresh (a loop
+    that was busy must not act on measurements from before it was ready)."""
+    latest = stream.latest()
+    if latest is None:
+        return
+    while stream.next_frame().index < latest.index:
+        pass
+
+
+def teach(stream: TrackerStream, frames: int = 30, *, max_frames: int = 300) -> TaughtPose:
+    """Record the tool-to-workpiece relation from ``frames`` averaged measurements.
+
+    Raises:
+        TrackerError: The tool or the workpiece is lost too often to collect them.
+    """
+    catch_up(stream)
+    relations = []
+    last = None
+    for _ in range(max_frames):
+        last = stream.next_frame()
+        T_C_T, T_C_W = last.pose("tool"), last.pose("workpiece")
+        if T_C_T is not None and T_C_W is not None:
+            relations.append(invert_transform(T_C_W) @ T_C_T)
+            if len(relations) == frames:
+                return TaughtPose(average_poses(np.array(relations)), frames)
+    reason = ""
+    if last is not None:
+        tool, work = last.models["tool"].lost_reason, last.models["workpiece"].lost_reason
+        reason = f"tool: {tool}; workpiece: {work}"
+    raise TrackerError(
+        f"teaching needs {frames} frames with tool and workpiece tracked, got "
+        f"{len(relations)} of {max_frames}: {reason}"
+    )
+
+
+def cycle_error(
+    T_C_T: NDArray[np.float64],
+    T_C_W: NDArray[np.float64],
+    taught: TaughtPose,
+    R_C_U: NDArray[np.float64],
+) -> NDArray[np.float64]:
+    """Equations 6–14: the error in the user frame [m, rad] from the measured tool and workpiece."""
+    return pose_error(T_C_T, desired_tool_pose(T_C_W, taught.T_W_Tdes), R_C_U)

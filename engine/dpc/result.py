@@ -1,0 +1,50 @@
+"""What a correction cycle reports."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+
+@dataclass
+class CycleRecord:
+    """Time series of a cycle, one row per error estimate."""
+
+    t: list[float] = field(default_factory=list)  # [s] since the start of the cycle
+    error: list[NDArray[np.float64]] = field(default_factory=list)  # measured [m, rad] in U
+    offset: list[NDArray[np.float64]] = field(default_factory=list)  # correction sent
+    truth: list[NDArray[np.float64]] = field(default_factory=list)  # true error, if known
+
+    def arrays(self) -> dict[str, NDArray[np.float64]]:
+        return {
+            "t": np.array(self.t),
+            "error": np.array(self.error).reshape(-1, 6),
+            "offset": np.array(self.offset).reshape(-1, 6),
+            "truth": np.array(self.truth).reshape(-1, 6),
+        }
+
+
+@dataclass
+class CycleResult:
+    """The outcome of one correction cycle.
+
+    Attributes:
+        converged: Every axis inside its tolerance, held for the dwell.
+        reason: ``converged``, or why not (timeout, diverged, model lost, alarm).
+        time_to_tolerance: From the start of correcting to the first estimate inside the
+            tolerance that then held [s]; None if never.
+        corrections: Offsets (or PR moves) sent.
+        final_error: The last measured error (x, y, z [m], w, p, r [rad]) in U.
+        max_offset: Largest correction sent per axis.
+        record: The time series.
+    """
+
+    converged: bool
+    reason: str
+    time_to_tolerance: float | None
+    corrections: int
+    final_error: NDArray[np.float64]
+    max_offset: NDArray[np.float64]
+    record: CycleRecord

@@ -1,0 +1,88 @@
+"""Settings of a correction cycle, validated before anything moves."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from engine.control import PidGains
+from engine.errors import InputError
+from engine.filters import BlockRms, PoseFilter, SlidingAverage
+
+Mode = Literal["dpm", "pr"]
+FilterKind = Literal["block_rms", "sliding"]
+MODES = ("dpm", "pr")
+FILTERS = ("block_rms", "sliding")
+DEG = math.pi / 180
+
+
+@dataclass(frozen=True)
+class DpcSettings:
+    """Everything that shapes one correction cycle.
+
+    Attributes:
+        mode: ``dpm`` streams offsets; ``pr`` corrects a position register and moves again.
+        filter: ``block_rms`` (the paper, equation 5 per block) or ``sliding`` (the average of
+            the last ``filter_length`` frames, every frame).
+        filter_length: Frames per estimate.
+        gains: PID gains per axis.
+        tolerance_pos: Every position axis within ± this [m].
+        tolerance_rot: Every orientation axis within ± this [rad].
+        dwell: The error must stay in tolerance this long [s] (0: one estimate is enough).
+        timeout: Give up after this long [s].
+        divergence: Abort when the error grows to this many times its initial size.
+        pr_speed: Speed of the corrective moves in ``pr`` mode [m/s].
+    """
+
+    mode: Mode = "dpm"
+    filter: FilterKind = "block_rms"
+    filter_length: int = 10
+    gains: PidGains = field(default_factory=lambda: PidGains(kp=0.6))
+    tolerance_pos: float = 0.050e-3
+    tolerance_rot: float = 0.050 * DEG
+    dwell: float = 0.0
+    timeout: float = 20.0
+    divergence: float = 3.0
+    pr_speed: float = 0.05
+
+    def __post_init__(self) -> None:
+        if self.mode not in MODES:
+            raise InputError(f"mode {self.mode!r} invalid; allowed: {', '.join(MODES)}")
+        if self.filter not in FILTERS:
+            raise InputError(f"filter {self.filter!r} invalid; allowed: {', '.join(FILTERS)}")
+        if (
+            isinstance(self.filter_length, bool)
+            or not isinstance(self.filter_length, int)
+            or not 1 <= self.filter_length <= 1000
+        ):
+            raise InputError(f"filter length {self.filter_length!r} invalid; allowed 1..1000")
+        for name, value, lo, hi in (
+            ("tolerance_pos [m]", self.tolerance_pos, 1e-6, 10e-3),
+            ("tolerance_rot [rad]", self.tolerance_rot, 1e-6, 5 * DEG),
+            ("dwell [s]", self.dwell, 0.0, 10.0),
+            ("timeout [s]", self.timeout, 0.1, 600.0),
+            ("divergence", self.divergence, 1.0, 100.0),
+            ("pr_speed [m/s]", self.pr_speed, 1e-4, 2.0),
+        ):
+            if (
+                not isinstance(value, int | float)
+                or not math.isfinite(value)
+                or not lo <= value <= hi
+            ):
+                raise InputError(f"{name} = {value!r} out of range; allowed {lo} to {hi}")
+        if not isinstance(self.gains, PidGains):
+            raise InputError("gains must be PidGains")
+
+    @property
+    def tolerance(self) -> NDArray[np.float64]:
+        """Per-axis tolerance (x, y, z [m], w, p, r [rad])."""
+        return np.array([self.tolerance_pos] * 3 + [self.tolerance_rot] * 3)
+
+    def make_filter(self) -> PoseFilter:
+        if self.filter == "block_rms":
+            return BlockRms(self.filter_length)
+        return SlidingAverage(self.filter_length)

@@ -1,0 +1,128 @@
+"""One correction cycle on the simulated cell, with the ground truth the real cell lacks.
+
+The desired pose is taught where the robot stands (averaged tracker frames, and the TriCal
+zeroed there), the robot is moved away by a given initial error, and the cycle brings it
+back; the result carries the measured and the true final error and the TriCal reading.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from typing import cast
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from engine.control import PidGains
+from engine.dpc.cycle_dpm import run_dpm_cycle
+from engine.dpc.cycle_pr import run_pr_cycle
+from engine.dpc.error import teach
+from engine.dpc.result import CycleResult
+from engine.dpc.settings import MODES, DpcSettings, Mode
+from engine.errors import InputError, RobotError
+from engine.geometry import invert_transform, pose_error, wpr_to_matrix
+from engine.sim.cell import SimCell
+from engine.sim.links import SimRobotLink, SimTrackerStream
+
+MM, DEG = 1e-3, np.pi / 180
+TO_MM_DEG = np.array([1e3] * 3 + [180 / np.pi] * 3)
+
+
+def preset(algorithm: str, mode: Mode) -> DpcSettings:
+    """The settings of an algorithm: ``paper`` (block RMS of 10, P control) or ``best``."""
+    if algorithm == "paper":
+        # PR mode corrects at rest, on a fresh estimate: the full error each time.
+        kp = 0.6 if mode == "dpm" else 1.0
+        return DpcSettings(mode=mode, filter="block_rms", filter_length=10, gains=PidGains(kp=kp))
+    raise InputError(f"algorithm {algorithm!r} unknown; allowed: paper")
+
+
+def displaced(T_U_des: NDArray[np.float64], error: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The pose whose error to ``T_U_des`` is ``error`` (x, y, z [m], w, p, r [rad]) in U."""
+    out = T_U_des.copy()
+    out[:3, 3] -= error[:3]
+    out[:3, :3] = wpr_to_matrix(*error[3:]).T @ T_U_des[:3, :3]
+    return out
+
+
+def per_correction_limit(cell: SimCell, settings: DpcSettings) -> NDArray[np.float64]:
+    """The largest offset the DPM schedule can apply between two estimates, per axis."""
+    dpm = cell.spec.controller.dpm
+    frames = settings.filter_length if settings.filter == "block_rms" else 1
+    periods = frames / cell.spec.tracker.rate / cell.spec.controller.itp
+    return np.minimum(
+        np.array([dpm.max_per_itp_pos] * 3 + [dpm.max_per_itp_rot] * 3) * periods,
+        np.array([dpm.max_per_path_pos] * 3 + [dpm.max_per_path_rot] * 3),
+    )
+
+
+def run_experiment(
+    robot: str,
+    *,
+    mode: str = "dpm",
+    algorithm: str = "paper",
+    initial_error_mmdeg: ArrayLike = (10.5, 17.5, -5.5, -0.9, -0.6, -2.0),
+    seed: int = 0,
+    robot_seed: int | None = None,
+    settings: DpcSettings | None = None,
+) -> dict:
+    """Teach at the start pose, move away by the initial error, correct; report."""
+    if mode not in MODES:
+        raise InputError(f"mode {mode!r} invalid; allowed: {', '.join(MODES)}")
+    mode_ = cast(Mode, mode)
+    e0 = np.asarray(initial_error_mmdeg, dtype=np.float64)
+    if e0.shape != (6,) or not np.isfinite(e0).all():
+        raise InputError(f"initial error must be 6 finite numbers (mm, deg), got {e0.tolist()}")
+    settings = replace(settings or preset(algorithm, mode_), mode=mode_)
+    cell = SimCell(robot, seed=seed, robot_seed=robot_seed)
+    link, stream = SimRobotLink(cell), SimTrackerStream(cell)
+    T_C_U = cell.tracker.T_C_B @ cell.T_B_U_true  # the user frame as probed in C
+    taught = teach(stream)
+    T_W_T_true = invert_transform(cell.T_B_W) @ cell.true_tool_pose()
+    cell.trical_zero()
+
+    def true_error() -> NDArray[np.float64]:
+        return pose_error(cell.true_tool_pose(), cell.T_B_W @ T_W_T_true, cell.T_B_U_true[:3, :3])
+
+    start = displaced(link.read_pose(), e0 * np.array([MM] * 3 + [DEG] * 3))
+    link.write_pr(1, start)
+    link.move_pr(1, 0.1)
+    while not link.motion_done():
+        pass
+    if mode == "dpm":
+        result: CycleResult = run_dpm_cycle(
+            link,
+            stream,
+            taught,
+            T_C_U[:3, :3],
+            settings,
+            cell.spec.controller.io,
+            per_correction_limit(cell, settings),
+            observer=true_error,
+        )
+    else:
+        dpm = cell.spec.controller.dpm  # the same safety limits on a corrective move
+        limit = np.array([dpm.max_per_path_pos] * 3 + [dpm.max_per_path_rot] * 3)
+        result = run_pr_cycle(
+            link, stream, taught, T_C_U[:3, :3], settings, limit, observer=true_error
+        )
+    try:
+        trical = (cell.trical_read() * 1e3).round(3).tolist()
+    except RobotError:  # beyond the indicators' travel: no reading
+        trical = None
+    return {
+        "robot": robot,
+        "mode": mode,
+        "algorithm": algorithm,
+        "seed": seed,
+        "converged": result.converged,
+        "reason": result.reason,
+        "time_to_tolerance_s": result.time_to_tolerance,
+        "corrections": result.corrections,
+        "initial_error": e0.tolist(),
+        "final_error_measured": (result.final_error * TO_MM_DEG).round(4).tolist(),
+        "final_error_true": (true_error() * TO_MM_DEG).round(4).tolist(),
+        "trical_mm": trical,
+        "max_offset": (result.max_offset * TO_MM_DEG).round(4).tolist(),
+        "record": result.record,
+    }

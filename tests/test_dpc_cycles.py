@@ -1,0 +1,101 @@
+"""The correction cycles on the simulated cell: convergence against ground truth, the DPM
+handshake, holding on a lost model, bad settings refused before anything moves."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from engine.control import PidGains
+from engine.dpc.cycle_dpm import run_dpm_cycle
+from engine.dpc.error import teach
+from engine.dpc.settings import DpcSettings
+from engine.errors import InputError
+from engine.geometry import pose_from_xyzwpr_mmdeg
+from engine.sim.cell import SimCell
+from engine.sim.experiment import per_correction_limit, run_experiment
+from engine.sim.links import SimRobotLink, SimTrackerStream
+
+TABLE_1 = (10.5, 17.5, -5.5, -0.9, -0.6, -2.0)  # mm, deg
+
+
+@pytest.mark.parametrize("mode", ["dpm", "pr"])
+def test_cycle_converges_from_table_1(mode: str) -> None:
+    r = run_experiment("lrmate200ic", mode=mode, initial_error_mmdeg=TABLE_1, seed=1)
+    assert r["converged"] and r["reason"] == "converged"
+    assert r["corrections"] >= 2
+    measured = np.abs(r["final_error_measured"])
+    assert np.all(measured[:3] <= 0.050) and np.all(measured[3:] <= 0.050)
+    # Ground truth: the simulated TriCal and the true pose agree that the tool is back
+    # (the measurement's own noise, about 0.01 mm after equation 5, allows a little more).
+    true = np.abs(r["final_error_true"])
+    assert np.all(true[:3] <= 0.080) and np.all(true[3:] <= 0.050)
+    np.testing.assert_allclose(np.linalg.norm(r["trical_mm"]), np.linalg.norm(true[:3]), atol=0.01)
+
+
+def test_time_series_recorded() -> None:
+    r = run_experiment("lrmate200ic", initial_error_mmdeg=TABLE_1, seed=2)
+    rec = r["record"].arrays()
+    assert len(rec["t"]) >= r["corrections"] and np.all(np.diff(rec["t"]) > 0)
+    # The first estimate shows the initial error (the arm moves it by a relative jog).
+    np.testing.assert_allclose(rec["error"][0][:3] * 1e3, TABLE_1[:3], atol=0.3)
+    # The true error follows the measured one.
+    assert np.linalg.norm(rec["truth"][-1][:3] - rec["error"][-1][:3]) < 0.05e-3
+
+
+def test_dpm_offsets_stay_within_the_limits() -> None:
+    r = run_experiment("lrmate200ic", initial_error_mmdeg=TABLE_1, seed=3)
+    cell = SimCell("lrmate200ic")
+    limit = per_correction_limit(cell, DpcSettings()) * np.array([1e3] * 3 + [180 / np.pi] * 3)
+    assert np.all(np.array(r["max_offset"]) <= limit + 1e-3)  # reported to 4 decimals
+
+
+def test_lost_workpiece_holds_the_robot() -> None:
+    cell = SimCell("lrmate200ic", seed=0)
+    link, stream = SimRobotLink(cell), SimTrackerStream(cell)
+    taught = teach(stream)
+    link.write_pr(1, link.read_pose() @ pose_from_xyzwpr_mmdeg([0, 5, 0, 0, 0, 0]))
+    link.move_pr(1, 0.1)
+    while not link.motion_done():
+        pass
+    before = link.read_pose()
+    cell.move_workpiece(cell.T_B_W @ pose_from_xyzwpr_mmdeg([0, 0, -3000, 0, 0, 0]))  # away
+    settings = DpcSettings(timeout=1.5)
+    result = run_dpm_cycle(
+        link,
+        stream,
+        taught,
+        (cell.tracker.T_C_B @ cell.T_B_U_true)[:3, :3],
+        settings,
+        cell.spec.controller.io,
+        per_correction_limit(cell, settings),
+    )
+    assert not result.converged and result.reason == "timeout"
+    assert result.corrections == 0
+    # Nothing was sent: the pose moves only by the servo settling inside its FINE band.
+    np.testing.assert_allclose(link.read_pose(), before, atol=5e-6)
+    assert not cell.controller.dpm.enabled  # tracking ended by the handshake
+    assert not link.get_do(cell.spec.controller.io.do_ready)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"tolerance_pos": 0.0}, "tolerance_pos"),
+        ({"tolerance_rot": float("nan")}, "tolerance_rot"),
+        ({"mode": "fast"}, "mode"),
+        ({"filter": "kalmann"}, "filter"),
+        ({"filter_length": 0}, "filter length"),
+        ({"timeout": -1.0}, "timeout"),
+    ],
+)
+def test_bad_settings_refused(kwargs: dict, message: str) -> None:
+    with pytest.raises(InputError, match=message):
+        DpcSettings(**kwargs)
+
+
+def test_bad_gains_and_initial_error_refused_before_anything_moves() -> None:
+    with pytest.raises(InputError, match="Kp"):
+        DpcSettings(gains=PidGains(kp=-1.0))
+    with pytest.raises(InputError, match="initial error"):
+        run_experiment("lrmate200ic", initial_error_mmdeg=(1, 2, 3))
