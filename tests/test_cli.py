@@ -47,3 +47,35 @@ def test_bad_cell_file_is_an_error_not_a_traceback(tmp_path, capsys) -> None:
     bad.write_text("name = 'x'\n")
     assert main(["reproduce", "noise", "--robot", str(bad), "--repeats", "1"]) == 2
     assert "cell.toml: field 'robot' is missing" in capsys.readouterr().err
+
+
+def test_run_json(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["run", "--mode", "pr", "--seed", "3", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    for key in (
+        "converged",
+        "reason",
+        "time_to_tolerance_s",
+        "corrections",
+        "final_error_measured",
+        "final_error_true",
+        "robot",
+        "mode",
+        "algorithm",
+        "seed",
+    ):
+        assert key in out
+    assert out["mode"] == "pr" and out["seed"] == 3 and len(out["final_error_true"]) == 6
+
+
+@pytest.mark.parametrize("bad", ["1,2,3", "1,2,3,4,5,nan", "500,0,0,0,0,0", "a,b,c,d,e,f"])
+def test_run_refuses_a_bad_initial_error(bad: str, capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit):
+        main(["run", "--initial-error", bad])
+    assert "--initial-error" in capsys.readouterr().err
+
+
+def test_reproduce_table1_json(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["reproduce", "table1", "--repeats", "3", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["item"] == "table1" and [r["paper"] for r in out["rows"]] == [2.3, 3.9]

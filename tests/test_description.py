@@ -34,7 +34,7 @@ def test_both_cells_load(lrmate_spec: CellSpec, m20ia_spec: CellSpec) -> None:
 def test_units_are_si(lrmate_spec: CellSpec) -> None:
     assert lrmate_spec.repeatability == pytest.approx(0.02e-3)
     assert lrmate_spec.controller.itp == pytest.approx(0.008)
-    assert lrmate_spec.controller.dpm.max_per_itp_pos == pytest.approx(0.2e-3)
+    assert lrmate_spec.controller.dpm.max_per_itp_pos == pytest.approx(0.35e-3)
     assert lrmate_spec.tool.T_F_T[2, 3] == pytest.approx(0.150)
     assert lrmate_spec.tracker.rate == 29.0
 
@@ -126,7 +126,7 @@ def test_collinear_model_refused(tmp_path: Path) -> None:
             r"'robot.home_joints_deg' J2 = 150.000 is outside the joint limits; allowed -60.000",
         ),
         (
-            "max_offset_per_itp_mm = 0.20",
+            "max_offset_per_itp_mm = 0.35",
             "max_offset_per_itp_mm = 100.0",
             "must not exceed the per-path limits",
         ),
@@ -155,3 +155,9 @@ def test_too_few_targets(tmp_path: Path) -> None:
     )
     with pytest.raises(ConfigError, match="at least 4"):
         load_cell(path)
+
+
+def test_dpc_presets(lrmate_spec: CellSpec) -> None:
+    paper = lrmate_spec.dpc["paper"]
+    assert paper.filter == "block_rms" and paper.filter_length == 10
+    assert paper.kp.shape == (6,) and paper.pr_speed == pytest.approx(0.020)

@@ -142,6 +142,21 @@ class WorkpieceSpec:
 
 
 @dataclass(frozen=True)
+class DpcPreset:
+    """A correction-cycle preset of the cell file (``[dpc.<algorithm>]``), in SI."""
+
+    filter: str
+    filter_length: int
+    kp: NDArray[np.float64]  # per axis, DPM mode [-]
+    ki: NDArray[np.float64]  # [1/s]
+    kd: NDArray[np.float64]  # [s]
+    kp_pr: NDArray[np.float64]  # per axis, position-register mode [-]
+    dwell: float  # [s]
+    pr_speed: float  # [m/s]
+    pr_settle: float  # [s]
+
+
+@dataclass(frozen=True)
 class CellSpec:
     """Everything that describes one simulated cell."""
 
@@ -160,6 +175,7 @@ class CellSpec:
     workpiece: WorkpieceSpec
     models: tuple[ModelSpec, ...]
     tracker: TrackerSpec
+    dpc: dict[str, DpcPreset]
 
     def model(self, name: str) -> ModelSpec:
         for m in self.models:
@@ -237,6 +253,25 @@ def _models(root: Table) -> tuple[ModelSpec, ...]:
         if required not in names:
             raise root._fail("models", f"needs a model named {required!r}; have {names}")
     return tuple(out)
+
+
+def _presets(root: Table) -> dict[str, DpcPreset]:
+    out = {}
+    dpc = root.table("dpc")
+    for name in list(dpc.data):
+        t = dpc.table(name)
+        out[name] = DpcPreset(
+            filter=t.string("filter", choices=("block_rms", "sliding")),
+            filter_length=t.integer("filter_length", lo=1, hi=1000),
+            kp=t.vector("kp", 6, lo=0, hi=1.9),
+            ki=t.vector("ki", 6, lo=0, hi=50),
+            kd=t.vector("kd", 6, lo=0, hi=5),
+            kp_pr=t.vector("kp_pr", 6, lo=0, hi=1.9),
+            dwell=t.number("dwell_s", lo=0, hi=10),
+            pr_speed=t.number("pr_speed_mm_s", lo=0, lo_open=True, hi=2000) * MM,
+            pr_settle=t.number("pr_settle_s", lo=0, hi=10),
+        )
+    return out
 
 
 def load_cell(name_or_path: str | Path) -> CellSpec:
@@ -329,6 +364,7 @@ def load_cell(name_or_path: str | Path) -> CellSpec:
             hole_depth=wp.number("hole_depth_mm", lo=0, lo_open=True) * MM,
         ),
         models=_models(root),
+        dpc=_presets(root),
         tracker=TrackerSpec(
             T_B_C=_look_at(position, trk.vector("look_at_mm", 3) * MM, trk),
             rate=trk.number("rate_hz", lo=0, lo_open=True, hi=1000),

@@ -33,8 +33,46 @@ def _reproduce(args: argparse.Namespace) -> dict:
     if args.item == "noise":
         from engine.reproduce.noise import reproduce_noise
 
-        return reproduce_noise(args.robot, repeats=args.repeats, seed=args.seed)
-    raise AssertionError(args.item)
+        return reproduce_noise(args.robot, repeats=args.repeats or 100, seed=args.seed)
+    from engine.reproduce.tables import reproduce_table
+
+    return reproduce_table(args.item, runs=args.repeats or 20, seed=args.seed)
+
+
+def _run(args: argparse.Namespace) -> dict:
+    from engine.sim.experiment import run_experiment
+
+    result = run_experiment(
+        args.robot,
+        mode=args.mode,
+        algorithm=args.algorithm,
+        initial_error_mmdeg=args.initial_error,
+        seed=args.seed,
+    )
+    result.pop("record")
+    return result
+
+
+def initial_error(value: str) -> tuple[float, ...]:
+    """Six comma-separated numbers: x, y, z [mm], w, p, r [deg]."""
+    try:
+        parts = tuple(float(v) for v in value.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{value!r} is not six comma-separated numbers") from None
+    if len(parts) != 6 or not all(math.isfinite(p) for p in parts):
+        raise argparse.ArgumentTypeError(
+            f"{value!r} must be six finite numbers: x,y,z in mm and w,p,r in deg"
+        )
+    if max(abs(p) for p in parts[:3]) > 100 or max(abs(p) for p in parts[3:]) > 20:
+        raise argparse.ArgumentTypeError(
+            f"{value!r} out of range; allowed |x|,|y|,|z| <= 100 mm and |w|,|p|,|r| <= 20 deg"
+        )
+    return parts
+
+
+def _print_run(result: dict) -> None:
+    for key, value in result.items():
+        print(f"{key:>22}: {value}")
 
 
 def _bench(args: argparse.Namespace) -> dict:
@@ -83,13 +121,34 @@ def build_parser(argv: Sequence[str] = ()) -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
 
     rep = sub.add_parser("reproduce", help="reproduce a figure of the paper on the simulated cell")
-    rep.add_argument("item", choices=["noise"], help="which figure")
+    rep.add_argument("item", choices=["noise", "table1", "table3"], help="which figure")
     add_cell_arguments(rep)
     rep.add_argument(
-        "--repeats", type=positive(int, 10_000), default=100, help="independent runs (default 100)"
+        "--repeats",
+        type=positive(int, 10_000),
+        default=None,
+        help="independent runs (default 100 for noise, 20 for the tables)",
     )
     rep.add_argument("--json", action="store_true", help="print one JSON object")
     rep.set_defaults(run=_reproduce, show=_print_rows)
+
+    run = sub.add_parser("run", help="one correction cycle on the simulated cell")
+    add_cell_arguments(run)
+    run.add_argument(
+        "--mode",
+        choices=["dpm", "pr"],
+        default="dpm",
+        help="with DPM (streamed offsets) or without (position register)",
+    )
+    run.add_argument("--algorithm", default="paper", help="a preset of the cell file (paper)")
+    run.add_argument(
+        "--initial-error",
+        type=initial_error,
+        default=(10.5, 17.5, -5.5, -0.9, -0.6, -2.0),
+        help="x,y,z [mm],w,p,r [deg] (default: the paper's Table 1)",
+    )
+    run.add_argument("--json", action="store_true", help="print one JSON object")
+    run.set_defaults(run=_run, show=_print_run)
 
     bench = sub.add_parser("bench", help="benchmarks (speed targets)")
     bench.add_argument("item", choices=["sim"], help="which benchmark")

@@ -83,6 +83,9 @@ def run_pr_cycle(
                 max_offset = np.maximum(max_offset, np.abs(u))
                 while not link.motion_done():
                     stream.next_frame()  # the PC keeps reading the tracker while it waits
+                t_done = stream.next_frame().t_delivery
+                while stream.next_frame().t_delivery - t_done < settings.pr_settle:
+                    pass  # let the arm settle before measuring again
                 catch_up(stream)
                 f_tool.reset()  # estimate again with the robot at rest
                 f_work.reset()

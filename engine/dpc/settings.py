@@ -36,6 +36,7 @@ class DpcSettings:
         timeout: Give up after this long [s].
         divergence: Abort when the error grows to this many times its initial size.
         pr_speed: Speed of the corrective moves in ``pr`` mode [m/s].
+        pr_settle: Wait after each corrective move before measuring again [s].
     """
 
     mode: Mode = "dpm"
@@ -48,6 +49,7 @@ class DpcSettings:
     timeout: float = 20.0
     divergence: float = 3.0
     pr_speed: float = 0.05
+    pr_settle: float = 0.0
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
@@ -67,6 +69,7 @@ class DpcSettings:
             ("timeout [s]", self.timeout, 0.1, 600.0),
             ("divergence", self.divergence, 1.0, 100.0),
             ("pr_speed [m/s]", self.pr_speed, 1e-4, 2.0),
+            ("pr_settle [s]", self.pr_settle, 0.0, 10.0),
         ):
             if (
                 not isinstance(value, int | float)

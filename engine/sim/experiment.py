@@ -13,12 +13,13 @@ from typing import cast
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from engine.cell.description import CellSpec
 from engine.control import PidGains
 from engine.dpc.cycle_dpm import run_dpm_cycle
 from engine.dpc.cycle_pr import run_pr_cycle
 from engine.dpc.error import teach
 from engine.dpc.result import CycleResult
-from engine.dpc.settings import MODES, DpcSettings, Mode
+from engine.dpc.settings import MODES, DpcSettings, FilterKind, Mode
 from engine.errors import InputError, RobotError
 from engine.geometry import invert_transform, pose_error, wpr_to_matrix
 from engine.sim.cell import SimCell
@@ -28,13 +29,23 @@ MM, DEG = 1e-3, np.pi / 180
 TO_MM_DEG = np.array([1e3] * 3 + [180 / np.pi] * 3)
 
 
-def preset(algorithm: str, mode: Mode) -> DpcSettings:
-    """The settings of an algorithm: ``paper`` (block RMS of 10, P control) or ``best``."""
-    if algorithm == "paper":
-        # PR mode corrects at rest, on a fresh estimate: the full error each time.
-        kp = 0.6 if mode == "dpm" else 1.0
-        return DpcSettings(mode=mode, filter="block_rms", filter_length=10, gains=PidGains(kp=kp))
-    raise InputError(f"algorithm {algorithm!r} unknown; allowed: paper")
+def preset(cell: CellSpec, algorithm: str, mode: Mode) -> DpcSettings:
+    """The settings of an algorithm from the cell file's ``[dpc.<algorithm>]`` preset."""
+    p = cell.dpc.get(algorithm)
+    if p is None:
+        raise InputError(
+            f"algorithm {algorithm!r} unknown for {cell.name}; allowed: {', '.join(cell.dpc)}"
+        )
+    gains = PidGains(kp=p.kp if mode == "dpm" else p.kp_pr, ki=p.ki, kd=p.kd)
+    return DpcSettings(
+        mode=mode,
+        filter=cast(FilterKind, p.filter),
+        filter_length=p.filter_length,
+        gains=gains,
+        dwell=p.dwell,
+        pr_speed=p.pr_speed,
+        pr_settle=p.pr_settle,
+    )
 
 
 def displaced(T_U_des: NDArray[np.float64], error: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -73,8 +84,8 @@ def run_experiment(
     e0 = np.asarray(initial_error_mmdeg, dtype=np.float64)
     if e0.shape != (6,) or not np.isfinite(e0).all():
         raise InputError(f"initial error must be 6 finite numbers (mm, deg), got {e0.tolist()}")
-    settings = replace(settings or preset(algorithm, mode_), mode=mode_)
     cell = SimCell(robot, seed=seed, robot_seed=robot_seed)
+    settings = replace(settings or preset(cell.spec, algorithm, mode_), mode=mode_)
     link, stream = SimRobotLink(cell), SimTrackerStream(cell)
     T_C_U = cell.tracker.T_C_B @ cell.T_B_U_true  # the user frame as probed in C
     taught = teach(stream)
@@ -111,7 +122,7 @@ def run_experiment(
     except RobotError:  # beyond the indicators' travel: no reading
         trical = None
     return {
-        "robot": robot,
+        "robot": robot if isinstance(robot, str) else robot.path.stem,
         "mode": mode,
         "algorithm": algorithm,
         "seed": seed,
