@@ -99,3 +99,34 @@ def test_bad_gains_and_initial_error_refused_before_anything_moves() -> None:
         DpcSettings(gains=PidGains(kp=-1.0))
     with pytest.raises(InputError, match="initial error"):
         run_experiment("lrmate200ic", initial_error_mmdeg=(1, 2, 3))
+
+
+def test_correction_aware_cycle_converges_and_ends_tracking() -> None:
+    from engine.dpc.cycle_best import run_dpm_cycle_best
+    from engine.filters.kalman import CorrectionAwareKalman
+    from engine.sim.experiment import displaced
+
+    cell = SimCell("lrmate200ic", seed=4)
+    link, stream = SimRobotLink(cell), SimTrackerStream(cell)
+    taught = teach(stream)
+    e0 = np.array(TABLE_1) * np.array([1e-3] * 3 + [np.pi / 180] * 3)
+    link.write_pr(1, displaced(link.read_pose(), e0))
+    link.move_pr(1, 0.1)
+    while not link.motion_done():
+        pass
+    dpm = cell.spec.controller.dpm
+    per_frame = np.array([dpm.max_per_itp_pos] * 3 + [dpm.max_per_itp_rot] * 3) * (1 / 29) / 0.008
+    kf = CorrectionAwareKalman([20e-6] * 3 + [2.6e-4] * 3, np.zeros(6), delay=0.012, tau=0.1)
+    result = run_dpm_cycle_best(
+        link,
+        stream,
+        taught,
+        (cell.tracker.T_C_B @ cell.T_B_U_true)[:3, :3],
+        DpcSettings(),
+        cell.spec.controller.io,
+        per_frame,
+        kf,
+    )
+    assert result.converged and result.corrections >= 5
+    assert np.all(np.abs(result.final_error) <= 0.5 * DpcSettings().tolerance)
+    assert not cell.controller.dpm.enabled

@@ -1,0 +1,105 @@
+"""The project's faster cycle with DPM: a correction at every frame from a Kalman estimate
+that knows the corrections in flight (`engine.filters.kalman`).
+
+Where the paper waits for a block of 10 frames and corrects part of the error, this cycle
+fuses every frame, corrects the whole remaining error as fast as the DPM limits allow, and
+declares convergence only when the estimate is well inside the tolerance, certain, and the
+robot has executed every correction: so it is both faster and right more often.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from engine.cell.description import IoMap
+from engine.dpc.cycle_dpm import Observer, _wait_signal
+from engine.dpc.error import TaughtPose, catch_up, cycle_error
+from engine.dpc.result import CycleRecord, CycleResult
+from engine.dpc.settings import DpcSettings
+from engine.errors import ControllerAlarm
+from engine.filters.kalman import CorrectionAwareKalman
+from engine.interfaces import RobotLink, TrackerStream
+
+MARGIN = 0.5  # converge when the estimate is within this fraction of the tolerance ...
+CERTAINTY = 0.2  # ... with a standard deviation below this fraction of it
+DEADBAND = 0.25  # no correction for errors below this fraction of the tolerance
+
+
+def run_dpm_cycle_best(
+    link: RobotLink,
+    stream: TrackerStream,
+    taught: TaughtPose,
+    R_C_U: NDArray[np.float64],
+    settings: DpcSettings,
+    io: IoMap,
+    u_max: NDArray[np.float64],
+    kalman: CorrectionAwareKalman,
+    *,
+    observer: Observer | None = None,
+) -> CycleResult:
+    """Run one correction cycle with DPM and the correction-aware estimate.
+
+    Args: as `engine.dpc.cycle_dpm.run_dpm_cycle`, with ``u_max`` the largest correction per
+    frame and axis, and ``kalman`` the estimator (its noise levels and the arm's response).
+    """
+    tol = settings.tolerance
+    record = CycleRecord()
+    link.set_di(io.di_finish, False)
+    link.set_di(io.di_start, True)
+    _wait_signal(link, stream, io.do_ready, True, timeout=2.0)
+    catch_up(stream)
+    t_start = stream.next_frame().t_delivery
+    t_in_tol: float | None = None
+    e0: float | None = None
+    corrections = 0
+    max_offset = np.zeros(6)
+    x = np.full(6, np.nan)
+    reason = "timeout"
+    try:
+        while reason == "timeout":
+            frame = stream.next_frame()
+            t = frame.t_delivery - t_start
+            if t > settings.timeout:
+                break
+            T_C_T, T_C_W = frame.pose("tool"), frame.pose("workpiece")
+            if T_C_T is None or T_C_W is None:  # hold: no correction on stale data
+                t_in_tol = None
+                continue
+            x = kalman.measure(frame.t_exposure, cycle_error(T_C_T, T_C_W, taught, R_C_U))
+            scaled = float((np.abs(x) / tol).max())
+            e0 = scaled if e0 is None else e0
+            done = (
+                scaled <= MARGIN
+                and bool(np.all(kalman.sigma <= CERTAINTY * tol))
+                and kalman.settled(frame.t_delivery)
+            )
+            t_in_tol = (t if t_in_tol is None else t_in_tol) if done else None
+            u = np.zeros(6)
+            if t_in_tol is not None and t - t_in_tol >= settings.dwell - 1e-9:
+                reason = "converged"
+            elif scaled > settings.divergence * max(e0, 1.0):
+                reason = f"diverged: error grew to {scaled:.1f} tolerances"
+            elif scaled > DEADBAND and link.dpm_consumed():
+                u = np.clip(x, -u_max, u_max)
+                link.dpm_write(u)
+                kalman.command(frame.t_delivery, u)
+                corrections += 1
+                max_offset = np.maximum(max_offset, np.abs(u))
+            record.t.append(t)
+            record.error.append(x.copy())
+            record.offset.append(u)
+            if observer is not None:
+                record.truth.append(observer())
+    except ControllerAlarm as alarm:
+        reason = f"alarm {alarm.code}: {alarm.message}"
+    finally:
+        if link.alarm() is None:
+            link.set_di(io.di_finish, True)
+            _wait_signal(link, stream, io.do_ready, False, timeout=5.0)
+        link.set_di(io.di_start, False)
+        link.set_di(io.di_finish, False)
+    converged = reason == "converged"
+    return CycleResult(
+        converged, reason, t_in_tol if converged else None, corrections, x, max_offset, record
+    )
