@@ -130,3 +130,39 @@ def test_correction_aware_cycle_converges_and_ends_tracking() -> None:
     assert result.converged and result.corrections >= 5
     assert np.all(np.abs(result.final_error) <= 0.5 * DpcSettings().tolerance)
     assert not cell.controller.dpm.enabled
+
+
+@pytest.mark.parametrize("mode", ["dpm", "pr"])
+def test_stepwise_cycle_converges_with_few_corrections(mode: str) -> None:
+    from engine.dpc.cycle_stepwise import run_stepwise_cycle
+    from engine.sim.experiment import displaced
+
+    cell = SimCell("lrmate200ic", seed=5)
+    link, stream = SimRobotLink(cell), SimTrackerStream(cell)
+    taught = teach(stream)
+    e0 = np.array(TABLE_1) * np.array([1e-3] * 3 + [np.pi / 180] * 3)
+    link.write_pr(1, displaced(link.read_pose(), e0))
+    link.move_pr(1, 0.1)
+    while not link.motion_done():
+        pass
+    spec = cell.spec.controller
+    rate = np.array([spec.dpm.max_per_itp_pos] * 3 + [spec.dpm.max_per_itp_rot] * 3) / spec.itp
+    limit = np.array([spec.dpm.max_per_path_pos] * 3 + [spec.dpm.max_per_path_rot] * 3)
+    settings = DpcSettings(mode=mode, filter="stepwise", filter_length=30, pr_speed=0.1)
+    result = run_stepwise_cycle(
+        link,
+        stream,
+        taught,
+        (cell.tracker.T_C_B @ cell.T_B_U_true)[:3, :3],
+        settings,
+        spec.io,
+        limit,
+        np.array([20e-6] * 3 + [2.6e-4] * 3),
+        0.05,
+        cell.spec.model("workpiece").points.mean(axis=0),
+        spec.servo_tau,
+        0.7,
+        rate * spec.servo_tau,
+    )
+    assert result.converged and 1 <= result.corrections <= 6
+    assert np.all(np.abs(result.final_error) <= settings.tolerance)

@@ -14,9 +14,9 @@ from engine.errors import InputError
 from engine.filters import BlockRms, PoseFilter, SlidingAverage
 
 Mode = Literal["dpm", "pr"]
-FilterKind = Literal["block_rms", "sliding"]
+FilterKind = Literal["block_rms", "sliding", "stepwise"]
 MODES = ("dpm", "pr")
-FILTERS = ("block_rms", "sliding")
+FILTERS = ("block_rms", "sliding", "stepwise")
 DEG = math.pi / 180
 
 
@@ -26,8 +26,10 @@ class DpcSettings:
 
     Attributes:
         mode: ``dpm`` streams offsets; ``pr`` corrects a position register and moves again.
-        filter: ``block_rms`` (the paper, equation 5 per block) or ``sliding`` (the average of
-            the last ``filter_length`` frames, every frame).
+        filter: ``block_rms`` (the paper, equation 5 per block), ``sliding`` (the average of
+            the last ``filter_length`` frames, every frame), or ``stepwise`` (the project's
+            cycle: average at rest until the error is known well enough, then correct it all;
+            ``filter_length`` is then the most frames averaged before correcting anyway).
         filter_length: Frames per estimate.
         gains: PID gains per axis.
         tolerance_pos: Every position axis within ± this [m].

@@ -1,0 +1,168 @@
+"""The project's correction cycle: measure at rest until the error is known, correct it all.
+
+The paper corrects a fixed fraction of the error once per block of 10 frames, and stops at
+the first block inside the tolerance. This cycle instead, with the robot at rest:
+
+1. averages the error frame by frame and keeps its standard error, from the scatter of the
+   frames and a floor from the tracker's known noise; the workpiece, at rest during the
+   cycle, is estimated over every frame (`engine.filters.static_model`), so only the tool's
+   noise is left in each frame;
+2. stops as soon as every axis is inside its tolerance with margin: |mean| + k·sem ≤ tol
+   (a sequential test: two or three frames when the robot is already there);
+3. otherwise, as soon as the error is known to a fraction of itself, sends the whole of it in
+   one correction (one DPM offset, executed at the schedule's full rate, or one PR move),
+   waits until it is executed and the arm has settled, and starts again.
+
+So the time goes into moving and into the few frames the statistics need, not into fixed
+blocks; and "converged" means the true error is inside the tolerance with high probability.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+from numpy.typing import NDArray
+
+from engine.cell.description import IoMap
+from engine.dpc.cycle_dpm import Observer, _wait_signal
+from engine.dpc.cycle_pr import PR_INDEX
+from engine.dpc.error import TaughtPose, catch_up, cycle_error
+from engine.dpc.result import CycleRecord, CycleResult
+from engine.dpc.settings import DpcSettings
+from engine.errors import ControllerAlarm
+from engine.filters.static_model import StaticModelFilter
+from engine.geometry import apply_pose_error
+from engine.interfaces import RobotLink, TrackerStream
+
+CONFIDENCE = 3.0  # k: converged when |mean| + k·sem <= tolerance on every axis
+MIN_FRAMES = 2  # at rest, before any decision
+PRECISION = 0.2  # correct once the error is known to this fraction of the tolerance ...
+COARSE = 0.2  # ... or, for a large error, to this fraction of itself
+SETTLED = 0.5e-6  # [m] the arm is at rest once the servo lag is below this
+
+
+def _stats(
+    samples: list[NDArray[np.float64]], sigma_floor: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    Z = np.array(samples)
+    n = len(Z)
+    sd = Z.std(axis=0, ddof=1) if n > 2 else sigma_floor
+    return Z.mean(axis=0), np.maximum(sd, sigma_floor) / np.sqrt(n)
+
+
+def run_stepwise_cycle(
+    link: RobotLink,
+    stream: TrackerStream,
+    taught: TaughtPose,
+    R_C_U: NDArray[np.float64],
+    settings: DpcSettings,
+    io: IoMap,
+    u_max: NDArray[np.float64],
+    sigma_frame: NDArray[np.float64],
+    settle: float,
+    workpiece_centroid: NDArray[np.float64],
+    servo_tau: float,
+    lever: float,
+    ramp_lag: NDArray[np.float64],
+    *,
+    observer: Observer | None = None,
+) -> CycleResult:
+    """Run the stepwise cycle in ``settings.mode`` (``dpm`` or ``pr``).
+
+    Args:
+        u_max: Largest single correction per axis (the DPM per-path limits).
+        sigma_frame: The tracker's noise of one frame's error, per axis (a floor for the
+            scatter, so two equal frames never look certain).
+        settle: Wait after a correction is executed before measuring again [s].
+        workpiece_centroid: Centroid of the workpiece model's targets, in W [m].
+        servo_tau: The arm's servo time constant [s]: after a DPM correction the cycle waits
+            until the lag has decayed (``settle`` is the wait after a PR move's FINE).
+        lever: Distance that turns a rotation into a displacement of the arm [m] (the reach).
+        ramp_lag: The servo lag behind a correction executed at the DPM's full rate, per axis
+            (rate × servo time constant) [m, rad].
+        Others: as `engine.dpc.cycle_dpm.run_dpm_cycle`.
+    """
+    tol = settings.tolerance
+    record = CycleRecord()
+    dpm = settings.mode == "dpm"
+    if dpm:
+        link.set_di(io.di_finish, False)
+        link.set_di(io.di_start, True)
+        _wait_signal(link, stream, io.do_ready, True, timeout=2.0)
+    catch_up(stream)
+    t_start = stream.next_frame().t_delivery
+    t_in_tol: float | None = None
+    corrections = 0
+    max_offset = np.zeros(6)
+    mean = np.full(6, np.nan)
+    samples: list[NDArray[np.float64]] = []
+    workpiece = StaticModelFilter(workpiece_centroid)
+    reason = "timeout"
+
+    def wait(condition: Callable[[], bool]) -> None:
+        while not condition():
+            stream.next_frame()
+
+    try:
+        while reason == "timeout":
+            frame = stream.next_frame()
+            t = frame.t_delivery - t_start
+            if t > settings.timeout:
+                break
+            T_C_T, T_C_W = frame.pose("tool"), frame.pose("workpiece")
+            if T_C_T is None or T_C_W is None:
+                continue  # no decision on a frame without both models
+            samples.append(cycle_error(T_C_T, workpiece.update(T_C_W), taught, R_C_U))
+            if len(samples) < MIN_FRAMES:
+                continue
+            mean, sem = _stats(samples, sigma_frame)
+            u = np.zeros(6)
+            if np.all(np.abs(mean) + CONFIDENCE * sem <= tol):
+                t_in_tol = t
+                reason = "converged"
+            elif (
+                np.all(sem <= np.maximum(PRECISION * tol, COARSE * np.abs(mean)))
+                or len(samples) >= settings.filter_length
+            ):
+                u = np.clip(mean, -u_max, u_max)
+                if dpm:
+                    wait(link.dpm_consumed)
+                    link.dpm_write(u)
+                    wait(link.dpm_consumed)
+                else:
+                    link.write_pr(PR_INDEX, apply_pose_error(link.read_pose(), u, np.eye(3)))
+                    link.move_pr(PR_INDEX, settings.pr_speed)
+                    wait(link.motion_done)
+                corrections += 1
+                max_offset = np.maximum(max_offset, np.abs(u))
+                # The servo still lags its command by at most the correction itself (or the
+                # rate-limited ramp's lag): wait until that has decayed below SETTLED.
+                lag = float(
+                    np.minimum(np.abs(u), ramp_lag)[:3].max()
+                    + lever * np.minimum(np.abs(u), ramp_lag)[3:].max()
+                )
+                pause = settle if not dpm else servo_tau * np.log(max(lag, SETTLED) / SETTLED)
+                t_done = stream.next_frame().t_delivery
+                while stream.next_frame().t_delivery - t_done < pause:
+                    pass  # the arm settles; those frames are not used
+                catch_up(stream)
+                samples = []
+            record.t.append(t)
+            record.error.append(mean.copy())
+            record.offset.append(u)
+            if observer is not None:
+                record.truth.append(observer())
+    except ControllerAlarm as alarm:
+        reason = f"alarm {alarm.code}: {alarm.message}"
+    finally:
+        if dpm:
+            if link.alarm() is None:
+                link.set_di(io.di_finish, True)
+                _wait_signal(link, stream, io.do_ready, False, timeout=5.0)
+            link.set_di(io.di_start, False)
+            link.set_di(io.di_finish, False)
+    converged = reason == "converged"
+    return CycleResult(
+        converged, reason, t_in_tol if converged else None, corrections, mean, max_offset, record
+    )
