@@ -166,3 +166,12 @@ def test_stepwise_cycle_converges_with_few_corrections(mode: str) -> None:
     )
     assert result.converged and 1 <= result.corrections <= 6
     assert np.all(np.abs(result.final_error) <= settings.tolerance)
+
+
+def test_the_papers_task_inserts_the_pin() -> None:
+    r = run_experiment("lrmate200ic", initial_error_mmdeg=TABLE_1, seed=6, insert=True)
+    assert r["converged"]
+    ins = r["insertion"]
+    assert ins["clearance_mm"] == pytest.approx(0.05)
+    # The verdict follows the true pose: it fits exactly when the pin's axis is inside.
+    assert ins["fits"] == (ins["max_offset_mm"] <= ins["clearance_mm"])

@@ -48,6 +48,7 @@ def _run(args: argparse.Namespace) -> dict:
         algorithm=args.algorithm,
         initial_error_mmdeg=args.initial_error,
         seed=args.seed,
+        insert=args.insert,
     )
     result.pop("record")
     return result
@@ -146,6 +147,11 @@ def build_parser(argv: Sequence[str] = ()) -> argparse.ArgumentParser:
         type=initial_error,
         default=(10.5, 17.5, -5.5, -0.9, -0.6, -2.0),
         help="x,y,z [mm],w,p,r [deg] (default: the paper's Table 1)",
+    )
+    run.add_argument(
+        "--insert",
+        action="store_true",
+        help="the paper's task: teach over the hole, insert and extract after",
     )
     run.add_argument("--json", action="store_true", help="print one JSON object")
     run.set_defaults(run=_run, show=_print_run)

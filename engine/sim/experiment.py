@@ -24,6 +24,7 @@ from engine.errors import InputError, RobotError
 from engine.geometry import invert_transform, pose_error, wpr_to_matrix
 from engine.sim.cell import SimCell
 from engine.sim.links import SimRobotLink, SimTrackerStream
+from engine.sim.task import insert_and_extract, jog_to_hole
 
 MM, DEG = 1e-3, np.pi / 180
 TO_MM_DEG = np.array([1e3] * 3 + [180 / np.pi] * 3)
@@ -68,7 +69,7 @@ def per_correction_limit(cell: SimCell, settings: DpcSettings) -> NDArray[np.flo
 
 
 def run_experiment(
-    robot: str,
+    robot: str | CellSpec,
     *,
     mode: str = "dpm",
     algorithm: str = "paper",
@@ -76,8 +77,14 @@ def run_experiment(
     seed: int = 0,
     robot_seed: int | None = None,
     settings: DpcSettings | None = None,
+    insert: bool = False,
 ) -> dict:
-    """Teach at the start pose, move away by the initial error, correct; report."""
+    """Teach at the start pose, move away by the initial error, correct; report.
+
+    With ``insert``, the paper's task: the pin is first jogged over the hole and taught there,
+    and after the cycle it is inserted into the hole and extracted (the report says whether
+    the true pose fitted the 0.1 mm clearance).
+    """
     if mode not in MODES:
         raise InputError(f"mode {mode!r} invalid; allowed: {', '.join(MODES)}")
     mode_ = cast(Mode, mode)
@@ -88,6 +95,8 @@ def run_experiment(
     settings = replace(settings or preset(cell.spec, algorithm, mode_), mode=mode_)
     link, stream = SimRobotLink(cell), SimTrackerStream(cell)
     T_C_U = cell.tracker.T_C_B @ cell.T_B_U_true  # the user frame as probed in C
+    if insert:
+        jog_to_hole(cell, link)
     taught = teach(stream)
     T_W_T_true = invert_transform(cell.T_B_W) @ cell.true_tool_pose()
     cell.trical_zero()
@@ -121,6 +130,16 @@ def run_experiment(
         trical = (cell.trical_read() * 1e3).round(3).tolist()
     except RobotError:  # beyond the indicators' travel: no reading
         trical = None
+    final_true = true_error()
+    insertion = None
+    if insert and result.converged:
+        fit = insert_and_extract(cell, link)
+        insertion = {
+            "fits": fit.fits,
+            "max_offset_mm": round(fit.max_offset * 1e3, 4),
+            "clearance_mm": round(fit.clearance * 1e3, 4),
+            "tilt_deg": round(float(np.degrees(fit.tilt)), 4),
+        }
     return {
         "robot": robot if isinstance(robot, str) else robot.path.stem,
         "mode": mode,
@@ -132,8 +151,9 @@ def run_experiment(
         "corrections": result.corrections,
         "initial_error": e0.tolist(),
         "final_error_measured": (result.final_error * TO_MM_DEG).round(4).tolist(),
-        "final_error_true": (true_error() * TO_MM_DEG).round(4).tolist(),
+        "final_error_true": (final_true * TO_MM_DEG).round(4).tolist(),
         "trical_mm": trical,
         "max_offset": (result.max_offset * TO_MM_DEG).round(4).tolist(),
+        "insertion": insertion,
         "record": result.record,
     }
