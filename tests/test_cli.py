@@ -49,8 +49,8 @@ def test_bad_cell_file_is_an_error_not_a_traceback(tmp_path, capsys) -> None:
     assert "cell.toml: field 'robot' is missing" in capsys.readouterr().err
 
 
-def test_run_json(capsys: pytest.CaptureFixture[str]) -> None:
-    assert main(["run", "--mode", "pr", "--seed", "3", "--json"]) == 0
+def test_run_json(tmp_path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["run", "--mode", "pr", "--seed", "3", "--json", "--record", str(tmp_path)]) == 0
     out = json.loads(capsys.readouterr().out)
     for key in (
         "converged",
@@ -66,6 +66,12 @@ def test_run_json(capsys: pytest.CaptureFixture[str]) -> None:
     ):
         assert key in out
     assert out["mode"] == "pr" and out["seed"] == 3 and len(out["final_error_true"]) == 6
+    folder = out["run_folder"]
+    assert folder.startswith(str(tmp_path))
+    from engine.dpc.records import read_run
+
+    run, cols = read_run(folder)
+    assert run["seed"] == 3 and {"t_s", "error_x_mm", "truth_x_mm", "pose_z_mm"} <= set(cols)
 
 
 @pytest.mark.parametrize("bad", ["1,2,3", "1,2,3,4,5,nan", "500,0,0,0,0,0", "a,b,c,d,e,f"])

@@ -50,7 +50,11 @@ def _run(args: argparse.Namespace) -> dict:
         seed=args.seed,
         insert=args.insert,
     )
-    result.pop("record")
+    record = result.pop("record")
+    if args.record:
+        from engine.dpc.records import write_run
+
+        result["run_folder"] = str(write_run(args.record, result, record.arrays()))
     return result
 
 
@@ -152,6 +156,19 @@ def build_parser(argv: Sequence[str] = ()) -> argparse.ArgumentParser:
         "--insert",
         action="store_true",
         help="the paper's task: teach over the hole, insert and extract after",
+    )
+    run.add_argument(
+        "--record",
+        default="runs",
+        metavar="DIR",
+        help="write the run's parameters and time series under DIR (default runs)",
+    )
+    run.add_argument(
+        "--no-record",
+        dest="record",
+        action="store_const",
+        const=None,
+        help="do not write a run folder",
     )
     run.add_argument("--json", action="store_true", help="print one JSON object")
     run.set_defaults(run=_run, show=_print_run)

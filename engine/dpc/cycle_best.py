@@ -90,7 +90,7 @@ def run_dpm_cycle_best(
             record.error.append(x.copy())
             record.offset.append(u)
             if observer is not None:
-                record.truth.append(observer())
+                record.observe(observer())
     except ControllerAlarm as alarm:
         reason = f"alarm {alarm.code}: {alarm.message}"
     finally:

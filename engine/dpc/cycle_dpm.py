@@ -22,7 +22,9 @@ from engine.dpc.settings import DpcSettings
 from engine.errors import ControllerAlarm, RobotError
 from engine.interfaces import RobotLink, TrackerStream
 
-Observer = Callable[[], NDArray[np.float64]]  # returns the true error now (simulation only)
+# Called at every estimate; returns named quantities to record beside the measurement (the
+# simulation's ground truth: the true error and the true tool pose).
+Observer = Callable[[], dict[str, NDArray[np.float64]]]
 
 
 def _wait_signal(
@@ -110,7 +112,7 @@ def run_dpm_cycle(
             record.error.append(e)
             record.offset.append(u)
             if observer is not None:
-                record.truth.append(observer())
+                record.observe(observer())
             if reason != "timeout":
                 break
     except ControllerAlarm as alarm:

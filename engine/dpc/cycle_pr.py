@@ -93,7 +93,7 @@ def run_pr_cycle(
             record.error.append(e)
             record.offset.append(u)
             if observer is not None:
-                record.truth.append(observer())
+                record.observe(observer())
     except ControllerAlarm as alarm:
         reason = f"alarm {alarm.code}: {alarm.message}"
     converged = reason == "converged"

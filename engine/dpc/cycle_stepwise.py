@@ -152,7 +152,7 @@ def run_stepwise_cycle(
             record.error.append(mean.copy())
             record.offset.append(u)
             if observer is not None:
-                record.truth.append(observer())
+                record.observe(observer())
     except ControllerAlarm as alarm:
         reason = f"alarm {alarm.code}: {alarm.message}"
     finally:

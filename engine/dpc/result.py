@@ -15,15 +15,21 @@ class CycleRecord:
     t: list[float] = field(default_factory=list)  # [s] since the start of the cycle
     error: list[NDArray[np.float64]] = field(default_factory=list)  # measured [m, rad] in U
     offset: list[NDArray[np.float64]] = field(default_factory=list)  # correction sent
-    truth: list[NDArray[np.float64]] = field(default_factory=list)  # true error, if known
+    observed: dict[str, list[NDArray[np.float64]]] = field(default_factory=dict)  # e.g. truth
+
+    def observe(self, values: dict[str, NDArray[np.float64]]) -> None:
+        for name, value in values.items():
+            self.observed.setdefault(name, []).append(np.asarray(value, dtype=np.float64))
 
     def arrays(self) -> dict[str, NDArray[np.float64]]:
-        return {
+        out = {
             "t": np.array(self.t),
             "error": np.array(self.error).reshape(-1, 6),
             "offset": np.array(self.offset).reshape(-1, 6),
-            "truth": np.array(self.truth).reshape(-1, 6),
         }
+        for name, values in self.observed.items():
+            out[name] = np.array(values)
+        return out
 
 
 @dataclass

@@ -21,7 +21,7 @@ from engine.dpc.error import teach
 from engine.dpc.result import CycleResult
 from engine.dpc.settings import MODES, DpcSettings, FilterKind, Mode
 from engine.errors import InputError, RobotError
-from engine.geometry import invert_transform, pose_error, wpr_to_matrix
+from engine.geometry import invert_transform, pose_error, wpr_to_matrix, xyzwpr_from_pose
 from engine.sim.cell import SimCell
 from engine.sim.links import SimRobotLink, SimTrackerStream
 from engine.sim.task import insert_and_extract, jog_to_hole
@@ -104,6 +104,9 @@ def run_experiment(
     def true_error() -> NDArray[np.float64]:
         return pose_error(cell.true_tool_pose(), cell.T_B_W @ T_W_T_true, cell.T_B_U_true[:3, :3])
 
+    def observe() -> dict[str, NDArray[np.float64]]:
+        return {"truth": true_error(), "pose": xyzwpr_from_pose(cell.true_tool_pose())}
+
     start = displaced(link.read_pose(), e0 * np.array([MM] * 3 + [DEG] * 3))
     link.write_pr(1, start)
     link.move_pr(1, 0.1)
@@ -118,13 +121,13 @@ def run_experiment(
             settings,
             cell.spec.controller.io,
             per_correction_limit(cell, settings),
-            observer=true_error,
+            observer=observe,
         )
     else:
         dpm = cell.spec.controller.dpm  # the same safety limits on a corrective move
         limit = np.array([dpm.max_per_path_pos] * 3 + [dpm.max_per_path_rot] * 3)
         result = run_pr_cycle(
-            link, stream, taught, T_C_U[:3, :3], settings, limit, observer=true_error
+            link, stream, taught, T_C_U[:3, :3], settings, limit, observer=observe
         )
     try:
         trical = (cell.trical_read() * 1e3).round(3).tolist()
