@@ -10,15 +10,18 @@ from numpy.typing import NDArray
 from engine.errors import TrackerError
 from engine.filters import average_poses
 from engine.geometry import desired_tool_pose, invert_transform, pose_error
-from engine.interfaces import TrackerStream
+from engine.interfaces import RobotLink, TrackerStream
 
 
 @dataclass(frozen=True)
 class TaughtPose:
-    """A desired pose taught at the cell: the tool in the workpiece frame, ``T_W_Tdes``."""
+    """A desired pose taught at the cell: the tool in the workpiece frame, ``T_W_Tdes``, and
+    where the robot stood when it was taught (``T_U_T`` from the controller, if recorded):
+    the place a program moves to before correcting."""
 
     T_W_Tdes: NDArray[np.float64]
     frames: int  # how many tracker frames were averaged
+    T_U_T_robot: NDArray[np.float64] | None = None
 
 
 def catch_up(stream: TrackerStream) -> None:
@@ -31,8 +34,11 @@ def catch_up(stream: TrackerStream) -> None:
         pass
 
 
-def teach(stream: TrackerStream, frames: int = 30, *, max_frames: int = 300) -> TaughtPose:
-    """Record the tool-to-workpiece relation from ``frames`` averaged measurements.
+def teach(
+    stream: TrackerStream, frames: int = 30, *, max_frames: int = 300, link: RobotLink | None = None
+) -> TaughtPose:
+    """Record the tool-to-workpiece relation from ``frames`` averaged measurements (and, with
+    a ``link``, the robot's position, for programs).
 
     Raises:
         TrackerError: The tool or the workpiece is lost too often to collect them.
@@ -46,7 +52,8 @@ def teach(stream: TrackerStream, frames: int = 30, *, max_frames: int = 300) -> 
         if T_C_T is not None and T_C_W is not None:
             relations.append(invert_transform(T_C_W) @ T_C_T)
             if len(relations) == frames:
-                return TaughtPose(average_poses(np.array(relations)), frames)
+                robot = None if link is None else link.read_pose()
+                return TaughtPose(average_poses(np.array(relations)), frames, robot)
     reason = ""
     if last is not None:
         tool, work = last.models["tool"].lost_reason, last.models["workpiece"].lost_reason

@@ -18,10 +18,17 @@ from engine.control import PidGains
 from engine.dpc.cycle_dpm import run_dpm_cycle
 from engine.dpc.cycle_pr import run_pr_cycle
 from engine.dpc.error import teach
+from engine.dpc.program import run_program
 from engine.dpc.result import CycleResult
 from engine.dpc.settings import MODES, DpcSettings, FilterKind, Mode
 from engine.errors import InputError, RobotError
-from engine.geometry import invert_transform, pose_error, wpr_to_matrix, xyzwpr_from_pose
+from engine.geometry import (
+    invert_transform,
+    pose_error,
+    pose_from_xyzwpr_mmdeg,
+    wpr_to_matrix,
+    xyzwpr_from_pose,
+)
 from engine.sim.cell import SimCell
 from engine.sim.links import SimRobotLink, SimTrackerStream
 from engine.sim.task import insert_and_extract, jog_to_hole
@@ -159,4 +166,74 @@ def run_experiment(
         "max_offset": (result.max_offset * TO_MM_DEG).round(4).tolist(),
         "insertion": insertion,
         "record": result.record,
+    }
+
+
+def run_cube_test(
+    robot: str | CellSpec,
+    cube_moves_mmdeg: ArrayLike,
+    *,
+    mode: str = "dpm",
+    algorithm: str = "paper",
+    seed: int = 0,
+) -> dict:
+    """The paper's M-20iA test: teach the pin over the hole, then for each configuration of
+    the cube (moves relative to its first place, x, y, z [mm], w, p, r [deg], in its own
+    frame) go to the taught position, correct onto the hole where it now is, insert, extract.
+    """
+    moves = np.asarray(cube_moves_mmdeg, dtype=np.float64).reshape(-1, 6)
+    if not np.isfinite(moves).all():
+        raise InputError("cube moves must be finite numbers")
+    if mode not in MODES:
+        raise InputError(f"mode {mode!r} invalid; allowed: {', '.join(MODES)}")
+    cell = SimCell(robot, seed=seed)
+    link, stream = SimRobotLink(cell), SimTrackerStream(cell)
+    settings = preset(cell.spec, algorithm, cast(Mode, mode))
+    jog_to_hole(cell, link)
+    taught = teach(stream, link=link)
+    T_C_U = cell.tracker.T_C_B @ cell.T_B_U_true
+    if mode == "dpm":
+        limit = per_correction_limit(cell, settings)
+    else:
+        dpm = cell.spec.controller.dpm
+        limit = np.array([dpm.max_per_path_pos] * 3 + [dpm.max_per_path_rot] * 3)
+    T_B_W0 = cell.T_B_W.copy()
+    rows = []
+    for move in moves:
+        cell.move_workpiece(T_B_W0 @ pose_from_xyzwpr_mmdeg(move))
+        fits: list[dict] = []
+
+        def insert(_: int, result: CycleResult, fits: list[dict] = fits) -> None:
+            if result.converged:
+                fit = insert_and_extract(cell, link)
+                fits.append({"fits": fit.fits, "max_offset_mm": round(fit.max_offset * 1e3, 4)})
+
+        program = run_program(
+            link,
+            stream,
+            [taught],
+            T_C_U[:3, :3],
+            settings,
+            cell.spec.controller.io,
+            limit,
+            at_pose=insert,
+        )
+        cycle = program.cycles[0]
+        first = cycle.record.error[0] if cycle.record.error else np.full(6, np.nan)
+        rows.append(
+            {
+                "cube_move": move.tolist(),
+                "initial_error": (first * TO_MM_DEG).round(3).tolist(),
+                "converged": cycle.converged,
+                "reason": cycle.reason,
+                "time_to_tolerance_s": cycle.time_to_tolerance,
+                "insertion": fits[0] if fits else None,
+            }
+        )
+    return {
+        "robot": cell.spec.path.stem,
+        "mode": mode,
+        "algorithm": algorithm,
+        "seed": seed,
+        "rows": rows,
     }

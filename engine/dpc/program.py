@@ -1,0 +1,93 @@
+"""Programs: several taught poses visited in order, each corrected (the paper: "a program may
+consist of hundreds of pose information ... one needs to follow the above-mentioned
+procedures for each single pose").
+
+For each pose the robot first moves to where it stood when the pose was taught (its
+nominal position, ``L P[i] FINE``), then the correction cycle brings the tool onto the
+desired pose relative to the workpiece as it is now; a callback may act at each converged
+pose (insert, drill).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from engine.cell.description import IoMap
+from engine.dpc.cycle_dpm import Observer, run_dpm_cycle
+from engine.dpc.cycle_pr import run_pr_cycle
+from engine.dpc.error import TaughtPose
+from engine.dpc.result import CycleResult
+from engine.dpc.settings import DpcSettings
+from engine.errors import InputError
+from engine.interfaces import RobotLink, TrackerStream
+
+APPROACH_PR = 11  # the position register of the approach moves
+
+
+@dataclass
+class ProgramResult:
+    """Per-pose results and the time of the whole program [s]."""
+
+    cycles: list[CycleResult]
+    cycle_time: float
+
+    @property
+    def converged(self) -> bool:
+        return all(c.converged for c in self.cycles)
+
+
+def check_program(program: Sequence[TaughtPose]) -> None:
+    """Refuse a program that cannot run: empty, or a pose taught without the robot's position.
+
+    Raises:
+        InputError: Naming the first offending pose.
+    """
+    if not program:
+        raise InputError("the program is empty: teach at least one pose")
+    for i, pose in enumerate(program):
+        if not isinstance(pose, TaughtPose):
+            raise InputError(f"pose {i} is not a taught pose: {pose!r}")
+        if pose.T_U_T_robot is None:
+            raise InputError(
+                f"pose {i} was taught without the robot's position (teach it with the robot link)"
+            )
+
+
+def run_program(
+    link: RobotLink,
+    stream: TrackerStream,
+    program: Sequence[TaughtPose],
+    R_C_U: NDArray[np.float64],
+    settings: DpcSettings,
+    io: IoMap,
+    u_max: NDArray[np.float64],
+    *,
+    approach_speed: float = 0.1,
+    observer: Observer | None = None,
+    at_pose: Callable[[int, CycleResult], None] | None = None,
+) -> ProgramResult:
+    """Visit every pose of ``program`` in order and correct each; ``at_pose(i, result)`` runs
+    after each cycle (even one that did not converge: it decides)."""
+    check_program(program)
+    t0 = stream.next_frame().t_delivery
+    cycles = []
+    for i, pose in enumerate(program):
+        assert pose.T_U_T_robot is not None  # check_program
+        link.write_pr(APPROACH_PR, pose.T_U_T_robot)
+        link.move_pr(APPROACH_PR, approach_speed)
+        while not link.motion_done():
+            stream.next_frame()
+        if settings.mode == "dpm":
+            result = run_dpm_cycle(
+                link, stream, pose, R_C_U, settings, io, u_max, observer=observer
+            )
+        else:
+            result = run_pr_cycle(link, stream, pose, R_C_U, settings, u_max, observer=observer)
+        cycles.append(result)
+        if at_pose is not None:
+            at_pose(i, result)
+    return ProgramResult(cycles, stream.next_frame().t_delivery - t0)
