@@ -19,8 +19,8 @@ run: setup
 	$(BIN)/dpc reproduce noise
 
 test: setup
-	$(BIN)/ruff check engine hmi tests
-	$(BIN)/ruff format --check engine hmi tests
+	$(BIN)/ruff check engine hmi tests examples
+	$(BIN)/ruff format --check engine hmi tests examples
 	$(BIN)/mypy
 	$(BIN)/python -m pytest -q
 

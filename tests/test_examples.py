@@ -1,0 +1,29 @@
+"""The numbered examples run and show what they say."""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+
+
+def _load(name: str):
+    spec = importlib.util.spec_from_file_location(name, EXAMPLES / f"{name}.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_01_tracker_noise() -> None:
+    assert len(_load("01_tracker_noise").main(repeats=3)["rows"]) == 6
+
+
+def test_02_correction_cycle() -> None:
+    assert _load("02_correction_cycle").main()["converged"]
+
+
+def test_03_cube_test() -> None:
+    rows = _load("03_cube_test").main()["rows"]
+    assert len(rows) == 3 and all(r["converged"] for r in rows)
