@@ -39,6 +39,7 @@ CONFIDENCE = 3.0  # k: converged when |mean| + k·sem <= tolerance on every axis
 MIN_FRAMES = 2  # at rest, before any decision
 PRECISION = 0.2  # correct once the error is known to this fraction of the tolerance ...
 COARSE = 0.2  # ... or, for a large error, to this fraction of itself
+OUTSIDE = 0.5  # and only if it is surely beyond this fraction of the tolerance
 SETTLED = 0.5e-6  # [m] the arm is at rest once the servo lag is below this
 
 
@@ -122,9 +123,10 @@ def run_stepwise_cycle(
                 t_in_tol = t
                 reason = "converged"
             elif (
-                np.all(sem <= np.maximum(PRECISION * tol, COARSE * np.abs(mean)))
-                or len(samples) >= settings.filter_length
-            ):
+                # Correct an error known to be well outside (not noise to be averaged away)...
+                np.any(np.abs(mean) - CONFIDENCE * sem > OUTSIDE * tol)
+                and np.all(sem <= np.maximum(PRECISION * tol, COARSE * np.abs(mean)))
+            ) or len(samples) >= settings.filter_length:  # ... or what is left after the cap
                 u = np.clip(mean, -u_max, u_max)
                 if dpm:
                     wait(link.dpm_consumed)

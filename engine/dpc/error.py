@@ -35,10 +35,17 @@ def catch_up(stream: TrackerStream) -> None:
 
 
 def teach(
-    stream: TrackerStream, frames: int = 30, *, max_frames: int = 300, link: RobotLink | None = None
+    stream: TrackerStream,
+    frames: int = 100,
+    *,
+    max_frames: int = 1000,
+    link: RobotLink | None = None,
 ) -> TaughtPose:
     """Record the tool-to-workpiece relation from ``frames`` averaged measurements (and, with
     a ``link``, the robot's position, for programs).
+
+    The relation's error goes straight into every later correction, so it is averaged long:
+    100 frames (3.4 s) bring it to about 0.01 mm at the TCP; 30 leave up to 0.05 mm.
 
     Raises:
         TrackerError: The tool or the workpiece is lost too often to collect them.
