@@ -23,7 +23,7 @@ TABLE_1 = (10.5, 17.5, -5.5, -0.9, -0.6, -2.0)  # mm, deg
 def test_cycle_converges_from_table_1(mode: str) -> None:
     r = run_experiment("lrmate200ic", mode=mode, initial_error_mmdeg=TABLE_1, seed=1)
     assert r["converged"] and r["reason"] == "converged"
-    assert r["corrections"] >= 2
+    assert r["corrections"] >= 1  # PR mode corrects the full error: one move can do
     measured = np.abs(r["final_error_measured"])
     assert np.all(measured[:3] <= 0.050) and np.all(measured[3:] <= 0.050)
     # Ground truth: the simulated TriCal and the true pose agree that the tool is back
