@@ -7,7 +7,7 @@ units (mm, degrees) and held here in SI (m, rad); `dataclasses.replace` makes va
 from __future__ import annotations
 
 import tomllib
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -154,6 +154,8 @@ class DpcPreset:
     dwell: float  # [s]
     pr_speed: float  # [m/s]
     pr_settle: float  # [s]
+    frame_sigma: NDArray[np.float64] | None = None  # (6,) [m, rad]: stepwise cycle only
+    lever: float | None = None  # [m]: stepwise cycle only
 
 
 @dataclass(frozen=True)
@@ -261,7 +263,7 @@ def _presets(root: Table) -> dict[str, DpcPreset]:
     for name in list(dpc.data):
         t = dpc.table(name)
         out[name] = DpcPreset(
-            filter=t.string("filter", choices=("block_rms", "sliding")),
+            filter=t.string("filter", choices=("block_rms", "sliding", "stepwise")),
             filter_length=t.integer("filter_length", lo=1, hi=1000),
             kp=t.vector("kp", 6, lo=0, hi=1.9),
             ki=t.vector("ki", 6, lo=0, hi=50),
@@ -271,6 +273,14 @@ def _presets(root: Table) -> dict[str, DpcPreset]:
             pr_speed=t.number("pr_speed_mm_s", lo=0, lo_open=True, hi=2000) * MM,
             pr_settle=t.number("pr_settle_s", lo=0, hi=10),
         )
+        if out[name].filter == "stepwise":
+            sigma_pos = t.number("frame_sigma_mm", lo=0, lo_open=True, hi=1) * MM
+            sigma_rot = t.number("frame_sigma_deg", lo=0, lo_open=True, hi=1) * DEG
+            out[name] = replace(
+                out[name],
+                frame_sigma=np.array([sigma_pos] * 3 + [sigma_rot] * 3),
+                lever=t.number("lever_mm", lo=0, lo_open=True, hi=5000) * MM,
+            )
     return out
 
 

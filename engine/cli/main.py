@@ -81,6 +81,10 @@ def _print_run(result: dict) -> None:
 
 
 def _bench(args: argparse.Namespace) -> dict:
+    if args.item == "dpc":
+        from engine.bench.dpc import bench_dpc
+
+        return bench_dpc(args.trials)
     if args.item == "sim":
         from engine.bench.sim import bench_sim
 
@@ -174,7 +178,7 @@ def build_parser(argv: Sequence[str] = ()) -> argparse.ArgumentParser:
     run.set_defaults(run=_run, show=_print_run)
 
     bench = sub.add_parser("bench", help="benchmarks (speed targets)")
-    bench.add_argument("item", choices=["sim"], help="which benchmark")
+    bench.add_argument("item", choices=["sim", "dpc"], help="which benchmark")
     add_cell_arguments(bench)
     bench.add_argument(
         "--seconds",
@@ -183,6 +187,12 @@ def build_parser(argv: Sequence[str] = ()) -> argparse.ArgumentParser:
         help="simulated scenario length [s]",
     )
     bench.add_argument("--repeats", type=positive(int, 1000), default=7)
+    bench.add_argument(
+        "--trials",
+        type=positive(int, 100_000),
+        default=200,
+        help="Monte Carlo trials per row (dpc)",
+    )
     bench.add_argument("--json", action="store_true", help="print one JSON object")
     bench.set_defaults(run=_bench, show=lambda r: print(json.dumps(r, indent=2)))
 

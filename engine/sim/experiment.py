@@ -15,9 +15,10 @@ from numpy.typing import ArrayLike, NDArray
 
 from engine.cell.description import CellSpec
 from engine.control import PidGains
-from engine.dpc.cycle_dpm import run_dpm_cycle
+from engine.dpc.cycle_dpm import Observer, run_dpm_cycle
 from engine.dpc.cycle_pr import run_pr_cycle
-from engine.dpc.error import teach
+from engine.dpc.cycle_stepwise import run_stepwise_cycle
+from engine.dpc.error import TaughtPose, teach
 from engine.dpc.program import run_program
 from engine.dpc.result import CycleResult
 from engine.dpc.settings import MODES, DpcSettings, FilterKind, Mode
@@ -75,6 +76,53 @@ def per_correction_limit(cell: SimCell, settings: DpcSettings) -> NDArray[np.flo
     )
 
 
+def _run_cycle(
+    cell: SimCell,
+    link: SimRobotLink,
+    stream: SimTrackerStream,
+    taught: TaughtPose,
+    R_C_U: NDArray[np.float64],
+    settings: DpcSettings,
+    algorithm: str,
+    observe: Observer | None,
+) -> CycleResult:
+    """The cycle of the settings' kind, with the cell's limits."""
+    ctl = cell.spec.controller
+    path_limit = np.array([ctl.dpm.max_per_path_pos] * 3 + [ctl.dpm.max_per_path_rot] * 3)
+    if settings.filter == "stepwise":
+        p = cell.spec.dpc[algorithm]
+        assert p.frame_sigma is not None and p.lever is not None  # the loader ensures it
+        rate = np.array([ctl.dpm.max_per_itp_pos] * 3 + [ctl.dpm.max_per_itp_rot] * 3) / ctl.itp
+        return run_stepwise_cycle(
+            link,
+            stream,
+            taught,
+            R_C_U,
+            settings,
+            ctl.io,
+            path_limit,
+            p.frame_sigma,
+            settings.pr_settle,
+            cell.spec.model("workpiece").points.mean(axis=0),
+            ctl.servo_tau,
+            p.lever,
+            rate * ctl.servo_tau,
+            observer=observe,
+        )
+    if settings.mode == "dpm":
+        return run_dpm_cycle(
+            link,
+            stream,
+            taught,
+            R_C_U,
+            settings,
+            ctl.io,
+            per_correction_limit(cell, settings),
+            observer=observe,
+        )
+    return run_pr_cycle(link, stream, taught, R_C_U, settings, path_limit, observer=observe)
+
+
 def run_experiment(
     robot: str | CellSpec,
     *,
@@ -119,23 +167,7 @@ def run_experiment(
     link.move_pr(1, 0.1)
     while not link.motion_done():
         pass
-    if mode == "dpm":
-        result: CycleResult = run_dpm_cycle(
-            link,
-            stream,
-            taught,
-            T_C_U[:3, :3],
-            settings,
-            cell.spec.controller.io,
-            per_correction_limit(cell, settings),
-            observer=observe,
-        )
-    else:
-        dpm = cell.spec.controller.dpm  # the same safety limits on a corrective move
-        limit = np.array([dpm.max_per_path_pos] * 3 + [dpm.max_per_path_rot] * 3)
-        result = run_pr_cycle(
-            link, stream, taught, T_C_U[:3, :3], settings, limit, observer=observe
-        )
+    result = _run_cycle(cell, link, stream, taught, T_C_U[:3, :3], settings, algorithm, observe)
     try:
         trical = (cell.trical_read() * 1e3).round(3).tolist()
     except RobotError:  # beyond the indicators' travel: no reading

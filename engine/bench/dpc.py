@@ -1,0 +1,151 @@
+"""``dpc bench dpc``: Monte Carlo of the correction cycles, the paper's and the project's best.
+
+Each trial draws a robot (its kinematic errors), the tracker noise and the stop errors from
+its seed, and an initial error of the paper's size: every component of the paper's table
+for that robot (Table 1, LR Mate; Table 3, M-20iA) scaled by a factor drawn in [0.5, 1.2],
+with a random sign. A trial succeeds when the cycle converges and the *true* final error is
+inside the tolerance on every axis. Rows run in parallel on the machine's cores.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from concurrent.futures import ProcessPoolExecutor
+from itertools import product
+
+import numpy as np
+
+from engine.cell.description import load_cell
+from engine.control import Pid
+from engine.dpc.error import cycle_error, teach
+from engine.reproduce.tables import TABLE_1, TABLE_3
+from engine.sim.cell import SimCell
+from engine.sim.experiment import per_correction_limit, preset, run_experiment
+from engine.sim.links import SimTrackerStream
+
+ROBOTS = {"lrmate200ic": TABLE_1, "m20ia": TABLE_3}
+MODES = ("dpm", "pr")
+ALGORITHMS = ("paper", "best")
+TOLERANCE = np.array([0.050] * 3 + [0.050] * 3)  # mm, deg
+
+
+def initial_error(table: tuple[float, ...], rng: np.random.Generator) -> np.ndarray:
+    scale = rng.uniform(0.5, 1.2, 6) * rng.choice([-1.0, 1.0], 6)
+    return np.array(table) * scale
+
+
+def _trial(args: tuple[str, str, str, int]) -> tuple[bool, bool, float | None]:
+    robot, mode, algorithm, k = args
+    e0 = initial_error(ROBOTS[robot], np.random.default_rng([k, 17]))
+    r = run_experiment(
+        robot, mode=mode, algorithm=algorithm, initial_error_mmdeg=e0, seed=k, robot_seed=1000 + k
+    )
+    inside = bool(np.all(np.abs(r["final_error_true"]) <= TOLERANCE))
+    return r["converged"], r["converged"] and inside, r["time_to_tolerance_s"]
+
+
+def iteration_time_us(robot: str = "lrmate200ic", n: int = 2000) -> float:
+    """Median compute time of one control iteration: both models registered from their
+    targets (a tracker frame), the filter, the error (eq. 6–14), the control law."""
+    cell = SimCell(robot, seed=0)
+    stream = SimTrackerStream(cell)
+    taught = teach(stream)
+    settings = preset(cell.spec, "paper", "dpm")
+    pid = Pid(settings.gains, per_correction_limit(cell, settings))
+    f_tool, f_work = settings.make_filter(), settings.make_filter()
+    R_C_U = (cell.tracker.T_C_B @ cell.T_B_U_true)[:3, :3]
+    times = []
+    for k in range(n):
+        t0 = time.perf_counter()
+        frame = cell._expose(k / 29.0)  # registration of every model's visible targets
+        T_C_T, T_C_W = frame.pose("tool"), frame.pose("workpiece")
+        assert T_C_T is not None and T_C_W is not None  # the home pose sees every target
+        f_tool.update(T_C_T)
+        f_work.update(T_C_W)
+        e = cycle_error(T_C_T, T_C_W, taught, R_C_U)
+        pid.update(e, 1 / 29)
+        times.append(time.perf_counter() - t0)
+    return float(np.median(times) * 1e6)
+
+
+def lower_bound_s(robot: str, mode: str) -> float:
+    """The fastest any cycle could be, from the cell's limits, for the paper's initial error:
+    a frame and the tracker's latency to see the error, the largest axis at the fastest rate
+    the robot allows (DPM per-period limits, or the linear speed, acceleration and rotation
+    limits of a move, with the FINE settling), and a frame to see it done."""
+    spec = load_cell(robot)
+    e = np.abs(np.array(ROBOTS[robot])) * np.array([1e-3] * 3 + [np.pi / 180] * 3)
+    see = 2 / spec.tracker.rate + spec.tracker.latency
+    ctl = spec.controller
+    if mode == "dpm":
+        rate = np.array([ctl.dpm.max_per_itp_pos] * 3 + [ctl.dpm.max_per_itp_rot] * 3) / ctl.itp
+        return see + float((e / rate).max())
+    dist, angle = float(np.linalg.norm(e[:3])), float(np.linalg.norm(e[3:]))
+
+    def trapezoid(d: float, v: float, a: float) -> float:
+        return 2 * np.sqrt(d / a) if d * a < v * v else d / v + v / a
+
+    move = max(
+        trapezoid(dist, ctl.linear_speed, ctl.linear_accel),
+        trapezoid(angle, ctl.rotation_speed, ctl.rotation_accel),
+    )
+    return see + move + ctl.settle_time
+
+
+def bench_dpc(
+    trials: int = 200,
+    *,
+    robots: tuple[str, ...] = tuple(ROBOTS),
+    modes: tuple[str, ...] = MODES,
+    workers: int | None = None,
+) -> dict:
+    workers = workers or max(1, min(2, os.cpu_count() or 1))
+    rows, walls = [], {}
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        for robot, mode, algorithm in product(robots, modes, ALGORITHMS):
+            t0 = time.perf_counter()
+            out = list(pool.map(_trial, [(robot, mode, algorithm, k) for k in range(trials)]))
+            walls[(robot, mode, algorithm)] = time.perf_counter() - t0
+            times = np.array([t for c, _, t in out if c and t is not None])
+            rows.append(
+                {
+                    "robot": robot,
+                    "mode": mode,
+                    "algorithm": algorithm,
+                    "trials": trials,
+                    "converged_rate": round(sum(c for c, _, _ in out) / trials, 4),
+                    "success_rate": round(sum(s for _, s, _ in out) / trials, 4),
+                    "median_time_s": round(float(np.median(times)), 3) if len(times) else None,
+                    "p95_time_s": round(float(np.percentile(times, 95)), 3) if len(times) else None,
+                    "wall_s": round(walls[(robot, mode, algorithm)], 1),
+                }
+            )
+    ratios = []
+    median = {(r["robot"], r["mode"], r["algorithm"]): r["median_time_s"] for r in rows}
+    for robot, mode in product(robots, modes):
+        paper, best = median[(robot, mode, "paper")], median[(robot, mode, "best")]
+        if isinstance(paper, float) and isinstance(best, float):
+            ratios.append(
+                {
+                    "robot": robot,
+                    "mode": mode,
+                    "best_over_paper": round(best / paper, 3),
+                    "lower_bound_s": round(lower_bound_s(robot, mode), 3),
+                }
+            )
+    return {
+        "item": "bench dpc",
+        "trials": trials,
+        "workers": workers,
+        "rows": rows,
+        "ratios": ratios,
+        "iteration_us": round(iteration_time_us(), 1),
+        "targets": {
+            "paper_within": 0.35,
+            "best_success_rate": 0.99,
+            "best_over_paper": 0.5,
+            "iteration_us": 1000.0,
+            "row_wall_s": 60.0,
+        },
+    }
