@@ -13,9 +13,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from engine.cell.description import IoMap
-from engine.dpc.cycle_dpm import Observer, _wait_signal
 from engine.dpc.error import TaughtPose, catch_up, cycle_error
-from engine.dpc.result import CycleRecord, CycleResult
+from engine.dpc.loop import CycleLog, Observer, dpm_tracking
+from engine.dpc.result import CycleResult
 from engine.dpc.settings import DpcSettings
 from engine.errors import ControllerAlarm
 from engine.filters.kalman import CorrectionAwareKalman
@@ -44,62 +44,44 @@ def run_dpm_cycle_best(
     frame and axis, and ``kalman`` the estimator (its noise levels and the arm's response).
     """
     tol = settings.tolerance
-    record = CycleRecord()
-    link.set_di(io.di_finish, False)
-    link.set_di(io.di_start, True)
-    _wait_signal(link, stream, io.do_ready, True, timeout=2.0)
-    catch_up(stream)
-    t_start = stream.next_frame().t_delivery
+    log = CycleLog(observer)
     t_in_tol: float | None = None
     e0: float | None = None
-    corrections = 0
-    max_offset = np.zeros(6)
     x = np.full(6, np.nan)
     reason = "timeout"
-    try:
-        while reason == "timeout":
-            frame = stream.next_frame()
-            t = frame.t_delivery - t_start
-            if t > settings.timeout:
-                break
-            T_C_T, T_C_W = frame.pose("tool"), frame.pose("workpiece")
-            if T_C_T is None or T_C_W is None:  # hold: no correction on stale data
-                t_in_tol = None
-                continue
-            x = kalman.measure(frame.t_exposure, cycle_error(T_C_T, T_C_W, taught, R_C_U))
-            scaled = float((np.abs(x) / tol).max())
-            e0 = scaled if e0 is None else e0
-            done = (
-                scaled <= MARGIN
-                and bool(np.all(kalman.sigma <= CERTAINTY * tol))
-                and kalman.settled(frame.t_delivery)
-            )
-            t_in_tol = (t if t_in_tol is None else t_in_tol) if done else None
-            u = np.zeros(6)
-            if t_in_tol is not None and t - t_in_tol >= settings.dwell - 1e-9:
-                reason = "converged"
-            elif scaled > settings.divergence * max(e0, 1.0):
-                reason = f"diverged: error grew to {scaled:.1f} tolerances"
-            elif scaled > DEADBAND and link.dpm_consumed():
-                u = np.clip(x, -u_max, u_max)
-                link.dpm_write(u)
-                kalman.command(frame.t_delivery, u)
-                corrections += 1
-                max_offset = np.maximum(max_offset, np.abs(u))
-            record.t.append(t)
-            record.error.append(x.copy())
-            record.offset.append(u)
-            if observer is not None:
-                record.observe(observer())
-    except ControllerAlarm as alarm:
-        reason = f"alarm {alarm.code}: {alarm.message}"
-    finally:
-        if link.alarm() is None:
-            link.set_di(io.di_finish, True)
-            _wait_signal(link, stream, io.do_ready, False, timeout=5.0)
-        link.set_di(io.di_start, False)
-        link.set_di(io.di_finish, False)
-    converged = reason == "converged"
-    return CycleResult(
-        converged, reason, t_in_tol if converged else None, corrections, x, max_offset, record
-    )
+    with dpm_tracking(link, stream, io):
+        catch_up(stream)
+        t_start = stream.next_frame().t_delivery
+        try:
+            while reason == "timeout":
+                frame = stream.next_frame()
+                t = frame.t_delivery - t_start
+                if t > settings.timeout:
+                    break
+                T_C_T, T_C_W = frame.pose("tool"), frame.pose("workpiece")
+                if T_C_T is None or T_C_W is None:  # hold: no correction on stale data
+                    t_in_tol = None
+                    continue
+                x = kalman.measure(frame.t_exposure, cycle_error(T_C_T, T_C_W, taught, R_C_U))
+                scaled = float((np.abs(x) / tol).max())
+                e0 = scaled if e0 is None else e0
+                done = (
+                    scaled <= MARGIN
+                    and bool(np.all(kalman.sigma <= CERTAINTY * tol))
+                    and kalman.settled(frame.t_delivery)
+                )
+                t_in_tol = (t if t_in_tol is None else t_in_tol) if done else None
+                u = np.zeros(6)
+                if t_in_tol is not None and t - t_in_tol >= settings.dwell - 1e-9:
+                    reason = "converged"
+                elif scaled > settings.divergence * max(e0, 1.0):
+                    reason = f"diverged: error grew to {scaled:.1f} tolerances"
+                elif scaled > DEADBAND and link.dpm_consumed():
+                    u = np.clip(x, -u_max, u_max)
+                    link.dpm_write(u)
+                    kalman.command(frame.t_delivery, u)
+                    log.correction(u)
+                log.estimate(t, x, u)
+        except ControllerAlarm as alarm:
+            reason = f"alarm {alarm.code}: {alarm.message}"
+    return log.result(reason, t_in_tol, x)

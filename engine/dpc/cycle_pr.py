@@ -12,9 +12,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from engine.control import Pid
-from engine.dpc.cycle_dpm import Observer
 from engine.dpc.error import TaughtPose, catch_up, cycle_error
-from engine.dpc.result import CycleRecord, CycleResult
+from engine.dpc.loop import CycleLog, Observer
+from engine.dpc.result import CycleResult
 from engine.dpc.settings import DpcSettings
 from engine.errors import ControllerAlarm
 from engine.geometry import apply_pose_error
@@ -37,14 +37,12 @@ def run_pr_cycle(
     tol = settings.tolerance
     pid = Pid(settings.gains, u_max)
     f_tool, f_work = settings.make_filter(), settings.make_filter()
-    record = CycleRecord()
+    log = CycleLog(observer)
     catch_up(stream)
     t_start = stream.next_frame().t_delivery
     t_prev: float | None = None
     t_in_tol: float | None = None
     e0: float | None = None
-    corrections = 0
-    max_offset = np.zeros(6)
     e = np.full(6, np.nan)
     reason = "timeout"
     try:
@@ -79,8 +77,7 @@ def run_pr_cycle(
                 T_U_T = link.read_pose()
                 link.write_pr(PR_INDEX, apply_pose_error(T_U_T, u, np.eye(3)))
                 link.move_pr(PR_INDEX, settings.pr_speed)
-                corrections += 1
-                max_offset = np.maximum(max_offset, np.abs(u))
+                log.correction(u)
                 while not link.motion_done():
                     stream.next_frame()  # the PC keeps reading the tracker while it waits
                 t_done = stream.next_frame().t_delivery
@@ -89,14 +86,7 @@ def run_pr_cycle(
                 catch_up(stream)
                 f_tool.reset()  # estimate again with the robot at rest
                 f_work.reset()
-            record.t.append(t)
-            record.error.append(e)
-            record.offset.append(u)
-            if observer is not None:
-                record.observe(observer())
+            log.estimate(t, e, u)
     except ControllerAlarm as alarm:
         reason = f"alarm {alarm.code}: {alarm.message}"
-    converged = reason == "converged"
-    return CycleResult(
-        converged, reason, t_in_tol if converged else None, corrections, e, max_offset, record
-    )
+    return log.result(reason, t_in_tol, e)

@@ -19,16 +19,17 @@ blocks; and "converged" means the true error is inside the tolerance with high p
 
 from __future__ import annotations
 
+import contextlib
 from collections.abc import Callable
 
 import numpy as np
 from numpy.typing import NDArray
 
 from engine.cell.description import IoMap
-from engine.dpc.cycle_dpm import Observer, _wait_signal
 from engine.dpc.cycle_pr import PR_INDEX
 from engine.dpc.error import TaughtPose, catch_up, cycle_error
-from engine.dpc.result import CycleRecord, CycleResult
+from engine.dpc.loop import CycleLog, Observer, dpm_tracking
+from engine.dpc.result import CycleResult
 from engine.dpc.settings import DpcSettings
 from engine.errors import ControllerAlarm
 from engine.filters.static_model import StaticModelFilter
@@ -85,86 +86,68 @@ def run_stepwise_cycle(
         Others: as `engine.dpc.cycle_dpm.run_dpm_cycle`.
     """
     tol = settings.tolerance
-    record = CycleRecord()
+    log = CycleLog(observer)
     dpm = settings.mode == "dpm"
-    if dpm:
-        link.set_di(io.di_finish, False)
-        link.set_di(io.di_start, True)
-        _wait_signal(link, stream, io.do_ready, True, timeout=2.0)
-    catch_up(stream)
-    t_start = stream.next_frame().t_delivery
     t_in_tol: float | None = None
-    corrections = 0
-    max_offset = np.zeros(6)
     mean = np.full(6, np.nan)
-    samples: list[NDArray[np.float64]] = []
-    workpiece = StaticModelFilter(workpiece_centroid)
     reason = "timeout"
 
     def wait(condition: Callable[[], bool]) -> None:
         while not condition():
             stream.next_frame()
 
-    try:
-        while reason == "timeout":
-            frame = stream.next_frame()
-            t = frame.t_delivery - t_start
-            if t > settings.timeout:
-                break
-            T_C_T, T_C_W = frame.pose("tool"), frame.pose("workpiece")
-            if T_C_T is None or T_C_W is None:
-                continue  # no decision on a frame without both models
-            samples.append(cycle_error(T_C_T, workpiece.update(T_C_W), taught, R_C_U))
-            if len(samples) < MIN_FRAMES:
-                continue
-            mean, sem = _stats(samples, sigma_frame)
-            u = np.zeros(6)
-            if np.all(np.abs(mean) + CONFIDENCE * sem <= tol):
-                t_in_tol = t
-                reason = "converged"
-            elif (
-                # Correct an error known to be well outside (not noise to be averaged away)...
-                np.any(np.abs(mean) - CONFIDENCE * sem > OUTSIDE * tol)
-                and np.all(sem <= np.maximum(PRECISION * tol, COARSE * np.abs(mean)))
-            ) or len(samples) >= settings.filter_length:  # ... or what is left after the cap
-                u = np.clip(mean, -u_max, u_max)
-                if dpm:
-                    wait(link.dpm_consumed)
-                    link.dpm_write(u)
-                    wait(link.dpm_consumed)
-                else:
-                    link.write_pr(PR_INDEX, apply_pose_error(link.read_pose(), u, np.eye(3)))
-                    link.move_pr(PR_INDEX, settings.pr_speed)
-                    wait(link.motion_done)
-                corrections += 1
-                max_offset = np.maximum(max_offset, np.abs(u))
-                # The servo still lags its command by at most the correction itself (or the
-                # rate-limited ramp's lag): wait until that has decayed below SETTLED.
-                lag = float(
-                    np.minimum(np.abs(u), ramp_lag)[:3].max()
-                    + lever * np.minimum(np.abs(u), ramp_lag)[3:].max()
-                )
-                pause = settle if not dpm else servo_tau * np.log(max(lag, SETTLED) / SETTLED)
-                t_done = stream.next_frame().t_delivery
-                while stream.next_frame().t_delivery - t_done < pause:
-                    pass  # the arm settles; those frames are not used
-                catch_up(stream)
-                samples = []
-            record.t.append(t)
-            record.error.append(mean.copy())
-            record.offset.append(u)
-            if observer is not None:
-                record.observe(observer())
-    except ControllerAlarm as alarm:
-        reason = f"alarm {alarm.code}: {alarm.message}"
-    finally:
+    def correct(u: NDArray[np.float64]) -> None:
+        """Send one full correction, wait until executed and the arm has settled."""
         if dpm:
-            if link.alarm() is None:
-                link.set_di(io.di_finish, True)
-                _wait_signal(link, stream, io.do_ready, False, timeout=5.0)
-            link.set_di(io.di_start, False)
-            link.set_di(io.di_finish, False)
-    converged = reason == "converged"
-    return CycleResult(
-        converged, reason, t_in_tol if converged else None, corrections, mean, max_offset, record
-    )
+            wait(link.dpm_consumed)
+            link.dpm_write(u)
+            wait(link.dpm_consumed)
+        else:
+            link.write_pr(PR_INDEX, apply_pose_error(link.read_pose(), u, np.eye(3)))
+            link.move_pr(PR_INDEX, settings.pr_speed)
+            wait(link.motion_done)
+        log.correction(u)
+        # The servo still lags its command by at most the correction itself (or the
+        # rate-limited ramp's lag): wait until that has decayed below SETTLED.
+        lagging = np.minimum(np.abs(u), ramp_lag)
+        lag = float(lagging[:3].max() + lever * lagging[3:].max())
+        pause = settle if not dpm else servo_tau * np.log(max(lag, SETTLED) / SETTLED)
+        t_done = stream.next_frame().t_delivery
+        while stream.next_frame().t_delivery - t_done < pause:
+            pass  # the arm settles; those frames are not used
+        catch_up(stream)
+
+    with dpm_tracking(link, stream, io) if dpm else contextlib.nullcontext():
+        catch_up(stream)
+        t_start = stream.next_frame().t_delivery
+        samples: list[NDArray[np.float64]] = []
+        workpiece = StaticModelFilter(workpiece_centroid)
+        try:
+            while reason == "timeout":
+                frame = stream.next_frame()
+                t = frame.t_delivery - t_start
+                if t > settings.timeout:
+                    break
+                T_C_T, T_C_W = frame.pose("tool"), frame.pose("workpiece")
+                if T_C_T is None or T_C_W is None:
+                    continue  # no decision on a frame without both models
+                samples.append(cycle_error(T_C_T, workpiece.update(T_C_W), taught, R_C_U))
+                if len(samples) < MIN_FRAMES:
+                    continue
+                mean, sem = _stats(samples, sigma_frame)
+                u = np.zeros(6)
+                if np.all(np.abs(mean) + CONFIDENCE * sem <= tol):
+                    t_in_tol = t
+                    reason = "converged"
+                elif (
+                    # Correct an error known to be well outside (not noise to average away)...
+                    np.any(np.abs(mean) - CONFIDENCE * sem > OUTSIDE * tol)
+                    and np.all(sem <= np.maximum(PRECISION * tol, COARSE * np.abs(mean)))
+                ) or len(samples) >= settings.filter_length:  # ... or what is left at the cap
+                    u = np.clip(mean, -u_max, u_max)
+                    correct(u)
+                    samples = []
+                log.estimate(t, mean, u)
+        except ControllerAlarm as alarm:
+            reason = f"alarm {alarm.code}: {alarm.message}"
+    return log.result(reason, t_in_tol, mean)

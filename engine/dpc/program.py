@@ -17,9 +17,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from engine.cell.description import IoMap
-from engine.dpc.cycle_dpm import Observer, run_dpm_cycle
+from engine.dpc.cycle_dpm import run_dpm_cycle
 from engine.dpc.cycle_pr import run_pr_cycle
 from engine.dpc.error import TaughtPose
+from engine.dpc.loop import Observer
 from engine.dpc.result import CycleResult
 from engine.dpc.settings import DpcSettings
 from engine.errors import InputError

@@ -15,10 +15,11 @@ from numpy.typing import ArrayLike, NDArray
 
 from engine.cell.description import CellSpec
 from engine.control import PidGains
-from engine.dpc.cycle_dpm import Observer, run_dpm_cycle
+from engine.dpc.cycle_dpm import run_dpm_cycle
 from engine.dpc.cycle_pr import run_pr_cycle
 from engine.dpc.cycle_stepwise import run_stepwise_cycle
 from engine.dpc.error import TaughtPose, teach
+from engine.dpc.loop import Observer
 from engine.dpc.program import run_program
 from engine.dpc.result import CycleResult
 from engine.dpc.settings import MODES, DpcSettings, FilterKind, Mode

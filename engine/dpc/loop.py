@@ -1,0 +1,87 @@
+"""What every correction cycle shares: the TP program's tracking handshake and the log of a
+cycle (its time series, corrections, largest offset, and the result it makes)."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+
+import numpy as np
+from numpy.typing import NDArray
+
+from engine.cell.description import IoMap
+from engine.dpc.result import CycleRecord, CycleResult
+from engine.errors import RobotError
+from engine.interfaces import RobotLink, TrackerStream
+
+# Called at every estimate; returns named quantities to record beside the measurement (the
+# simulation's ground truth: the true error and the true tool pose).
+Observer = Callable[[], dict[str, NDArray[np.float64]]]
+
+
+def wait_signal(
+    link: RobotLink, stream: TrackerStream, n: int, value: bool, timeout: float
+) -> None:
+    """Poll DO[n] once per tracker frame until it reads ``value``.
+
+    Raises:
+        RobotError: It did not within ``timeout`` seconds.
+    """
+    t0 = stream.next_frame().t_delivery
+    while link.get_do(n) != value:
+        if stream.next_frame().t_delivery - t0 > timeout:
+            raise RobotError(f"DO[{n}] did not become {value} within {timeout} s")
+
+
+@contextmanager
+def dpm_tracking(link: RobotLink, stream: TrackerStream, io: IoMap) -> Iterator[None]:
+    """DPM tracking for the duration of the block: DI start, wait for DO ready; at the end DI
+    finish and wait until tracking has ended at rest (skipped after an alarm, which ends it)."""
+    link.set_di(io.di_finish, False)
+    link.set_di(io.di_start, True)
+    wait_signal(link, stream, io.do_ready, True, timeout=2.0)
+    try:
+        yield
+    finally:
+        if link.alarm() is None:
+            link.set_di(io.di_finish, True)
+            wait_signal(link, stream, io.do_ready, False, timeout=5.0)
+        link.set_di(io.di_start, False)
+        link.set_di(io.di_finish, False)
+
+
+class CycleLog:
+    """The bookkeeping of one cycle."""
+
+    def __init__(self, observer: Observer | None) -> None:
+        self.record = CycleRecord()
+        self.observer = observer
+        self.corrections = 0
+        self.max_offset = np.zeros(6)
+
+    def correction(self, u: NDArray[np.float64]) -> None:
+        """A correction ``u`` was sent."""
+        self.corrections += 1
+        self.max_offset = np.maximum(self.max_offset, np.abs(u))
+
+    def estimate(self, t: float, error: NDArray[np.float64], u: NDArray[np.float64]) -> None:
+        """One row of the time series: the estimate at ``t`` and the correction it led to."""
+        self.record.t.append(t)
+        self.record.error.append(np.array(error, dtype=np.float64))
+        self.record.offset.append(np.array(u, dtype=np.float64))
+        if self.observer is not None:
+            self.record.observe(self.observer())
+
+    def result(
+        self, reason: str, t_in_tol: float | None, error: NDArray[np.float64]
+    ) -> CycleResult:
+        converged = reason == "converged"
+        return CycleResult(
+            converged,
+            reason,
+            t_in_tol if converged else None,
+            self.corrections,
+            error,
+            self.max_offset,
+            self.record,
+        )
