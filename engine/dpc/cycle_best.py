@@ -14,7 +14,7 @@ from numpy.typing import NDArray
 
 from engine.cell.description import IoMap
 from engine.dpc.error import TaughtPose, catch_up, cycle_error
-from engine.dpc.loop import CycleLog, Observer, dpm_tracking
+from engine.dpc.loop import CycleLog, Observer, dpm_tracking, timed_frames
 from engine.dpc.result import CycleResult
 from engine.dpc.settings import DpcSettings
 from engine.errors import ControllerAlarm
@@ -53,12 +53,7 @@ def run_dpm_cycle_best(
         catch_up(stream)
         t_start = stream.next_frame().t_delivery
         try:
-            while reason == "timeout":
-                frame = stream.next_frame()
-                t = frame.t_delivery - t_start
-                if t > settings.timeout:
-                    break
-                T_C_T, T_C_W = frame.pose("tool"), frame.pose("workpiece")
+            for t, frame, T_C_T, T_C_W in timed_frames(stream, t_start, settings.timeout):
                 if T_C_T is None or T_C_W is None:  # hold: no correction on stale data
                     t_in_tol = None
                     continue
@@ -82,6 +77,8 @@ def run_dpm_cycle_best(
                     kalman.command(frame.t_delivery, u)
                     log.correction(u)
                 log.estimate(t, x, u)
+                if reason != "timeout":
+                    break
         except ControllerAlarm as alarm:
             reason = f"alarm {alarm.code}: {alarm.message}"
     return log.result(reason, t_in_tol, x)

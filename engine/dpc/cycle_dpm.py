@@ -15,7 +15,7 @@ from numpy.typing import NDArray
 from engine.cell.description import IoMap
 from engine.control import Pid
 from engine.dpc.error import TaughtPose, catch_up, cycle_error
-from engine.dpc.loop import CycleLog, Observer, dpm_tracking
+from engine.dpc.loop import CycleLog, Observer, dpm_tracking, timed_frames
 from engine.dpc.result import CycleResult
 from engine.dpc.settings import DpcSettings
 from engine.errors import ControllerAlarm
@@ -57,12 +57,7 @@ def run_dpm_cycle(
         catch_up(stream)
         t_start = stream.next_frame().t_delivery
         try:
-            while reason == "timeout":
-                frame = stream.next_frame()
-                t = frame.t_delivery - t_start
-                if t > settings.timeout:
-                    break
-                T_C_T, T_C_W = frame.pose("tool"), frame.pose("workpiece")
+            for t, _frame, T_C_T, T_C_W in timed_frames(stream, t_start, settings.timeout):
                 if T_C_T is None or T_C_W is None:  # hold: nothing is sent on stale data
                     f_tool.reset()
                     f_work.reset()
@@ -89,6 +84,8 @@ def run_dpm_cycle(
                         log.correction(u)
                     t_prev = t
                 log.estimate(t, e, u)
+                if reason != "timeout":
+                    break
         except ControllerAlarm as alarm:
             reason = f"alarm {alarm.code}: {alarm.message}"
     return log.result(reason, t_in_tol, e)

@@ -13,7 +13,7 @@ from numpy.typing import NDArray
 
 from engine.control import Pid
 from engine.dpc.error import TaughtPose, catch_up, cycle_error
-from engine.dpc.loop import CycleLog, Observer
+from engine.dpc.loop import CycleLog, Observer, timed_frames
 from engine.dpc.result import CycleResult
 from engine.dpc.settings import DpcSettings
 from engine.errors import ControllerAlarm
@@ -46,12 +46,7 @@ def run_pr_cycle(
     e = np.full(6, np.nan)
     reason = "timeout"
     try:
-        while reason == "timeout":
-            frame = stream.next_frame()
-            t = frame.t_delivery - t_start
-            if t > settings.timeout:
-                break
-            T_C_T, T_C_W = frame.pose("tool"), frame.pose("workpiece")
+        for t, _frame, T_C_T, T_C_W in timed_frames(stream, t_start, settings.timeout):
             if T_C_T is None or T_C_W is None:
                 f_tool.reset()
                 f_work.reset()
@@ -87,6 +82,8 @@ def run_pr_cycle(
                 f_tool.reset()  # estimate again with the robot at rest
                 f_work.reset()
             log.estimate(t, e, u)
+            if reason != "timeout":
+                break
     except ControllerAlarm as alarm:
         reason = f"alarm {alarm.code}: {alarm.message}"
     return log.result(reason, t_in_tol, e)

@@ -28,7 +28,7 @@ from numpy.typing import NDArray
 from engine.cell.description import IoMap
 from engine.dpc.cycle_pr import PR_INDEX
 from engine.dpc.error import TaughtPose, catch_up, cycle_error
-from engine.dpc.loop import CycleLog, Observer, dpm_tracking
+from engine.dpc.loop import CycleLog, Observer, dpm_tracking, timed_frames
 from engine.dpc.result import CycleResult
 from engine.dpc.settings import DpcSettings
 from engine.errors import ControllerAlarm
@@ -123,12 +123,7 @@ def run_stepwise_cycle(
         samples: list[NDArray[np.float64]] = []
         workpiece = StaticModelFilter(workpiece_centroid)
         try:
-            while reason == "timeout":
-                frame = stream.next_frame()
-                t = frame.t_delivery - t_start
-                if t > settings.timeout:
-                    break
-                T_C_T, T_C_W = frame.pose("tool"), frame.pose("workpiece")
+            for t, _frame, T_C_T, T_C_W in timed_frames(stream, t_start, settings.timeout):
                 if T_C_T is None or T_C_W is None:
                     continue  # no decision on a frame without both models
                 samples.append(cycle_error(T_C_T, workpiece.update(T_C_W), taught, R_C_U))
@@ -148,6 +143,8 @@ def run_stepwise_cycle(
                     correct(u)
                     samples = []
                 log.estimate(t, mean, u)
+                if reason != "timeout":
+                    break
         except ControllerAlarm as alarm:
             reason = f"alarm {alarm.code}: {alarm.message}"
     return log.result(reason, t_in_tol, mean)

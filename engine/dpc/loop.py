@@ -13,6 +13,7 @@ from engine.cell.description import IoMap
 from engine.dpc.result import CycleRecord, CycleResult
 from engine.errors import RobotError
 from engine.interfaces import RobotLink, TrackerStream
+from engine.tracker.frame import TrackerFrame
 
 # Called at every estimate; returns named quantities to record beside the measurement (the
 # simulation's ground truth: the true error and the true tool pose).
@@ -85,3 +86,16 @@ class CycleLog:
             self.max_offset,
             self.record,
         )
+
+
+def timed_frames(
+    stream: TrackerStream, t_start: float, timeout: float
+) -> Iterator[tuple[float, TrackerFrame, NDArray[np.float64] | None, NDArray[np.float64] | None]]:
+    """The cycle's frames until ``timeout``: time since the start [s], the frame, and the
+    tool's and the workpiece's poses in C (None where a model is lost)."""
+    while True:
+        frame = stream.next_frame()
+        t = frame.t_delivery - t_start
+        if t > timeout:
+            return
+        yield t, frame, frame.pose("tool"), frame.pose("workpiece")
