@@ -14,8 +14,8 @@ from numpy.typing import NDArray
 
 from engine.cell.description import IoMap
 from engine.control import Pid
-from engine.dpc.error import TaughtPose, catch_up, cycle_error
-from engine.dpc.loop import CycleLog, Observer, dpm_tracking, timed_frames
+from engine.dpc.error import TaughtPose, catch_up
+from engine.dpc.loop import CycleLog, Judge, Observer, PairEstimate, dpm_tracking, timed_frames
 from engine.dpc.result import CycleResult
 from engine.dpc.settings import DpcSettings
 from engine.errors import ControllerAlarm
@@ -44,13 +44,10 @@ def run_dpm_cycle(
         u_max: Largest offset per correction and axis (the DPM schedule's limits).
         observer: Called at each estimate to record the ground truth (simulation).
     """
-    tol = settings.tolerance
     pid = Pid(settings.gains, u_max)
-    f_tool, f_work = settings.make_filter(), settings.make_filter()
+    estimate, judge = PairEstimate(settings, taught, R_C_U), Judge(settings)
     log = CycleLog(observer)
     t_prev: float | None = None
-    t_in_tol: float | None = None
-    e0: float | None = None
     e = np.full(6, np.nan)
     reason = "timeout"
     with dpm_tracking(link, stream, io):
@@ -59,23 +56,17 @@ def run_dpm_cycle(
         try:
             for t, _frame, T_C_T, T_C_W in timed_frames(stream, t_start, settings.timeout):
                 if T_C_T is None or T_C_W is None:  # hold: nothing is sent on stale data
-                    f_tool.reset()
-                    f_work.reset()
-                    t_in_tol = None
+                    estimate.reset()
+                    judge.reset()
                     continue
-                est_T, est_W = f_tool.update(T_C_T), f_work.update(T_C_W)
-                if est_T is None or est_W is None:
+                est = estimate.update(T_C_T, T_C_W)
+                if est is None:
                     continue
-                e = cycle_error(est_T, est_W, taught, R_C_U)
-                scaled = float((np.abs(e) / tol).max())
-                e0 = scaled if e0 is None else e0
-                inside = bool(np.all(np.abs(e) <= tol))
-                t_in_tol = (t if t_in_tol is None else t_in_tol) if inside else None
+                e = est
+                verdict, inside = judge(t, e)
                 u = np.zeros(6)
-                if t_in_tol is not None and t - t_in_tol >= settings.dwell - 1e-9:
-                    reason = "converged"
-                elif scaled > settings.divergence * max(e0, 1.0):
-                    reason = f"diverged: error grew to {scaled:.1f} tolerances"
+                if verdict is not None:
+                    reason = verdict
                 elif link.dpm_consumed():
                     dt = t - t_prev if t_prev is not None else 1.0 / stream.rate
                     u = pid.update(e, max(dt, 1e-3))
@@ -88,4 +79,4 @@ def run_dpm_cycle(
                     break
         except ControllerAlarm as alarm:
             reason = f"alarm {alarm.code}: {alarm.message}"
-    return log.result(reason, t_in_tol, e)
+    return log.result(reason, judge.t_in_tol, e)

@@ -10,7 +10,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from engine.cell.description import IoMap
+from engine.dpc.error import TaughtPose, cycle_error
 from engine.dpc.result import CycleRecord, CycleResult
+from engine.dpc.settings import DpcSettings
 from engine.errors import RobotError
 from engine.interfaces import RobotLink, TrackerStream
 from engine.tracker.frame import TrackerFrame
@@ -99,3 +101,55 @@ def timed_frames(
         if t > timeout:
             return
         yield t, frame, frame.pose("tool"), frame.pose("workpiece")
+
+
+class Judge:
+    """Convergence and divergence of a cycle's successive error estimates: converged when
+    every axis has been inside its tolerance for the dwell, diverged when the error has grown
+    to ``divergence`` times its first size (in tolerances)."""
+
+    def __init__(self, settings: DpcSettings) -> None:
+        self.tol = settings.tolerance
+        self.dwell = settings.dwell
+        self.divergence = settings.divergence
+        self.e0: float | None = None
+        self.t_in_tol: float | None = None  # since when the estimates are inside
+
+    def reset(self) -> None:
+        """A lost model: the dwell starts again."""
+        self.t_in_tol = None
+
+    def __call__(self, t: float, e: NDArray[np.float64]) -> tuple[str | None, bool]:
+        """The verdict on the estimate ``e`` at ``t`` (or None to go on), and whether it is
+        inside the tolerance."""
+        scaled = float((np.abs(e) / self.tol).max())
+        self.e0 = scaled if self.e0 is None else self.e0
+        inside = bool(np.all(np.abs(e) <= self.tol))
+        self.t_in_tol = (t if self.t_in_tol is None else self.t_in_tol) if inside else None
+        if self.t_in_tol is not None and t - self.t_in_tol >= self.dwell - 1e-9:
+            return "converged", inside
+        if scaled > self.divergence * max(self.e0, 1.0):
+            return f"diverged: error grew to {scaled:.1f} tolerances", inside
+        return None, inside
+
+
+class PairEstimate:
+    """The filtered error from the tool and the workpiece, each through its own filter."""
+
+    def __init__(
+        self, settings: DpcSettings, taught: TaughtPose, R_C_U: NDArray[np.float64]
+    ) -> None:
+        self.tool, self.work = settings.make_filter(), settings.make_filter()
+        self.taught, self.R_C_U = taught, R_C_U
+
+    def reset(self) -> None:
+        self.tool.reset()
+        self.work.reset()
+
+    def update(
+        self, T_C_T: NDArray[np.float64], T_C_W: NDArray[np.float64]
+    ) -> NDArray[np.float64] | None:
+        est_T, est_W = self.tool.update(T_C_T), self.work.update(T_C_W)
+        if est_T is None or est_W is None:
+            return None
+        return cycle_error(est_T, est_W, self.taught, self.R_C_U)
