@@ -72,3 +72,7 @@ class TrackerStream(Protocol):
     def latest(self) -> TrackerFrame | None:
         """The most recent delivered frame, without waiting (None before the first)."""
         ...
+
+    def drain(self) -> None:
+        """Mark every delivered frame as read, without waiting: the next is a fresh one."""
+        ...

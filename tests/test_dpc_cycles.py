@@ -10,7 +10,7 @@ from engine.control import PidGains
 from engine.dpc.cycle_dpm import run_dpm_cycle
 from engine.dpc.error import teach
 from engine.dpc.settings import DpcSettings
-from engine.errors import InputError
+from engine.errors import InputError, RobotError
 from engine.geometry import pose_from_xyzwpr_mmdeg
 from engine.sim.cell import SimCell
 from engine.sim.experiment import per_correction_limit, run_experiment
@@ -175,3 +175,49 @@ def test_the_papers_task_inserts_the_pin() -> None:
     assert ins["clearance_mm"] == pytest.approx(0.05)
     # The verdict follows the true pose: it fits exactly when the pin's axis is inside.
     assert ins["fits"] == (ins["max_offset_mm"] <= ins["clearance_mm"])
+
+
+def test_handshake_cleared_when_the_cycle_cannot_start() -> None:
+    cell = SimCell("lrmate200ic", seed=0)
+    link, stream = SimRobotLink(cell), SimTrackerStream(cell)
+    taught = teach(stream)
+    link.write_pr(1, link.read_pose() @ pose_from_xyzwpr_mmdeg([0, 60, 0, 0, 0, 0]))
+    link.move_pr(1, 0.02)  # moving for 3 s: the TP program cannot start tracking
+    io = cell.spec.controller.io
+    settings = DpcSettings()
+    with pytest.raises(RobotError, match="DO"):
+        run_dpm_cycle(
+            link,
+            stream,
+            taught,
+            (cell.tracker.T_C_B @ cell.T_B_U_true)[:3, :3],
+            settings,
+            io,
+            per_correction_limit(cell, settings),
+        )
+    assert not cell.controller.di.get(io.di_start) and not cell.controller.di.get(io.di_finish)
+    while not link.motion_done():
+        pass
+    cell.advance(0.1)
+    assert not cell.controller.dpm.enabled  # no tracking started behind the PC's back
+
+
+def test_tp_program_accepts_tracking_already_on() -> None:
+    cell = SimCell("lrmate200ic", seed=0)
+    link = SimRobotLink(cell)
+    link.dpm_enable()
+    link.set_di(cell.spec.controller.io.di_start, True)
+    cell.advance(0.05)
+    assert link.get_do(cell.spec.controller.io.do_ready) and link.alarm() is None
+
+
+def test_initial_error_beyond_the_dpm_path_limit_refused() -> None:
+    with pytest.raises(InputError, match="max offset per path"):
+        run_experiment("lrmate200ic", initial_error_mmdeg=(60, 0, 0, 0, 0, 0))
+
+
+def test_a_sliding_window_under_streamed_offsets_refused() -> None:
+    with pytest.raises(InputError, match="oscillates"):
+        DpcSettings(mode="dpm", filter="sliding")
+    with pytest.raises(InputError, match="not a pose filter"):
+        DpcSettings(mode="dpm", filter="stepwise").make_filter()

@@ -152,3 +152,14 @@ def test_tracking_toggle_never_repeats_an_index() -> None:
     indices = [f.index for f in cell.frames]
     assert len(indices) == len(set(indices))
     del stream
+
+
+def test_drain_skips_to_a_fresh_frame_without_losing_one() -> None:
+    cell = SimCell("lrmate200ic", seed=0)
+    stream = SimTrackerStream(cell)
+    cell.advance(0.5)
+    newest = cell.frames[-1].index
+    stream.drain()
+    assert stream.next_frame().index == newest + 1 and stream.dropped == 0
+    stream.drain()  # nothing pending: the next frame is still the very next one
+    assert stream.next_frame().index == newest + 2

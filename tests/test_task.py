@@ -51,3 +51,19 @@ def test_tilt_opens_the_offset_over_the_depth(over_hole: SimCell) -> None:
     assert fit.fits
     T = hole_approach_pose(over_hole) @ make_transform(rot_y(2 * angle), np.zeros(3))
     assert not insertion_fit(_with_tool_at(SimCell("lrmate200ic", seed=0), T)).fits
+
+
+def test_a_pin_that_would_not_fit_is_not_driven_in() -> None:
+    from engine.sim.task import insert_and_extract
+
+    cell = SimCell("lrmate200ic", seed=0)
+    link = SimRobotLink(cell)
+    jog_to_hole(cell, link)
+    link.write_pr(9, link.read_pose() @ make_transform(np.eye(3), [0.2e-3, 0.0, 0.0]))
+    link.move_pr(9, 0.01)
+    while not link.motion_done():
+        pass
+    before = link.read_pose()
+    fit = insert_and_extract(cell, link)
+    assert not fit.fits
+    np.testing.assert_allclose(link.read_pose(), before, atol=5e-6)  # not 45 mm down

@@ -15,7 +15,7 @@ from importlib.metadata import entry_points
 from pathlib import Path
 
 from engine.cell.description import CELLS
-from engine.errors import DpcError
+from engine.errors import DpcError, InputError
 
 
 def _print_rows(result: dict) -> None:
@@ -25,8 +25,10 @@ def _print_rows(result: dict) -> None:
     print(f"{'quantity':<{width}}  {'unit':<4}  {'paper':>8}  {'sim':>8}  {'sim/paper':>9}")
     for r in rows:
         paper = f"{r['paper']:>8.4f}" if r["paper"] is not None else f"{'—':>8}"
-        ratio = f"{r['sim'] / r['paper']:>9.2f}" if r["paper"] else ""
-        print(f"{r['quantity']:<{width}}  {r['unit']:<4}  {paper}  {r['sim']:>8.4f}  {ratio}")
+        sim = f"{r['sim']:>8.4f}" if r["sim"] is not None else f"{'—':>8}"
+        ratio = f"{r['sim'] / r['paper']:>9.2f}" if r["paper"] and r["sim"] is not None else ""
+        extra = "".join(f"  {k} {r[k]}" for k in ("converged", "true_error_in_tolerance") if k in r)
+        print(f"{r['quantity']:<{width}}  {r['unit']:<4}  {paper}  {sim}  {ratio}{extra}")
 
 
 def _reproduce(args: argparse.Namespace) -> dict:
@@ -34,8 +36,13 @@ def _reproduce(args: argparse.Namespace) -> dict:
         from engine.reproduce.noise import reproduce_noise
 
         return reproduce_noise(args.robot, repeats=args.repeats or 100, seed=args.seed)
-    from engine.reproduce.tables import reproduce_table
+    from engine.reproduce.tables import ITEMS, reproduce_table
 
+    robot = ITEMS[args.item][0]
+    if args.robot not in ("lrmate200ic", robot):
+        raise InputError(
+            f"{args.item} is the paper's table for {robot}; --robot {args.robot} does not apply"
+        )
     return reproduce_table(args.item, runs=args.repeats or 20, seed=args.seed)
 
 

@@ -27,7 +27,12 @@ KP_MAX = 1.9  # [-] beyond 2 a loop that corrects once per measurement oscillate
 
 
 def _axes(values: ArrayLike, what: str, lo: float, hi: float) -> NDArray[np.float64]:
-    arr = np.broadcast_to(np.asarray(values, dtype=np.float64), (6,)).copy()
+    try:
+        arr = np.broadcast_to(np.asarray(values, dtype=np.float64), (6,)).copy()
+    except (TypeError, ValueError):
+        raise InputError(
+            f"{what} must be one number or six (X, Y, Z, W, P, R), got {values!r}"
+        ) from None
     if not np.isfinite(arr).all():
         raise InputError(f"{what} must be finite, got {arr.tolist()}")
     if np.any(arr < lo) or np.any(arr > hi):

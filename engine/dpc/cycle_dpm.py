@@ -70,7 +70,9 @@ def run_dpm_cycle(
                 elif link.dpm_consumed():
                     dt = t - t_prev if t_prev is not None else 1.0 / stream.rate
                     u = pid.update(e, max(dt, 1e-3))
-                    if not inside:
+                    if inside:
+                        u = np.zeros(6)  # inside, not yet for the dwell: nothing is sent
+                    else:
                         link.dpm_write(u)
                         log.correction(u)
                     t_prev = t

@@ -60,6 +60,7 @@ def run_pr_cycle(
                 dt = t - t_prev if t_prev is not None else 1.0
                 u = pid.update(e, max(dt, 1e-3))
                 t_prev = t
+                log.estimate(t, e, u)  # recorded as estimated, before the move
                 T_U_T = link.read_pose()
                 link.write_pr(PR_INDEX, apply_pose_error(T_U_T, u, np.eye(3)))
                 link.move_pr(PR_INDEX, settings.pr_speed)
@@ -71,6 +72,7 @@ def run_pr_cycle(
                     pass  # let the arm settle before measuring again
                 catch_up(stream)
                 estimate.reset()  # estimate again with the robot at rest
+                continue
             log.estimate(t, e, u)
             if reason != "timeout":
                 break

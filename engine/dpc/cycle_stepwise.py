@@ -140,8 +140,10 @@ def run_stepwise_cycle(
                     and np.all(sem <= np.maximum(PRECISION * tol, COARSE * np.abs(mean)))
                 ) or len(samples) >= settings.filter_length:  # ... or what is left at the cap
                     u = np.clip(mean, -u_max, u_max)
+                    log.estimate(t, mean, u)  # recorded as estimated, before the correction
                     correct(u)
                     samples = []
+                    continue
                 log.estimate(t, mean, u)
                 if reason != "timeout":
                     break

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from engine.errors import TrackerError
+from engine.errors import InputError, TrackerError
 from engine.filters import average_poses
 from engine.geometry import desired_tool_pose, invert_transform, pose_error
 from engine.interfaces import RobotLink, TrackerStream
@@ -27,11 +27,7 @@ class TaughtPose:
 def catch_up(stream: TrackerStream) -> None:
     """Read and drop every frame already delivered, so that the next one is fresh (a loop
     that was busy must not act on measurements from before it was ready)."""
-    latest = stream.latest()
-    if latest is None:
-        return
-    while stream.next_frame().index < latest.index:
-        pass
+    stream.drain()
 
 
 def teach(
@@ -48,8 +44,11 @@ def teach(
     100 frames (3.4 s) bring it to about 0.01 mm at the TCP; 30 leave up to 0.05 mm.
 
     Raises:
+        InputError: ``frames`` is not an integer from 1 to ``max_frames``.
         TrackerError: The tool or the workpiece is lost too often to collect them.
     """
+    if isinstance(frames, bool) or not isinstance(frames, int) or not 1 <= frames <= max_frames:
+        raise InputError(f"teach frames {frames!r} invalid; allowed an integer 1..{max_frames}")
     catch_up(stream)
     relations = []
     last = None

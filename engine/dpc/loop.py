@@ -13,9 +13,13 @@ from engine.cell.description import IoMap
 from engine.dpc.error import TaughtPose, cycle_error
 from engine.dpc.result import CycleRecord, CycleResult
 from engine.dpc.settings import DpcSettings
-from engine.errors import RobotError
+from engine.errors import DpcError, RobotError
 from engine.interfaces import RobotLink, TrackerStream
 from engine.tracker.frame import TrackerFrame
+
+# The TP program answers a handshake signal within a few interpolation periods; 2 s is far
+# beyond that and still short enough for an operator waiting on it.
+HANDSHAKE_TIMEOUT = 2.0
 
 # Called at every estimate; returns named quantities to record beside the measurement (the
 # simulation's ground truth: the true error and the true tool pose).
@@ -40,17 +44,22 @@ def wait_signal(
 def dpm_tracking(link: RobotLink, stream: TrackerStream, io: IoMap) -> Iterator[None]:
     """DPM tracking for the duration of the block: DI start, wait for DO ready; at the end DI
     finish and wait until tracking has ended at rest (skipped after an alarm, which ends it)."""
-    link.set_di(io.di_finish, False)
-    link.set_di(io.di_start, True)
-    wait_signal(link, stream, io.do_ready, True, timeout=2.0)
     try:
+        link.set_di(io.di_finish, False)
+        link.set_di(io.di_start, True)
+        wait_signal(link, stream, io.do_ready, True, timeout=HANDSHAKE_TIMEOUT)
         yield
     finally:
-        if link.alarm() is None:
-            link.set_di(io.di_finish, True)
-            wait_signal(link, stream, io.do_ready, False, timeout=5.0)
-        link.set_di(io.di_start, False)
-        link.set_di(io.di_finish, False)
+        # End tracking whatever happened, without hiding the error that brought us here.
+        try:
+            if link.alarm() is None:
+                link.set_di(io.di_finish, True)
+                wait_signal(link, stream, io.do_ready, False, timeout=HANDSHAKE_TIMEOUT)
+        except DpcError:
+            pass  # the signals are cleared below; the original error, if any, propagates
+        finally:
+            link.set_di(io.di_start, False)
+            link.set_di(io.di_finish, False)
 
 
 class CycleLog:

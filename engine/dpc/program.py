@@ -74,6 +74,11 @@ def run_program(
     """Visit every pose of ``program`` in order and correct each; ``at_pose(i, result)`` runs
     after each cycle (even one that did not converge: it decides)."""
     check_program(program)
+    if settings.filter == "stepwise":
+        raise InputError(
+            "programs run the block-wise cycles (filter 'block_rms'); the stepwise "
+            "cycle is not wired into programs yet"
+        )
     t0 = stream.next_frame().t_delivery
     cycles = []
     for i, pose in enumerate(program):

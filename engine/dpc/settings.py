@@ -81,6 +81,12 @@ class DpcSettings:
                 raise InputError(f"{name} = {value!r} out of range; allowed {lo} to {hi}")
         if not isinstance(self.gains, PidGains):
             raise InputError("gains must be PidGains")
+        if self.filter == "sliding" and self.mode == "dpm":
+            raise InputError(
+                "filter 'sliding' with DPM is refused: a window of frames taken while "
+                "the offsets are executed lags the motion and the loop oscillates; "
+                "use 'block_rms' or 'stepwise'"
+            )
 
     @property
     def tolerance(self) -> NDArray[np.float64]:
@@ -88,6 +94,12 @@ class DpcSettings:
         return np.array([self.tolerance_pos] * 3 + [self.tolerance_rot] * 3)
 
     def make_filter(self) -> PoseFilter:
+        """The pose filter of the block-wise cycles (``stepwise`` has its own estimator)."""
         if self.filter == "block_rms":
             return BlockRms(self.filter_length)
-        return SlidingAverage(self.filter_length)
+        if self.filter == "sliding":
+            return SlidingAverage(self.filter_length)
+        raise InputError(
+            f"filter {self.filter!r} is not a pose filter: run it with "
+            f"engine.dpc.cycle_stepwise.run_stepwise_cycle"
+        )

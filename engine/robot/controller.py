@@ -340,7 +340,8 @@ class SimController:
             return
         if not self._tp_tracking and self.di.get(io.di_start, False) and not self.moving:
             if not self.di.get(io.di_finish, False):
-                self.dpm_enable()
+                if not self.dpm.enabled:  # already tracking (enabled directly): just report it
+                    self.dpm_enable()
                 self._tp_tracking = True
                 self.do[io.do_ready] = True
         elif (

@@ -148,6 +148,14 @@ def run_experiment(
     if e0.shape != (6,) or not np.isfinite(e0).all():
         raise InputError(f"initial error must be 6 finite numbers (mm, deg), got {e0.tolist()}")
     cell = SimCell(robot, seed=seed, robot_seed=robot_seed)
+    dpm = cell.spec.controller.dpm
+    path_limit = np.array([dpm.max_per_path_pos] * 3 + [dpm.max_per_path_rot] * 3) * TO_MM_DEG
+    if np.any(np.abs(e0) > path_limit):
+        raise InputError(
+            f"initial error {e0.tolist()} (mm, deg) beyond what one DPM path may "
+            f"correct: allowed |x, y, z| <= {path_limit[0]:g} mm, |w, p, r| <= "
+            f"{path_limit[3]:g} deg (the cell's max offset per path)"
+        )
     settings = replace(settings or preset(cell.spec, algorithm, mode_), mode=mode_)
     link, stream = SimRobotLink(cell), SimTrackerStream(cell)
     T_C_U = cell.tracker.T_C_B @ cell.T_B_U_true  # the user frame as probed in C
@@ -184,7 +192,7 @@ def run_experiment(
             "tilt_deg": round(float(np.degrees(fit.tilt)), 4),
         }
     return {
-        "robot": robot if isinstance(robot, str) else robot.path.stem,
+        "robot": cell.spec.path.stem,
         "mode": mode,
         "algorithm": algorithm,
         "seed": seed,

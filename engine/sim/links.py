@@ -140,6 +140,10 @@ class SimTrackerStream:
             t = upcoming * cell.tracker.period + cell.spec.tracker.latency
             cell.advance_to(max(cell.now, t) + 1e-9)
 
+    def drain(self) -> None:
+        """Skip every delivered frame (not counted as dropped: the reader chose to)."""
+        self._next = max(self._next, self.cell.n_delivered)
+
     def latest(self) -> TrackerFrame | None:
         """The most recent delivered frame (check its ``t_exposure``: while the tracker is
         off it grows old)."""

@@ -77,8 +77,11 @@ def insertion_fit(cell: SimCell, depth: float | None = None) -> InsertionFit:
 
 def insert_and_extract(cell: SimCell, link: SimRobotLink, *, speed: float = 0.01) -> InsertionFit:
     """Insert the pin (straight along its axis, by the approach and the depth) and pull it
-    out; returns the fit as it was at the start of the insertion."""
+    out; returns the fit as it was at the start. A pin that would not fit is not driven into
+    the cube (it would jam): the fit says why."""
     fit = insertion_fit(cell)
+    if not fit.fits:
+        return fit
     depth = min(cell.spec.tool.pin_length, cell.spec.workpiece.hole_depth)
     down = make_transform(np.eye(3), [0.0, 0.0, APPROACH + depth])  # along the tool's z
     start = link.read_pose()
