@@ -156,7 +156,7 @@ def build_parser(argv: Sequence[str] = ()) -> argparse.ArgumentParser:
         default="dpm",
         help="with DPM (streamed offsets) or without (position register)",
     )
-    run.add_argument("--algorithm", default="paper", help="a preset of the cell file (paper)")
+    run.add_argument("--algorithm", default="paper", help="a preset of the cell file (paper, best)")
     run.add_argument(
         "--initial-error",
         type=initial_error,
