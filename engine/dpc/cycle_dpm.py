@@ -1,8 +1,9 @@
 """DPC with DPM (the paper's Figure 11): offsets streamed to the controller until in tolerance.
 
 The PC starts the TP program's tracking (DI start, waits for DO ready), then at every error
-estimate computes the PID correction and writes it as a DPM offset once the previous one is
-consumed; when every axis is inside its tolerance for the dwell it ends tracking (DI finish)
+estimate computes the PID correction and writes it as a DPM offset, waits until the robot has
+consumed it and starts the next block of frames afresh (so no estimate blends frames taken
+while the arm moved); when every axis is inside its tolerance for the dwell it ends tracking (DI finish)
 and waits for the robot to be at rest. A lost model holds the robot: no offset is sent on
 stale data, the filters start again, and the cycle resumes or times out.
 """
@@ -75,6 +76,12 @@ def run_dpm_cycle(
                     else:
                         link.dpm_write(u)
                         log.correction(u)
+                        # The next block starts once the arm has executed this offset: frames
+                        # taken while it moves would blend the old error into the next estimate.
+                        while not link.dpm_consumed():
+                            stream.next_frame()
+                        stream.drain()
+                        estimate.reset()
                     t_prev = t
                 log.estimate(t, e, u)
                 if reason != "timeout":
