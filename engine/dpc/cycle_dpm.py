@@ -3,9 +3,9 @@
 The PC starts the TP program's tracking (DI start, waits for DO ready), then at every error
 estimate computes the PID correction and writes it as a DPM offset, waits until the robot has
 consumed it and starts the next block of frames afresh (so no estimate blends frames taken
-while the arm moved); when every axis is inside its tolerance for the dwell it ends tracking (DI finish)
-and waits for the robot to be at rest. A lost model holds the robot: no offset is sent on
-stale data, the filters start again, and the cycle resumes or times out.
+while the arm moved); when every axis is inside its tolerance for the dwell it ends tracking
+(DI finish) and waits for the robot to be at rest. A lost model holds the robot: no offset is
+sent on stale data, the filters start again, and the cycle resumes or times out.
 """
 
 from __future__ import annotations
