@@ -79,7 +79,7 @@ def lower_bound_s(robot: str, mode: str) -> float:
     see = 2 / spec.tracker.rate + spec.tracker.latency
     ctl = spec.controller
     if mode == "dpm":
-        rate = np.array([ctl.dpm.max_per_itp_pos] * 3 + [ctl.dpm.max_per_itp_rot] * 3) / ctl.itp
+        rate = ctl.dpm.per_itp / ctl.itp
         return see + float((e / rate).max())
     dist, angle = float(np.linalg.norm(e[:3])), float(np.linalg.norm(e[3:]))
 

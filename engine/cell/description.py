@@ -52,6 +52,16 @@ class DpmLimits:
     max_per_itp_pos: float
     max_per_itp_rot: float
 
+    @property
+    def per_path(self) -> NDArray[np.float64]:
+        """The per-path limit of each channel X, Y, Z [m], W, P, R [rad]."""
+        return np.array([self.max_per_path_pos] * 3 + [self.max_per_path_rot] * 3)
+
+    @property
+    def per_itp(self) -> NDArray[np.float64]:
+        """The per-interpolation-period limit of each channel."""
+        return np.array([self.max_per_itp_pos] * 3 + [self.max_per_itp_rot] * 3)
+
 
 @dataclass(frozen=True)
 class IoMap:

@@ -22,8 +22,8 @@ class DpmChannel:
 
     def __init__(self, limits: DpmLimits) -> None:
         self.limits = limits
-        self.per_itp = np.array([limits.max_per_itp_pos] * 3 + [limits.max_per_itp_rot] * 3)
-        self.per_path = np.array([limits.max_per_path_pos] * 3 + [limits.max_per_path_rot] * 3)
+        self.per_itp = limits.per_itp
+        self.per_path = limits.per_path
         self.enabled = False
         self.pending = np.zeros(6)  # $INI_OFS not yet consumed
         self._busy = False  # pending is non-zero (a flag: checked every period)

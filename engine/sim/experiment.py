@@ -21,6 +21,7 @@ from engine.dpc.cycle_stepwise import run_stepwise_cycle
 from engine.dpc.error import TaughtPose, teach
 from engine.dpc.loop import Observer
 from engine.dpc.program import run_program
+from engine.dpc.records import TO_MM_DEG
 from engine.dpc.result import CycleResult
 from engine.dpc.settings import MODES, DpcSettings, FilterKind, Mode
 from engine.errors import InputError, RobotError
@@ -36,7 +37,6 @@ from engine.sim.links import SimRobotLink, SimTrackerStream
 from engine.sim.task import insert_and_extract, jog_to_hole
 
 MM, DEG = 1e-3, np.pi / 180
-TO_MM_DEG = np.array([1e3] * 3 + [180 / np.pi] * 3)
 
 
 def preset(cell: CellSpec, algorithm: str, mode: Mode) -> DpcSettings:
@@ -72,9 +72,17 @@ def per_correction_limit(cell: SimCell, settings: DpcSettings) -> NDArray[np.flo
     frames = settings.filter_length if settings.filter == "block_rms" else 1
     periods = frames / cell.spec.tracker.rate / cell.spec.controller.itp
     return np.minimum(
-        np.array([dpm.max_per_itp_pos] * 3 + [dpm.max_per_itp_rot] * 3) * periods,
-        np.array([dpm.max_per_path_pos] * 3 + [dpm.max_per_path_rot] * 3),
+        dpm.per_itp * periods,
+        dpm.per_path,
     )
+
+
+def correction_limit(cell: SimCell, settings: DpcSettings) -> NDArray[np.float64]:
+    """The largest single correction of a block-wise cycle: what DPM applies between two
+    estimates, or (without DPM) the same per-path safety limit on a corrective move."""
+    if settings.mode == "dpm":
+        return per_correction_limit(cell, settings)
+    return cell.spec.controller.dpm.per_path
 
 
 def _run_cycle(
@@ -89,11 +97,11 @@ def _run_cycle(
 ) -> CycleResult:
     """The cycle of the settings' kind, with the cell's limits."""
     ctl = cell.spec.controller
-    path_limit = np.array([ctl.dpm.max_per_path_pos] * 3 + [ctl.dpm.max_per_path_rot] * 3)
+    path_limit = ctl.dpm.per_path
     if settings.filter == "stepwise":
         p = cell.spec.dpc[algorithm]
         assert p.frame_sigma is not None and p.lever is not None  # the loader ensures it
-        rate = np.array([ctl.dpm.max_per_itp_pos] * 3 + [ctl.dpm.max_per_itp_rot] * 3) / ctl.itp
+        rate = ctl.dpm.per_itp / ctl.itp
         return run_stepwise_cycle(
             link,
             stream,
@@ -110,18 +118,10 @@ def _run_cycle(
             rate * ctl.servo_tau,
             observer=observe,
         )
+    limit = correction_limit(cell, settings)
     if settings.mode == "dpm":
-        return run_dpm_cycle(
-            link,
-            stream,
-            taught,
-            R_C_U,
-            settings,
-            ctl.io,
-            per_correction_limit(cell, settings),
-            observer=observe,
-        )
-    return run_pr_cycle(link, stream, taught, R_C_U, settings, path_limit, observer=observe)
+        return run_dpm_cycle(link, stream, taught, R_C_U, settings, ctl.io, limit, observer=observe)
+    return run_pr_cycle(link, stream, taught, R_C_U, settings, limit, observer=observe)
 
 
 def run_experiment(
@@ -149,7 +149,7 @@ def run_experiment(
         raise InputError(f"initial error must be 6 finite numbers (mm, deg), got {e0.tolist()}")
     cell = SimCell(robot, seed=seed, robot_seed=robot_seed)
     dpm = cell.spec.controller.dpm
-    path_limit = np.array([dpm.max_per_path_pos] * 3 + [dpm.max_per_path_rot] * 3) * TO_MM_DEG
+    path_limit = dpm.per_path * TO_MM_DEG
     if np.any(np.abs(e0) > path_limit):
         raise InputError(
             f"initial error {e0.tolist()} (mm, deg) beyond what one DPM path may "
@@ -233,11 +233,7 @@ def run_cube_test(
     jog_to_hole(cell, link)
     taught = teach(stream, link=link)
     T_C_U = cell.tracker.T_C_B @ cell.T_B_U_true
-    if mode == "dpm":
-        limit = per_correction_limit(cell, settings)
-    else:
-        dpm = cell.spec.controller.dpm
-        limit = np.array([dpm.max_per_path_pos] * 3 + [dpm.max_per_path_rot] * 3)
+    limit = correction_limit(cell, settings)
     T_B_W0 = cell.T_B_W.copy()
     rows = []
     for move in moves:
