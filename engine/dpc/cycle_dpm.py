@@ -16,7 +16,16 @@ from numpy.typing import NDArray
 from engine.cell.description import IoMap
 from engine.control import Pid
 from engine.dpc.error import TaughtPose, catch_up
-from engine.dpc.loop import CycleLog, Judge, Observer, PairEstimate, dpm_tracking, timed_frames
+from engine.dpc.loop import (
+    CycleLog,
+    Judge,
+    Observer,
+    PairEstimate,
+    dpm_tracking,
+    judged,
+    timed_frames,
+    wait_until,
+)
 from engine.dpc.result import CycleResult
 from engine.dpc.settings import DpcSettings
 from engine.errors import ControllerAlarm
@@ -56,15 +65,10 @@ def run_dpm_cycle(
         t_start = stream.next_frame().t_delivery
         try:
             for t, _frame, T_C_T, T_C_W in timed_frames(stream, t_start, settings.timeout):
-                if T_C_T is None or T_C_W is None:  # hold: nothing is sent on stale data
-                    estimate.reset()
-                    judge.reset()
+                step = judged(estimate, judge, t, T_C_T, T_C_W)  # lost: hold, send nothing
+                if step is None:
                     continue
-                est = estimate.update(T_C_T, T_C_W)
-                if est is None:
-                    continue
-                e = est
-                verdict, inside = judge(t, e)
+                e, verdict, inside = step
                 u = np.zeros(6)
                 if verdict is not None:
                     reason = verdict
@@ -78,8 +82,7 @@ def run_dpm_cycle(
                         log.correction(u)
                         # The next block starts once the arm has executed this offset: frames
                         # taken while it moves would blend the old error into the next estimate.
-                        while not link.dpm_consumed():
-                            stream.next_frame()
+                        wait_until(stream, link.dpm_consumed)
                         stream.drain()
                         estimate.reset()
                     t_prev = t

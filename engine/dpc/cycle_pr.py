@@ -13,7 +13,16 @@ from numpy.typing import NDArray
 
 from engine.control import Pid
 from engine.dpc.error import TaughtPose, catch_up
-from engine.dpc.loop import CycleLog, Judge, Observer, PairEstimate, timed_frames
+from engine.dpc.loop import (
+    CycleLog,
+    Judge,
+    Observer,
+    PairEstimate,
+    judged,
+    move_pr_and_wait,
+    pause,
+    timed_frames,
+)
 from engine.dpc.result import CycleResult
 from engine.dpc.settings import DpcSettings
 from engine.errors import ControllerAlarm
@@ -44,15 +53,10 @@ def run_pr_cycle(
     reason = "timeout"
     try:
         for t, _frame, T_C_T, T_C_W in timed_frames(stream, t_start, settings.timeout):
-            if T_C_T is None or T_C_W is None:
-                estimate.reset()
-                judge.reset()
+            step = judged(estimate, judge, t, T_C_T, T_C_W)
+            if step is None:
                 continue
-            est = estimate.update(T_C_T, T_C_W)
-            if est is None:
-                continue
-            e = est
-            verdict, inside = judge(t, e)
+            e, verdict, inside = step
             u = np.zeros(6)
             if verdict is not None:
                 reason = verdict
@@ -61,16 +65,10 @@ def run_pr_cycle(
                 u = pid.update(e, max(dt, 1e-3))
                 t_prev = t
                 log.estimate(t, e, u)  # recorded as estimated, before the move
-                T_U_T = link.read_pose()
-                link.write_pr(PR_INDEX, apply_pose_error(T_U_T, u, np.eye(3)))
-                link.move_pr(PR_INDEX, settings.pr_speed)
+                target = apply_pose_error(link.read_pose(), u, np.eye(3))
+                move_pr_and_wait(link, stream, PR_INDEX, target, settings.pr_speed)
                 log.correction(u)
-                while not link.motion_done():
-                    stream.next_frame()  # the PC keeps reading the tracker while it waits
-                t_done = stream.next_frame().t_delivery
-                while stream.next_frame().t_delivery - t_done < settings.pr_settle:
-                    pass  # let the arm settle before measuring again
-                catch_up(stream)
+                pause(stream, settings.pr_settle)  # let the arm settle before measuring again
                 estimate.reset()  # estimate again with the robot at rest
                 continue
             log.estimate(t, e, u)

@@ -20,7 +20,6 @@ blocks; and "converged" means the true error is inside the tolerance with high p
 from __future__ import annotations
 
 import contextlib
-from collections.abc import Callable
 
 import numpy as np
 from numpy.typing import NDArray
@@ -28,7 +27,15 @@ from numpy.typing import NDArray
 from engine.cell.description import IoMap
 from engine.dpc.cycle_pr import PR_INDEX
 from engine.dpc.error import TaughtPose, catch_up, cycle_error
-from engine.dpc.loop import CycleLog, Observer, dpm_tracking, timed_frames
+from engine.dpc.loop import (
+    CycleLog,
+    Observer,
+    dpm_tracking,
+    move_pr_and_wait,
+    pause,
+    timed_frames,
+    wait_until,
+)
 from engine.dpc.result import CycleResult
 from engine.dpc.settings import DpcSettings
 from engine.errors import ControllerAlarm
@@ -92,30 +99,21 @@ def run_stepwise_cycle(
     mean = np.full(6, np.nan)
     reason = "timeout"
 
-    def wait(condition: Callable[[], bool]) -> None:
-        while not condition():
-            stream.next_frame()
-
     def correct(u: NDArray[np.float64]) -> None:
         """Send one full correction, wait until executed and the arm has settled."""
         if dpm:
-            wait(link.dpm_consumed)
+            wait_until(stream, link.dpm_consumed)
             link.dpm_write(u)
-            wait(link.dpm_consumed)
+            wait_until(stream, link.dpm_consumed)
         else:
-            link.write_pr(PR_INDEX, apply_pose_error(link.read_pose(), u, np.eye(3)))
-            link.move_pr(PR_INDEX, settings.pr_speed)
-            wait(link.motion_done)
+            target = apply_pose_error(link.read_pose(), u, np.eye(3))
+            move_pr_and_wait(link, stream, PR_INDEX, target, settings.pr_speed)
         log.correction(u)
         # The servo still lags its command by at most the correction itself (or the
         # rate-limited ramp's lag): wait until that has decayed below SETTLED.
         lagging = np.minimum(np.abs(u), ramp_lag)
         lag = float(lagging[:3].max() + lever * lagging[3:].max())
-        pause = settle if not dpm else servo_tau * np.log(max(lag, SETTLED) / SETTLED)
-        t_done = stream.next_frame().t_delivery
-        while stream.next_frame().t_delivery - t_done < pause:
-            pass  # the arm settles; those frames are not used
-        catch_up(stream)
+        pause(stream, settle if not dpm else servo_tau * np.log(max(lag, SETTLED) / SETTLED))
 
     with dpm_tracking(link, stream, io) if dpm else contextlib.nullcontext():
         catch_up(stream)

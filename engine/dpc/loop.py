@@ -162,3 +162,47 @@ class PairEstimate:
         if est_T is None or est_W is None:
             return None
         return cycle_error(est_T, est_W, self.taught, self.R_C_U)
+
+
+def judged(
+    estimate: PairEstimate,
+    judge: Judge,
+    t: float,
+    T_C_T: NDArray[np.float64] | None,
+    T_C_W: NDArray[np.float64] | None,
+) -> tuple[NDArray[np.float64], str | None, bool] | None:
+    """One frame through the filters and the verdict: (error, verdict, inside), or None while
+    there is no estimate. A frame with a model lost restarts both (hold: no decision on it)."""
+    if T_C_T is None or T_C_W is None:
+        estimate.reset()
+        judge.reset()
+        return None
+    e = estimate.update(T_C_T, T_C_W)
+    if e is None:
+        return None
+    verdict, inside = judge(t, e)
+    return e, verdict, inside
+
+
+def wait_until(stream: TrackerStream, condition: Callable[[], bool]) -> None:
+    """Keep reading the tracker (one frame a poll) until ``condition()`` holds."""
+    while not condition():
+        stream.next_frame()
+
+
+def pause(stream: TrackerStream, seconds: float) -> None:
+    """Let ``seconds`` of frames go by unused (the arm settles), then drop what is queued, so
+    the next frame read is fresh."""
+    t0 = stream.next_frame().t_delivery
+    while stream.next_frame().t_delivery - t0 < seconds:
+        pass
+    stream.drain()
+
+
+def move_pr_and_wait(
+    link: RobotLink, stream: TrackerStream, i: int, T_U_T: NDArray[np.float64], speed: float
+) -> None:
+    """Write PR[i], ``L PR[i] speed FINE``, and wait for the move while reading the tracker."""
+    link.write_pr(i, T_U_T)
+    link.move_pr(i, speed)
+    wait_until(stream, link.motion_done)

@@ -20,7 +20,7 @@ from engine.cell.description import IoMap
 from engine.dpc.cycle_dpm import run_dpm_cycle
 from engine.dpc.cycle_pr import run_pr_cycle
 from engine.dpc.error import TaughtPose
-from engine.dpc.loop import Observer
+from engine.dpc.loop import Observer, move_pr_and_wait
 from engine.dpc.result import CycleResult
 from engine.dpc.settings import DpcSettings
 from engine.errors import InputError
@@ -83,10 +83,7 @@ def run_program(
     cycles = []
     for i, pose in enumerate(program):
         assert pose.T_U_T_robot is not None  # check_program
-        link.write_pr(APPROACH_PR, pose.T_U_T_robot)
-        link.move_pr(APPROACH_PR, approach_speed)
-        while not link.motion_done():
-            stream.next_frame()
+        move_pr_and_wait(link, stream, APPROACH_PR, pose.T_U_T_robot, approach_speed)
         if settings.mode == "dpm":
             result = run_dpm_cycle(
                 link, stream, pose, R_C_U, settings, io, u_max, observer=observer
