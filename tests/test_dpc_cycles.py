@@ -9,6 +9,7 @@ import pytest
 from engine.control import PidGains
 from engine.dpc.cycle_dpm import run_dpm_cycle
 from engine.dpc.error import teach
+from engine.dpc.loop import move_pr_and_wait
 from engine.dpc.settings import DpcSettings
 from engine.errors import InputError, RobotError
 from engine.geometry import pose_from_xyzwpr_mmdeg
@@ -17,6 +18,20 @@ from engine.sim.experiment import per_correction_limit, run_experiment
 from engine.sim.links import SimRobotLink, SimTrackerStream
 
 TABLE_1 = (10.5, 17.5, -5.5, -0.9, -0.6, -2.0)  # mm, deg
+MM_DEG = np.array([1e-3] * 3 + [np.pi / 180] * 3)
+
+
+def _away_from_taught(seed: int, e0_mmdeg=TABLE_1):
+    """A cell taught where the robot stands, then the robot moved away by ``e0_mmdeg``."""
+    from engine.sim.experiment import displaced
+
+    cell = SimCell("lrmate200ic", seed=seed)
+    link, stream = SimRobotLink(cell), SimTrackerStream(cell)
+    taught = teach(stream)
+    target = displaced(link.read_pose(), np.array(e0_mmdeg) * MM_DEG)
+    move_pr_and_wait(link, stream, 1, target, 0.1)
+    R_C_U = (cell.tracker.T_C_B @ cell.T_B_U_true)[:3, :3]
+    return cell, link, stream, taught, R_C_U
 
 
 @pytest.mark.parametrize("mode", ["dpm", "pr"])
@@ -104,24 +119,16 @@ def test_bad_gains_and_initial_error_refused_before_anything_moves() -> None:
 def test_correction_aware_cycle_converges_and_ends_tracking() -> None:
     from engine.dpc.cycle_best import run_dpm_cycle_best
     from engine.filters.kalman import CorrectionAwareKalman
-    from engine.sim.experiment import displaced
 
-    cell = SimCell("lrmate200ic", seed=4)
-    link, stream = SimRobotLink(cell), SimTrackerStream(cell)
-    taught = teach(stream)
-    e0 = np.array(TABLE_1) * np.array([1e-3] * 3 + [np.pi / 180] * 3)
-    link.write_pr(1, displaced(link.read_pose(), e0))
-    link.move_pr(1, 0.1)
-    while not link.motion_done():
-        pass
-    dpm = cell.spec.controller.dpm
-    per_frame = np.array([dpm.max_per_itp_pos] * 3 + [dpm.max_per_itp_rot] * 3) * (1 / 29) / 0.008
+    cell, link, stream, taught, R_C_U = _away_from_taught(4)
+    ctl = cell.spec.controller
+    per_frame = ctl.dpm.per_itp * (1 / cell.spec.tracker.rate) / ctl.itp
     kf = CorrectionAwareKalman([20e-6] * 3 + [2.6e-4] * 3, np.zeros(6), delay=0.012, tau=0.1)
     result = run_dpm_cycle_best(
         link,
         stream,
         taught,
-        (cell.tracker.T_C_B @ cell.T_B_U_true)[:3, :3],
+        R_C_U,
         DpcSettings(),
         cell.spec.controller.io,
         per_frame,
@@ -135,25 +142,17 @@ def test_correction_aware_cycle_converges_and_ends_tracking() -> None:
 @pytest.mark.parametrize("mode", ["dpm", "pr"])
 def test_stepwise_cycle_converges_with_few_corrections(mode: str) -> None:
     from engine.dpc.cycle_stepwise import run_stepwise_cycle
-    from engine.sim.experiment import displaced
 
-    cell = SimCell("lrmate200ic", seed=5)
-    link, stream = SimRobotLink(cell), SimTrackerStream(cell)
-    taught = teach(stream)
-    e0 = np.array(TABLE_1) * np.array([1e-3] * 3 + [np.pi / 180] * 3)
-    link.write_pr(1, displaced(link.read_pose(), e0))
-    link.move_pr(1, 0.1)
-    while not link.motion_done():
-        pass
+    cell, link, stream, taught, R_C_U = _away_from_taught(5)
     spec = cell.spec.controller
-    rate = np.array([spec.dpm.max_per_itp_pos] * 3 + [spec.dpm.max_per_itp_rot] * 3) / spec.itp
-    limit = np.array([spec.dpm.max_per_path_pos] * 3 + [spec.dpm.max_per_path_rot] * 3)
+    rate = spec.dpm.per_itp / spec.itp
+    limit = spec.dpm.per_path
     settings = DpcSettings(mode=mode, filter="stepwise", filter_length=30, pr_speed=0.1)
     result = run_stepwise_cycle(
         link,
         stream,
         taught,
-        (cell.tracker.T_C_B @ cell.T_B_U_true)[:3, :3],
+        R_C_U,
         settings,
         spec.io,
         limit,

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from engine.dpc.error import TaughtPose, teach
+from engine.dpc.loop import move_pr_and_wait
 from engine.dpc.program import check_program, run_program
 from engine.errors import InputError
 from engine.geometry import pose_from_xyzwpr_mmdeg
@@ -42,10 +43,7 @@ def test_a_program_visits_every_pose_in_order() -> None:
     link, stream = SimRobotLink(cell), SimTrackerStream(cell)
     poses = []
     for offset in ([0, 0, 0, 0, 0, 0], [25, 10, -5, 0, 0, 10]):
-        link.write_pr(5, link.read_pose() @ pose_from_xyzwpr_mmdeg(offset))
-        link.move_pr(5, 0.1)
-        while not link.motion_done():
-            pass
+        move_pr_and_wait(link, stream, 5, link.read_pose() @ pose_from_xyzwpr_mmdeg(offset), 0.1)
         poses.append(teach(stream, link=link))
     settings = preset(cell.spec, "paper", "dpm")
     visited: list[int] = []
