@@ -22,7 +22,7 @@ MM, DEG = 1e-3, np.pi / 180
 def main(seed: int = 1) -> dict:
     cell = SimCell("lrmate200ic", seed=seed)
     robot, tracker = SimRobotLink(cell), SimTrackerStream(cell)
-    taught = teach(tracker)  # the tool-to-workpiece relation, 100 frames averaged
+    taught = teach(tracker)  # the tool-to-workpiece relation, 300 frames averaged
     cell.trical_zero()  # the dial indicators touch the tool at the desired pose
 
     error = np.array([10.5, 17.5, -5.5, -0.9, -0.6, -2.0]) * np.array([MM] * 3 + [DEG] * 3)

@@ -158,7 +158,6 @@ def test_stepwise_cycle_converges_with_few_corrections(mode: str) -> None:
         limit,
         np.array([20e-6] * 3 + [2.6e-4] * 3),
         0.05,
-        cell.spec.model("workpiece").points.mean(axis=0),
         spec.servo_tau,
         0.7,
         rate * spec.servo_tau,

@@ -7,8 +7,9 @@ the first block inside the tolerance. This cycle instead, with the robot at rest
    frames and a floor from the tracker's known noise; the workpiece, at rest during the
    cycle, is estimated over every frame (`engine.filters.static_model`), so only the tool's
    noise is left in each frame;
-2. stops as soon as every axis is inside its tolerance with margin: |mean| + k·sem ≤ tol
-   (a sequential test: two or three frames when the robot is already there);
+2. stops as soon as every axis is inside its tolerance with margin: |mean| + k·σ ≤ tol, σ
+   the standard error of the mean and of the taught relation together (a sequential test: a
+   few frames when the robot is already there);
 3. otherwise, as soon as the error is known to a fraction of itself, sends the whole of it in
    one correction (one DPM offset, executed at the schedule's full rate, or one PR move),
    waits until it is executed and the arm has settled, and starts again.
@@ -70,7 +71,6 @@ def run_stepwise_cycle(
     u_max: NDArray[np.float64],
     sigma_frame: NDArray[np.float64],
     settle: float,
-    workpiece_centroid: NDArray[np.float64],
     servo_tau: float,
     lever: float,
     ramp_lag: NDArray[np.float64],
@@ -84,7 +84,6 @@ def run_stepwise_cycle(
         sigma_frame: The tracker's noise of one frame's error, per axis (a floor for the
             scatter, so two equal frames never look certain).
         settle: Wait after a correction is executed before measuring again [s].
-        workpiece_centroid: Centroid of the workpiece model's targets, in W [m].
         servo_tau: The arm's servo time constant [s]: after a DPM correction the cycle waits
             until the lag has decayed (``settle`` is the wait after a PR move's FINE).
         lever: Distance that turns a rotation into a displacement of the arm [m] (the reach).
@@ -95,6 +94,7 @@ def run_stepwise_cycle(
     tol = settings.tolerance
     log = CycleLog(observer)
     dpm = settings.mode == "dpm"
+    lever_w = taught.lever()
     t_in_tol: float | None = None
     mean = np.full(6, np.nan)
     reason = "timeout"
@@ -119,7 +119,9 @@ def run_stepwise_cycle(
         catch_up(stream)
         t_start = stream.next_frame().t_delivery
         samples: list[NDArray[np.float64]] = []
-        workpiece = StaticModelFilter(workpiece_centroid)
+        # The workpiece as averaged while teaching, for as long as the frames agree with it.
+        centroid = np.zeros(3) if taught.workpiece_centroid is None else taught.workpiece_centroid
+        workpiece = StaticModelFilter(centroid, reference=taught.workpiece)
         try:
             for t, _frame, T_C_T, T_C_W in timed_frames(stream, t_start, settings.timeout):
                 if T_C_T is None or T_C_W is None:
@@ -128,8 +130,15 @@ def run_stepwise_cycle(
                 if len(samples) < MIN_FRAMES:
                     continue
                 mean, sem = _stats(samples, sigma_frame)
+                # Every sample shares the workpiece's averaged rotation: its error, through the
+                # lever to the TCP, does not average out over the samples.
+                w_sem = workpiece.rotation_sem()
+                sem = np.sqrt(sem**2 + np.repeat([lever_w * w_sem, w_sem], 3) ** 2)
                 u = np.zeros(6)
-                if np.all(np.abs(mean) + CONFIDENCE * sem <= tol):
+                # Where the tool truly is against where it was taught: the measured error and
+                # the taught relation's own error, which no frame of the cycle can see.
+                sigma_taught = taught.sigma(workpiece.holds_reference)
+                if np.all(np.abs(mean) + CONFIDENCE * np.hypot(sem, sigma_taught) <= tol):
                     t_in_tol = t
                     reason = "converged"
                 elif (

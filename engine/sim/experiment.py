@@ -58,6 +58,11 @@ def preset(cell: CellSpec, algorithm: str, mode: Mode) -> DpcSettings:
     )
 
 
+def workpiece_centroid(cell: SimCell) -> NDArray[np.float64]:
+    """The centroid of the workpiece model's targets in W (where its position is taken)."""
+    return cell.spec.model("workpiece").points.mean(axis=0)
+
+
 def displaced(T_U_des: NDArray[np.float64], error: NDArray[np.float64]) -> NDArray[np.float64]:
     """The pose whose error to ``T_U_des`` is ``error`` (x, y, z [m], w, p, r [rad]) in U."""
     out = T_U_des.copy()
@@ -112,7 +117,6 @@ def _run_cycle(
             path_limit,
             p.frame_sigma,
             settings.pr_settle,
-            cell.spec.model("workpiece").points.mean(axis=0),
             ctl.servo_tau,
             p.lever,
             rate * ctl.servo_tau,
@@ -161,7 +165,7 @@ def run_experiment(
     T_C_U = cell.tracker.T_C_B @ cell.T_B_U_true  # the user frame as probed in C
     if insert:
         jog_to_hole(cell, link)
-    taught = teach(stream)
+    taught = teach(stream, workpiece_centroid=workpiece_centroid(cell))
     T_W_T_true = invert_transform(cell.T_B_W) @ cell.true_tool_pose()
     cell.trical_zero()
 
@@ -231,7 +235,7 @@ def run_cube_test(
     link, stream = SimRobotLink(cell), SimTrackerStream(cell)
     settings = preset(cell.spec, algorithm, cast(Mode, mode))
     jog_to_hole(cell, link)
-    taught = teach(stream, link=link)
+    taught = teach(stream, link=link, workpiece_centroid=workpiece_centroid(cell))
     T_C_U = cell.tracker.T_C_B @ cell.T_B_U_true
     limit = correction_limit(cell, settings)
     T_B_W0 = cell.T_B_W.copy()
