@@ -219,3 +219,17 @@ def test_a_sliding_window_under_streamed_offsets_refused() -> None:
         DpcSettings(mode="dpm", filter="sliding")
     with pytest.raises(InputError, match="not a pose filter"):
         DpcSettings(mode="dpm", filter="stepwise").make_filter()
+
+
+@pytest.mark.parametrize("robot", ["lrmate200ic", "m20ia"])
+def test_the_cells_frame_noise_floors_are_current(robot: str) -> None:
+    # The stepwise cycle's floor under the measured scatter must be what the cell's tracker
+    # really gives (a stale, larger floor slows every cycle; a smaller one overstates
+    # confidence on two or three frames).
+    from engine.cell.description import load_cell
+    from engine.sim.experiment import frame_noise
+
+    floor = load_cell(robot).dpc["best"].frame_sigma
+    assert floor is not None
+    measured = np.mean([frame_noise(robot, seed=s) for s in (0, 1)], axis=0)
+    np.testing.assert_allclose(floor, measured, rtol=0.1)

@@ -50,15 +50,60 @@ PRECISION = 0.2  # correct once the error is known to this fraction of the toler
 COARSE = 0.2  # ... or, for a large error, to this fraction of itself
 OUTSIDE = 0.5  # and only if it is surely beyond this fraction of the tolerance
 SETTLED = 0.5e-6  # [m] the arm is at rest once the servo lag is below this
+# How well a correction is executed, as a bound: to 1 % of itself on its own axis (the
+# controller's user frame is taught to 0.05–0.1°, 0.1–0.2 %, and the arm's kinematic errors
+# add a few 0.1 % over a small move), and a rotation moves the TCP by up to 1 mm per radian
+# (the controller's tool frame is taught to 0.2–0.3 mm). A 0.1 mm correction is thus known to
+# 1 µm, and what was measured before it still counts; a 20 mm one is not, and starts afresh.
+EXECUTION = 0.01
+ROTATION_LEVER = 1e-3  # [m/rad]
 
 
-def _stats(
-    samples: list[NDArray[np.float64]], sigma_floor: NDArray[np.float64]
-) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    Z = np.array(samples)
-    n = len(Z)
-    sd = Z.std(axis=0, ddof=1) if n > 2 else sigma_floor
-    return Z.mean(axis=0), np.maximum(sd, sigma_floor) / np.sqrt(n)
+class RestEstimate:
+    """Per-axis estimate of the error while the robot is at rest, carried over corrections.
+
+    The frames since the robot came to rest give a mean and its standard error (the sample
+    scatter, never below ``floor``, the tracker's known noise of one frame); what was known
+    before the last correction, moved by the correction and made uncertain by its execution,
+    is combined with them by inverse variance.
+    """
+
+    def __init__(self, floor: NDArray[np.float64]) -> None:
+        self.floor = floor
+        self.samples: list[NDArray[np.float64]] = []
+        self.prior = np.zeros(6)
+        self.prior_var = np.full(6, np.inf)
+
+    def add(self, e: NDArray[np.float64]) -> None:
+        self.samples.append(e)
+
+    @property
+    def frames(self) -> int:
+        return len(self.samples)
+
+    def value(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """The error and its standard error per axis (the prior alone before any frame)."""
+        if not self.samples:
+            return self.prior.copy(), np.sqrt(self.prior_var)
+        Z = np.array(self.samples)
+        n = len(Z)
+        sd = Z.std(axis=0, ddof=1) if n > 2 else self.floor
+        var = (np.maximum(sd, self.floor) ** 2) / n
+        w = 1 / var
+        w_p = np.where(np.isfinite(self.prior_var), 1 / self.prior_var, 0.0)
+        mean = (Z.mean(axis=0) * w + self.prior * w_p) / (w + w_p)
+        return mean, 1 / np.sqrt(w + w_p)
+
+    def corrected(self, u: NDArray[np.float64], stop_sigma: float = 0.0) -> None:
+        """A correction ``u`` was executed: what was known moves by it, made uncertain by its
+        execution and by ``stop_sigma``, the position scatter of a FINE stop [m] (a move
+        ends somewhere new within the arm's repeatability); new frames follow."""
+        mean, sem = self.value()
+        execution = EXECUTION * np.abs(u)
+        execution[:3] += ROTATION_LEVER * float(np.abs(u[3:]).max())
+        execution[:3] = np.hypot(execution[:3], stop_sigma)
+        self.prior, self.prior_var = mean - u, sem**2 + execution**2
+        self.samples = []
 
 
 def run_stepwise_cycle(
@@ -75,6 +120,7 @@ def run_stepwise_cycle(
     lever: float,
     ramp_lag: NDArray[np.float64],
     *,
+    stop_sigma: float = 0.0,
     observer: Observer | None = None,
 ) -> CycleResult:
     """Run the stepwise cycle in ``settings.mode`` (``dpm`` or ``pr``).
@@ -89,6 +135,8 @@ def run_stepwise_cycle(
         lever: Distance that turns a rotation into a displacement of the arm [m] (the reach).
         ramp_lag: The servo lag behind a correction executed at the DPM's full rate, per axis
             (rate × servo time constant) [m, rad].
+        stop_sigma: Per-axis position scatter of a FINE stop [m] (the arm's repeatability,
+            ISO RP over 3.62 for a 3-D Gaussian): a PR move's end is known only to this.
         Others: as `engine.dpc.cycle_dpm.run_dpm_cycle`.
     """
     tol = settings.tolerance
@@ -118,7 +166,7 @@ def run_stepwise_cycle(
     with dpm_tracking(link, stream, io) if dpm else contextlib.nullcontext():
         catch_up(stream)
         t_start = stream.next_frame().t_delivery
-        samples: list[NDArray[np.float64]] = []
+        estimate = RestEstimate(sigma_frame)
         # The workpiece as averaged while teaching, for as long as the frames agree with it.
         centroid = np.zeros(3) if taught.workpiece_centroid is None else taught.workpiece_centroid
         workpiece = StaticModelFilter(centroid, reference=taught.workpiece)
@@ -126,10 +174,10 @@ def run_stepwise_cycle(
             for t, _frame, T_C_T, T_C_W in timed_frames(stream, t_start, settings.timeout):
                 if T_C_T is None or T_C_W is None:
                     continue  # no decision on a frame without both models
-                samples.append(cycle_error(T_C_T, workpiece.update(T_C_W), taught, R_C_U))
-                if len(samples) < MIN_FRAMES:
+                estimate.add(cycle_error(T_C_T, workpiece.update(T_C_W), taught, R_C_U))
+                if estimate.frames < MIN_FRAMES:
                     continue
-                mean, sem = _stats(samples, sigma_frame)
+                mean, sem = estimate.value()
                 # Every sample shares the workpiece's averaged rotation: its error, through the
                 # lever to the TCP, does not average out over the samples.
                 w_sem = workpiece.rotation_sem()
@@ -145,11 +193,11 @@ def run_stepwise_cycle(
                     # Correct an error known to be well outside (not noise to average away)...
                     np.any(np.abs(mean) - CONFIDENCE * sem > OUTSIDE * tol)
                     and np.all(sem <= np.maximum(PRECISION * tol, COARSE * np.abs(mean)))
-                ) or len(samples) >= settings.filter_length:  # ... or what is left at the cap
+                ) or estimate.frames >= settings.filter_length:  # ... or what is left at the cap
                     u = np.clip(mean, -u_max, u_max)
                     log.estimate(t, mean, u)  # recorded as estimated, before the correction
                     correct(u)
-                    samples = []
+                    estimate.corrected(u, 0.0 if dpm else stop_sigma)
                     continue
                 log.estimate(t, mean, u)
                 if reason != "timeout":

@@ -18,13 +18,14 @@ from engine.control import PidGains
 from engine.dpc.cycle_dpm import run_dpm_cycle
 from engine.dpc.cycle_pr import run_pr_cycle
 from engine.dpc.cycle_stepwise import run_stepwise_cycle
-from engine.dpc.error import TaughtPose, teach
+from engine.dpc.error import TaughtPose, cycle_error, teach
 from engine.dpc.loop import Observer
 from engine.dpc.program import run_program
 from engine.dpc.records import TO_MM_DEG
 from engine.dpc.result import CycleResult
 from engine.dpc.settings import MODES, DpcSettings, FilterKind, Mode
 from engine.errors import InputError, RobotError
+from engine.filters.static_model import StaticModelFilter
 from engine.geometry import (
     invert_transform,
     pose_error,
@@ -32,6 +33,7 @@ from engine.geometry import (
     wpr_to_matrix,
     xyzwpr_from_pose,
 )
+from engine.robot.controller import RP_PER_SIGMA
 from engine.sim.cell import SimCell
 from engine.sim.links import SimRobotLink, SimTrackerStream
 from engine.sim.task import insert_and_extract, jog_to_hole
@@ -61,6 +63,27 @@ def preset(cell: CellSpec, algorithm: str, mode: Mode) -> DpcSettings:
 def workpiece_centroid(cell: SimCell) -> NDArray[np.float64]:
     """The centroid of the workpiece model's targets in W (where its position is taken)."""
     return cell.spec.model("workpiece").points.mean(axis=0)
+
+
+def frame_noise(robot: str | CellSpec, frames: int = 300, seed: int = 0) -> NDArray[np.float64]:
+    """One frame's scatter of a cycle's error at rest where the pose was taught, the worst
+    position and the worst rotation axis (x, y, z [m], w, p, r [rad]): the workpiece as the
+    stepwise cycle estimates it, so the tool's noise (and the workpiece's position at its
+    centroid) is what is left. The cell files' ``frame_sigma`` floors come from this."""
+    cell = SimCell(robot, seed=seed)
+    stream = SimTrackerStream(cell)
+    taught = teach(stream, workpiece_centroid=workpiece_centroid(cell))
+    assert taught.workpiece_centroid is not None
+    workpiece = StaticModelFilter(taught.workpiece_centroid, reference=taught.workpiece)
+    R_C_U = (cell.tracker.T_C_B @ cell.T_B_U_true)[:3, :3]
+    errors = []
+    while len(errors) < frames:
+        frame = stream.next_frame()
+        T_C_T, T_C_W = frame.pose("tool"), frame.pose("workpiece")
+        if T_C_T is not None and T_C_W is not None:
+            errors.append(cycle_error(T_C_T, workpiece.update(T_C_W), taught, R_C_U))
+    sd = np.array(errors).std(axis=0, ddof=1)
+    return np.repeat([sd[:3].max(), sd[3:].max()], 3)
 
 
 def displaced(T_U_des: NDArray[np.float64], error: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -120,6 +143,7 @@ def _run_cycle(
             ctl.servo_tau,
             p.lever,
             rate * ctl.servo_tau,
+            stop_sigma=cell.spec.repeatability / RP_PER_SIGMA,
             observer=observe,
         )
     limit = correction_limit(cell, settings)
