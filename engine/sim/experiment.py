@@ -76,7 +76,7 @@ def frame_noise(robot: str | CellSpec, frames: int = 300, seed: int = 0) -> NDAr
     assert taught.workpiece_centroid is not None
     workpiece = StaticModelFilter(taught.workpiece_centroid, reference=taught.workpiece)
     R_C_U = (cell.tracker.T_C_B @ cell.T_B_U_true)[:3, :3]
-    errors = []
+    errors: list[NDArray[np.float64]] = []
     while len(errors) < frames:
         frame = stream.next_frame()
         T_C_T, T_C_W = frame.pose("tool"), frame.pose("workpiece")
