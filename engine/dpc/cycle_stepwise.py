@@ -10,9 +10,12 @@ the first block inside the tolerance. This cycle instead, with the robot at rest
 2. stops as soon as every axis is inside its tolerance with margin: |mean| + k·σ ≤ tol, σ
    the standard error of the mean and of the taught relation together (a sequential test: a
    few frames when the robot is already there);
-3. otherwise, as soon as the error is known to a fraction of itself, sends the whole of it in
-   one correction (one DPM offset, executed at the schedule's full rate, or one PR move),
-   waits until it is executed and the arm has settled, and starts again.
+3. otherwise sends the whole of it in one correction (one DPM offset, executed at the
+   schedule's full rate, or one PR move) as soon as that is expected to reach a confirmed
+   convergence sooner than more frames would: a correction costs its execution and settling,
+   but leaves an error that needs fewer frames to confirm; then waits until it is executed
+   and the arm has settled, and goes on. What was measured before a small correction still
+   counts, moved by it (`RestEstimate`).
 
 So the time goes into moving and into the few frames the statistics need, not into fixed
 blocks; and "converged" means the true error is inside the tolerance with high probability.
@@ -32,10 +35,7 @@ from engine.dpc.loop import (
     CycleLog,
     Observer,
     dpm_tracking,
-    move_pr_and_wait,
-    pause,
     timed_frames,
-    wait_until,
 )
 from engine.dpc.result import CycleResult
 from engine.dpc.settings import DpcSettings
@@ -46,10 +46,10 @@ from engine.interfaces import RobotLink, TrackerStream
 
 CONFIDENCE = 3.0  # k: converged when |mean| + k·sem <= tolerance on every axis
 MIN_FRAMES = 2  # at rest, before any decision
-PRECISION = 0.2  # correct once the error is known to this fraction of the tolerance ...
-COARSE = 0.2  # ... or, for a large error, to this fraction of itself
-OUTSIDE = 0.5  # and only if it is surely beyond this fraction of the tolerance
-SETTLED = 0.5e-6  # [m] the arm is at rest once the servo lag is below this
+# The arm is at rest, for measuring, once its servo lag is below this fraction of the position
+# tolerance (2.5 µm of 0.050 mm): what is left biases the mean of the next frames by less than
+# a quarter of the finest standard error a cycle reaches (0.01 mm).
+SETTLED = 0.05
 # How well a correction is executed, as a bound: to 1 % of itself on its own axis (the
 # controller's user frame is taught to 0.05–0.1°, 0.1–0.2 %, and the arm's kinematic errors
 # add a few 0.1 % over a small move), and a rotation moves the TCP by up to 1 mm per radian
@@ -57,6 +57,23 @@ SETTLED = 0.5e-6  # [m] the arm is at rest once the servo lag is below this
 # 1 µm, and what was measured before it still counts; a 20 mm one is not, and starts afresh.
 EXECUTION = 0.01
 ROTATION_LEVER = 1e-3  # [m/rad]
+
+
+def frames_to_confirm(
+    error: NDArray[np.float64],
+    var: NDArray[np.float64],
+    sigma_frame: NDArray[np.float64],
+    sigma_fixed: NDArray[np.float64],
+    tol: NDArray[np.float64],
+) -> float:
+    """How many more frames an estimate ``error`` of variance ``var`` needs before every axis
+    is confirmed inside: |error| + k·sqrt(var' + sigma_fixed²) <= tol, each frame adding
+    1/sigma_frame² to the inverse variance (inf where no number of frames can do)."""
+    margin = (tol - np.abs(error)) / CONFIDENCE
+    room = margin**2 - sigma_fixed**2
+    if np.any(margin <= 0) or np.any(room <= 0):
+        return float("inf")
+    return float(np.max(np.maximum(sigma_frame**2 * (1 / room - 1 / var), 0.0)))
 
 
 class RestEstimate:
@@ -147,34 +164,69 @@ def run_stepwise_cycle(
     mean = np.full(6, np.nan)
     reason = "timeout"
 
-    def correct(u: NDArray[np.float64]) -> None:
-        """Send one full correction, wait until executed and the arm has settled."""
+    def send(u: NDArray[np.float64]) -> None:
+        """Send one full correction (one DPM offset, or one PR move); it runs meanwhile."""
         if dpm:
-            wait_until(stream, link.dpm_consumed)
-            link.dpm_write(u)
-            wait_until(stream, link.dpm_consumed)
+            link.dpm_write(u)  # the last one was executed before the arm was measured again
         else:
-            target = apply_pose_error(link.read_pose(), u, np.eye(3))
-            move_pr_and_wait(link, stream, PR_INDEX, target, settings.pr_speed)
+            link.write_pr(PR_INDEX, apply_pose_error(link.read_pose(), u, np.eye(3)))
+            link.move_pr(PR_INDEX, settings.pr_speed)
         log.correction(u)
-        # The servo still lags its command by at most the correction itself (or the
-        # rate-limited ramp's lag): wait until that has decayed below SETTLED.
+
+    def settle_time(u: NDArray[np.float64]) -> float:
+        """How long after the correction has been executed the arm is still moving [s]."""
+        if not dpm:
+            return settle  # FINE has waited for the servo; the arm's structure settles
+        # The servo lags its command by at most the correction itself (or the rate-limited
+        # ramp's lag), decaying with its time constant: wait until below SETTLED.
         lagging = np.minimum(np.abs(u), ramp_lag)
         lag = float(lagging[:3].max() + lever * lagging[3:].max())
-        pause(stream, settle if not dpm else servo_tau * np.log(max(lag, SETTLED) / SETTLED))
+        at_rest = SETTLED * float(tol[:3].min())
+        return servo_tau * float(np.log(max(lag, at_rest) / at_rest))
+
+    def cost_of_correcting(
+        mean: NDArray[np.float64], sem: NDArray[np.float64], fixed: NDArray[np.float64]
+    ) -> float:
+        """Frames until a confirmed convergence if the cycle corrects ``mean`` now: those the
+        correction takes to execute and settle, then those its residual error needs to be
+        confirmed: the estimate's own error and a FINE stop's scatter (one sigma), known to
+        the estimate's precision with the execution's added (a large correction's residual is
+        measured afresh; one more small correction, if it needs it, is not counted)."""
+        u = np.clip(mean, -u_max, u_max)
+        if dpm:
+            busy = float(np.max(np.abs(u) * servo_tau / ramp_lag)) + settle_time(u)
+        else:
+            busy = float(np.linalg.norm(u[:3])) / settings.pr_speed + settle_time(u)
+        after = RestEstimate(sigma_frame)
+        after.prior, after.prior_var = mean, sem**2
+        after.corrected(u, 0.0 if dpm else stop_sigma)
+        left = np.hypot(sem, 0.0 if dpm else stop_sigma)  # the error expected after it
+        rate = 1 / frame_period
+        return busy * rate + 1 + frames_to_confirm(left, after.prior_var, sigma_frame, fixed, tol)
 
     with dpm_tracking(link, stream, io) if dpm else contextlib.nullcontext():
         catch_up(stream)
-        t_start = stream.next_frame().t_delivery
+        first = stream.next_frame()
+        t_start = first.t_delivery
+        frame_period = 1 / stream.rate
         estimate = RestEstimate(sigma_frame)
         # The workpiece as averaged while teaching, for as long as the frames agree with it.
         centroid = np.zeros(3) if taught.workpiece_centroid is None else taught.workpiece_centroid
         workpiece = StaticModelFilter(centroid, reference=taught.workpiece)
+        sent: NDArray[np.float64] | None = None  # a correction being executed
+        t_ready = -np.inf  # frames exposed before this see the arm still moving
         try:
-            for t, _frame, T_C_T, T_C_W in timed_frames(stream, t_start, settings.timeout):
-                if T_C_T is None or T_C_W is None:
-                    continue  # no decision on a frame without both models
-                estimate.add(cycle_error(T_C_T, workpiece.update(T_C_W), taught, R_C_U))
+            for t, frame, T_C_T, T_C_W in timed_frames(stream, t_start, settings.timeout):
+                W = None if T_C_W is None else workpiece.update(T_C_W)  # at rest throughout
+                if sent is not None:
+                    # Executing: poll once a frame; once done, wait out the settling.
+                    if not (link.dpm_consumed() if dpm else link.motion_done()):
+                        continue
+                    t_ready = frame.t_delivery + settle_time(sent)
+                    sent = None
+                if frame.t_exposure < t_ready or T_C_T is None or W is None:
+                    continue  # no decision on a moving arm or a frame without both models
+                estimate.add(cycle_error(T_C_T, W, taught, R_C_U))
                 if estimate.frames < MIN_FRAMES:
                     continue
                 mean, sem = estimate.value()
@@ -190,14 +242,15 @@ def run_stepwise_cycle(
                     t_in_tol = t
                     reason = "converged"
                 elif (
-                    # Correct an error known to be well outside (not noise to average away)...
-                    np.any(np.abs(mean) - CONFIDENCE * sem > OUTSIDE * tol)
-                    and np.all(sem <= np.maximum(PRECISION * tol, COARSE * np.abs(mean)))
-                ) or estimate.frames >= settings.filter_length:  # ... or what is left at the cap
+                    cost_of_correcting(mean, sem, sigma_taught)
+                    < frames_to_confirm(mean, sem**2, sigma_frame, sigma_taught, tol)
+                    or estimate.frames >= settings.filter_length  # the cap: correct what is left
+                ):
                     u = np.clip(mean, -u_max, u_max)
                     log.estimate(t, mean, u)  # recorded as estimated, before the correction
-                    correct(u)
+                    send(u)
                     estimate.corrected(u, 0.0 if dpm else stop_sigma)
+                    sent = u
                     continue
                 log.estimate(t, mean, u)
                 if reason != "timeout":
