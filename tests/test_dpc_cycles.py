@@ -116,6 +116,36 @@ def test_bad_gains_and_initial_error_refused_before_anything_moves() -> None:
         run_experiment("lrmate200ic", initial_error_mmdeg=(1, 2, 3))
 
 
+def test_gains_the_loop_cannot_run_with_are_refused_before_anything_moves() -> None:
+    # Each gain is in its own range, but together they make the loop unstable: refused by
+    # the experiment before the robot is moved, and by the cycle itself before DPM starts.
+    unstable = DpcSettings(gains=PidGains(kp=1.5, kd=0.3))
+    with pytest.raises(InputError, match="unstable"):
+        run_experiment("lrmate200ic", settings=unstable)
+    cell, link, stream, taught, R_C_U = _away_from_taught(2)
+    before = link.read_pose()
+    with pytest.raises(InputError, match="spectral radius"):
+        run_dpm_cycle(
+            link,
+            stream,
+            taught,
+            R_C_U,
+            unstable,
+            cell.spec.controller.io,
+            per_correction_limit(cell, unstable),
+        )
+    assert not cell.controller.dpm.enabled and not link.get_do(cell.spec.controller.io.do_ready)
+    # Nothing was sent: the pose moves only by the servo settling inside its FINE band.
+    np.testing.assert_allclose(link.read_pose(), before, atol=5e-6)
+    # Stable, but an error of one tolerance would already ask for more than DPM applies
+    # between two estimates (a cell whose DPM limit is 0.02 mm a block).
+    tight = np.array([0.02e-3] * 3 + [np.radians(0.05)] * 3)
+    with pytest.raises(InputError, match=r"X ask for 0\.0375 mm"):
+        DpcSettings(gains=PidGains(kp=0.75)).check_loop(tight, 29.0)
+    tight[:3] = 0.04e-3  # 0.75 × 0.05 mm = 0.0375 mm fits
+    DpcSettings(gains=PidGains(kp=0.75)).check_loop(tight, 29.0)
+
+
 def test_correction_aware_cycle_converges_and_ends_tracking() -> None:
     from engine.dpc.cycle_best import run_dpm_cycle_best
     from engine.filters.kalman import CorrectionAwareKalman
@@ -233,3 +263,39 @@ def test_the_cells_frame_noise_floors_are_current(robot: str) -> None:
     assert floor is not None
     measured = np.mean([frame_noise(robot, seed=s) for s in (0, 1)], axis=0)
     np.testing.assert_allclose(floor, measured, rtol=0.1)
+
+
+@pytest.mark.parametrize(
+    ("mode", "algorithm"), [("dpm", "paper"), ("pr", "paper"), ("dpm", "best")]
+)
+def test_a_desired_pose_out_of_reach_is_refused_before_anything_moves(
+    mode: str, algorithm: str
+) -> None:
+    from engine.sim.experiment import _run_cycle, preset
+
+    cell = SimCell("lrmate200ic", seed=0)
+    link, stream = SimRobotLink(cell), SimTrackerStream(cell)
+    taught = teach(stream, 30)
+    # The cube is carried 0.8 m sideways (still in the tracker's view): the taught pose would
+    # put the tool beyond the arm's 0.7 m reach.
+    moved = cell.T_B_W.copy()
+    moved[:3, 3] += [0.0, 0.8, 0.0]
+    cell.move_workpiece(moved)
+    settings = preset(cell.spec, algorithm, mode)  # type: ignore[arg-type]
+    before = link.read_pose()
+    R_C_U = (cell.tracker.T_C_B @ cell.T_B_U_true)[:3, :3]
+    with pytest.raises(InputError, match="out of the robot's reach"):
+        _run_cycle(cell, link, stream, taught, R_C_U, settings, algorithm, None)
+    np.testing.assert_allclose(link.read_pose(), before, atol=5e-6)
+    assert cell.controller.alarm is None and not cell.controller.dpm.enabled
+
+
+def test_check_reach_says_why_and_raises_no_alarm() -> None:
+    cell = SimCell("lrmate200ic", seed=0)
+    link = SimRobotLink(cell)
+    here = link.read_pose()
+    assert link.check_reach(here) is None
+    far = here.copy()
+    far[:3, 3] += [2.0, 0.0, 0.0]
+    assert "not reachable" in str(link.check_reach(far))
+    assert cell.controller.alarm is None

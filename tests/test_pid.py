@@ -68,3 +68,42 @@ def test_bad_error_or_dt_refused() -> None:
         pid.update([np.nan] * 6, 0.1)
     with pytest.raises(InputError, match="dt"):
         pid.update(np.zeros(6), 0.0)
+
+
+def test_closed_loop_radius_of_a_proportional_loop_is_one_minus_kp() -> None:
+    from engine.control import closed_loop_radius
+
+    dt = 10 / 29
+    alpha = dt / (0.05 + dt)
+    for kp in (0.3, 0.75, 1.5, 1.9):
+        r = closed_loop_radius(PidGains(kp=kp), dt)
+        # e' = (1 - Kp) e, beside the derivative filter's own decaying mode (1 - α).
+        np.testing.assert_allclose(r, max(abs(1 - kp), 1 - alpha), atol=1e-12)
+
+
+@pytest.mark.parametrize(
+    "gains",
+    [
+        PidGains(kp=0.75),
+        PidGains(kp=0.75, ki=0.5),
+        PidGains(kp=0.75, kd=0.1),
+        PidGains(kp=1.5, kd=0.3),
+        PidGains(kp=0.5, kd=0.5),
+        PidGains(kp=1.2, ki=3.0),
+    ],
+)
+def test_closed_loop_radius_predicts_what_the_pid_does(gains: PidGains) -> None:
+    # Independent of the matrix: close the loop with the Pid itself (each correction fully
+    # executed before the next estimate) and see whether a unit error dies out or grows.
+    from engine.control import closed_loop_radius
+
+    dt = 10 / 29
+    radius = closed_loop_radius(gains, dt)[0]
+    pid = Pid(gains, np.full(6, 1e9))
+    e = np.ones(6)
+    for _ in range(200):
+        e = e - pid.update(e, dt)
+    if radius < 0.99:
+        assert np.abs(e).max() < 1e-3
+    elif radius > 1.01:
+        assert np.abs(e).max() > 1e3

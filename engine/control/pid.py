@@ -62,6 +62,34 @@ class PidGains:
         return np.asarray(self.kp), np.asarray(self.ki), np.asarray(self.kd)
 
 
+def closed_loop_radius(
+    gains: PidGains, dt: float, derivative_tau: float = 0.05
+) -> NDArray[np.float64]:
+    """Per axis, the spectral radius of the correction loop that `Pid` closes when each
+    correction is executed before the next estimate, ``dt`` seconds later: the error
+    e' = e − u, with u from the same discrete law (integral including this estimate, derivative
+    through its low-pass). Below 1 the loop converges; at 1 or more it oscillates or diverges.
+    """
+    kp, ki, kd = gains.arrays()
+    alpha = dt / (derivative_tau + dt)
+    out = np.empty(6)
+    for i in range(6):
+        # State (e, I, d) after an estimate; one correction and the next estimate map it to:
+        # e' = (1 - Kp) e - Ki I - Kd d;  I' = I + e' dt;  d' = (1 - a) d + a (e' - e) / dt.
+        row_e = np.array([1 - kp[i], -ki[i], -kd[i]])
+        A = np.vstack(
+            [
+                row_e,
+                np.array([0.0, 1.0, 0.0]) + dt * row_e,
+                np.array([0.0, 0.0, 1 - alpha]) + alpha / dt * (row_e - [1.0, 0.0, 0.0]),
+            ]
+        )
+        if ki[i] == 0:  # the integral then feeds nothing back: leave its own (unit) mode out
+            A = A[np.ix_([0, 2], [0, 2])]
+        out[i] = float(np.abs(np.linalg.eigvals(A)).max())
+    return out
+
+
 class Pid:
     """Discrete PID on six axes with anti-windup and a filtered derivative.
 

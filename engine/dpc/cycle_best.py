@@ -14,7 +14,7 @@ from numpy.typing import NDArray
 
 from engine.cell.description import IoMap
 from engine.dpc.error import TaughtPose, catch_up, cycle_error
-from engine.dpc.loop import CycleLog, Observer, dpm_tracking, timed_frames
+from engine.dpc.loop import CycleLog, Observer, dpm_tracking, refuse_unreachable, timed_frames
 from engine.dpc.result import CycleResult
 from engine.dpc.settings import DpcSettings
 from engine.errors import ControllerAlarm
@@ -58,6 +58,8 @@ def run_dpm_cycle_best(
                     t_in_tol = None
                     continue
                 x = kalman.measure(frame.t_exposure, cycle_error(T_C_T, T_C_W, taught, R_C_U))
+                if e0 is None:
+                    refuse_unreachable(link, x)  # before the first correction
                 scaled = float((np.abs(x) / tol).max())
                 e0 = scaled if e0 is None else e0
                 done = (

@@ -23,6 +23,7 @@ from engine.dpc.loop import (
     PairEstimate,
     dpm_tracking,
     judged,
+    refuse_unreachable,
     timed_frames,
     wait_until,
 )
@@ -54,6 +55,7 @@ def run_dpm_cycle(
         u_max: Largest offset per correction and axis (the DPM schedule's limits).
         observer: Called at each estimate to record the ground truth (simulation).
     """
+    settings.check_loop(u_max, stream.rate)  # before anything moves
     pid = Pid(settings.gains, u_max)
     estimate, judge = PairEstimate(settings, taught, R_C_U), Judge(settings)
     log = CycleLog(observer)
@@ -69,6 +71,8 @@ def run_dpm_cycle(
                 if step is None:
                     continue
                 e, verdict, inside = step
+                if not log.corrections and not log.record.t:
+                    refuse_unreachable(link, e)  # before the first correction
                 u = np.zeros(6)
                 if verdict is not None:
                     reason = verdict

@@ -21,6 +21,7 @@ from engine.dpc.loop import (
     judged,
     move_pr_and_wait,
     pause,
+    refuse_unreachable,
     timed_frames,
 )
 from engine.dpc.result import CycleResult
@@ -43,6 +44,7 @@ def run_pr_cycle(
     observer: Observer | None = None,
 ) -> CycleResult:
     """Run one correction cycle by position register (same arguments as `run_dpm_cycle`)."""
+    settings.check_loop(u_max, stream.rate)  # before anything moves
     pid = Pid(settings.gains, u_max)
     estimate, judge = PairEstimate(settings, taught, R_C_U), Judge(settings)
     log = CycleLog(observer)
@@ -57,6 +59,8 @@ def run_pr_cycle(
             if step is None:
                 continue
             e, verdict, inside = step
+            if not log.corrections and not log.record.t:
+                refuse_unreachable(link, e)  # before the first correction
             u = np.zeros(6)
             if verdict is not None:
                 reason = verdict

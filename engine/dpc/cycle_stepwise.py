@@ -35,6 +35,7 @@ from engine.dpc.loop import (
     CycleLog,
     Observer,
     dpm_tracking,
+    refuse_unreachable,
     timed_frames,
 )
 from engine.dpc.result import CycleResult
@@ -246,6 +247,8 @@ def run_stepwise_cycle(
                     < frames_to_confirm(mean, sem**2, sigma_frame, sigma_taught, tol)
                     or estimate.frames >= settings.filter_length  # the cap: correct what is left
                 ):
+                    if not log.corrections:
+                        refuse_unreachable(link, mean)  # before the first correction
                     u = np.clip(mean, -u_max, u_max)
                     log.estimate(t, mean, u)  # recorded as estimated, before the correction
                     send(u)

@@ -13,7 +13,8 @@ from engine.cell.description import IoMap
 from engine.dpc.error import TaughtPose, cycle_error
 from engine.dpc.result import CycleRecord, CycleResult
 from engine.dpc.settings import DpcSettings
-from engine.errors import DpcError, RobotError
+from engine.errors import DpcError, InputError, RobotError
+from engine.geometry import apply_pose_error
 from engine.interfaces import RobotLink, TrackerStream
 from engine.tracker.frame import TrackerFrame
 
@@ -182,6 +183,22 @@ def judged(
         return None
     verdict, inside = judge(t, e)
     return e, verdict, inside
+
+
+def refuse_unreachable(link: RobotLink, error: NDArray[np.float64]) -> None:
+    """Before a cycle sends its first correction: the pose that corrects ``error`` (x, y, z
+    [m], w, p, r [rad] in U) must be one the arm can stand at (the workpiece may have been
+    moved out of reach since the pose was taught).
+
+    Raises:
+        InputError: Naming why not; nothing has been sent.
+    """
+    why = link.check_reach(apply_pose_error(link.read_pose(), error, np.eye(3)))
+    if why is not None:
+        raise InputError(
+            f"the desired pose is out of the robot's reach ({why}); nothing was sent: "
+            f"move the workpiece back into the work envelope or teach the pose again"
+        )
 
 
 def wait_until(stream: TrackerStream, condition: Callable[[], bool]) -> None:

@@ -74,6 +74,7 @@ def run_program(
     """Visit every pose of ``program`` in order and correct each; ``at_pose(i, result)`` runs
     after each cycle (even one that did not converge: it decides)."""
     check_program(program)
+    settings.check_loop(u_max, stream.rate)  # before the first approach move
     if settings.filter == "stepwise":
         raise InputError(
             "programs run the block-wise cycles (filter 'block_rms'); the stepwise "

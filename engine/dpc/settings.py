@@ -9,7 +9,7 @@ from typing import Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from engine.control import PidGains
+from engine.control import PidGains, closed_loop_radius
 from engine.errors import InputError
 from engine.filters import BlockRms, PoseFilter, SlidingAverage
 
@@ -87,6 +87,47 @@ class DpcSettings:
                 "the offsets are executed lags the motion and the loop oscillates; "
                 "use 'block_rms' or 'stepwise'"
             )
+
+    def estimate_period(self, rate: float) -> float:
+        """Time between two estimates of the block-wise cycles [s] (their correction period)."""
+        return (self.filter_length if self.filter == "block_rms" else 1) / rate
+
+    def check_loop(self, u_max: NDArray[np.float64], rate: float) -> None:
+        """Refuse gains the correction loop cannot run with, before anything moves: gains
+        that make it unstable at one correction per estimate (`closed_loop_radius` of 1 or
+        more), or so large that an error the size of the tolerance already asks for more
+        than the DPM limits allow between two estimates (``u_max``): such a loop saturates at
+        every step near convergence and oscillates about the desired pose. The stepwise cycle
+        uses no gains.
+
+        Raises:
+            InputError: Naming the axis, the figure, and what is allowed.
+        """
+        if self.filter == "stepwise":
+            return
+        dt = self.estimate_period(rate)
+        radius = closed_loop_radius(self.gains, dt)
+        kp, ki, kd = self.gains.arrays()
+        for i, axis in enumerate("XYZWPR"):
+            if radius[i] >= 1.0:
+                raise InputError(
+                    f"gains on {axis} (Kp {kp[i]:g}, Ki {ki[i]:g} 1/s, Kd {kd[i]:g} s) make "
+                    f"the correction loop unstable at one correction every {dt:.3f} s "
+                    f"(closed-loop spectral radius {radius[i]:.2f}); allowed: a radius "
+                    f"below 1, e.g. 0 < Kp < 2 with Ki = Kd = 0"
+                )
+        alpha = dt / (0.05 + dt)  # the derivative's low-pass, as in Pid
+        step = (kp + ki * dt + kd * alpha / dt) * self.tolerance
+        unit = np.array([1e3] * 3 + [180 / np.pi] * 3)
+        for i, axis in enumerate("XYZWPR"):
+            if step[i] > u_max[i]:
+                what = "mm" if i < 3 else "deg"
+                raise InputError(
+                    f"gains on {axis} ask for {step[i] * unit[i]:.4g} {what} for an error "
+                    f"of one tolerance, more than the {u_max[i] * unit[i]:.4g} {what} DPM "
+                    f"allows between two estimates: the loop would saturate and oscillate; "
+                    f"allowed: Kp + Ki·Δt + Kd·α/Δt <= {u_max[i] / self.tolerance[i]:.3g}"
+                )
 
     @property
     def tolerance(self) -> NDArray[np.float64]:

@@ -232,6 +232,28 @@ class SimController:
             self._raise("MOTN-018", f"Position not reachable: TCP at {mm} mm in World")
         raise AssertionError  # unreachable
 
+    def check_reach(self, T_U_T: NDArray[np.float64]) -> str | None:
+        """Whether the arm can stand at ``T_U_T`` in the active frames (KAREL's CHECK_EPOS):
+        None if it can, else why not (out of reach, a joint beyond its limit, a singularity).
+        No alarm is raised and nothing moves."""
+        T_U_T = _pose(T_U_T, "pose to check")
+        T_B_T = self.uframes[self.uframe] @ T_U_T
+        try:
+            q = self.arm.ik(T_B_T @ invert_transform(self.utools[self.utool]), self.q_cmd)
+        except IkFailure:
+            return f"not reachable: TCP at {np.round(T_B_T[:3, 3] * 1e3, 3)} mm in World"
+        j = urdf_to_fanuc(q)
+        bad = np.flatnonzero((j < self.arm.lower) | (j > self.arm.upper))
+        if bad.size:
+            k = int(bad[0])
+            return (
+                f"J{k + 1} would be at {np.degrees(j[k]):.3f} deg, allowed "
+                f"{np.degrees(self.arm.lower[k]):.3f} to {np.degrees(self.arm.upper[k]):.3f} deg"
+            )
+        if self.arm.singularity_measure(q) < SINGULARITY_LIMIT:
+            return "in a singularity"
+        return None
+
     def move_linear(self, T_U_T: NDArray[np.float64], speed: float) -> None:
         """``L P[...] speed FINE`` to ``T_U_T`` in the active frames; speed in m/s.
 

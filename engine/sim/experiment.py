@@ -185,6 +185,7 @@ def run_experiment(
             f"{path_limit[3]:g} deg (the cell's max offset per path)"
         )
     settings = replace(settings or preset(cell.spec, algorithm, mode_), mode=mode_)
+    settings.check_loop(correction_limit(cell, settings), cell.spec.tracker.rate)
     link, stream = SimRobotLink(cell), SimTrackerStream(cell)
     T_C_U = cell.tracker.T_C_B @ cell.T_B_U_true  # the user frame as probed in C
     if insert:

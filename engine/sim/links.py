@@ -58,6 +58,9 @@ class SimRobotLink:
     def read_joints(self) -> NDArray:
         return self._call(self.ctl.joints_fanuc)
 
+    def check_reach(self, T_U_T: NDArray) -> str | None:
+        return self._call(lambda: self.ctl.check_reach(T_U_T))
+
     def write_pr(self, i: int, T_U_T: NDArray) -> None:
         self._call(lambda: self.ctl.write_register(i, T_U_T))
 
