@@ -150,7 +150,9 @@ def run_stepwise_cycle(
         settle: Wait after a correction is executed before measuring again [s].
         servo_tau: The arm's servo time constant [s]: after a DPM correction the cycle waits
             until the lag has decayed (``settle`` is the wait after a PR move's FINE).
-        lever: Distance that turns a rotation into a displacement of the arm [m] (the reach).
+        lever: Displacement of the TCP per squared radian of a rotation's servo lag [m/rad²]
+            (bounded by the arm's reach: the lag is along the commanded path, so a rotation
+            about the TCP moves it only to second order).
         ramp_lag: The servo lag behind a correction executed at the DPM's full rate, per axis
             (rate × servo time constant) [m, rad].
         stop_sigma: Per-axis position scatter of a FINE stop [m] (the arm's repeatability,
@@ -178,12 +180,17 @@ def run_stepwise_cycle(
         """How long after the correction has been executed the arm is still moving [s]."""
         if not dpm:
             return settle  # FINE has waited for the servo; the arm's structure settles
-        # The servo lags its command by at most the correction itself (or the rate-limited
-        # ramp's lag), decaying with its time constant: wait until below SETTLED.
+        # Every joint lags its command through the same first-order servo, so the tool lags
+        # along its commanded path: by the translation's rate × τ in position and the
+        # rotation's rate × τ in orientation (at most the correction itself), each decaying
+        # with τ. A rotation about the TCP displaces the TCP only to second order, lever × lag²
+        # (measured 2.6 µm for 0.2° on the M-20iA). Wait until all are below SETTLED of the
+        # tolerance.
         lagging = np.minimum(np.abs(u), ramp_lag)
-        lag = float(lagging[:3].max() + lever * lagging[3:].max())
-        at_rest = SETTLED * float(tol[:3].min())
-        return servo_tau * float(np.log(max(lag, at_rest) / at_rest))
+        lag_pos, lag_rot = float(lagging[:3].max()), float(lagging[3:].max())
+        rest_pos, rest_rot = SETTLED * float(tol[:3].min()), SETTLED * float(tol[3:].min())
+        decays = (lag_pos / rest_pos, lag_rot / rest_rot, lever * lag_rot**2 / rest_pos)
+        return servo_tau * float(np.log(max(*decays, 1.0)))
 
     def cost_of_correcting(
         mean: NDArray[np.float64], sem: NDArray[np.float64], fixed: NDArray[np.float64]
