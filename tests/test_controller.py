@@ -7,9 +7,10 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from engine.cell.description import RP_PER_SIGMA
 from engine.errors import ControllerAlarm, DpmRefused, RobotError
 from engine.geometry import invert_transform, pose_from_xyzwpr_mmdeg
-from engine.robot.controller import RP_PER_SIGMA, SimController, apply_offset
+from engine.robot.controller import SimController, apply_offset
 from engine.robot.joints import fanuc_to_urdf, urdf_to_fanuc
 from engine.sim.cell import SimCell
 

@@ -271,7 +271,8 @@ def test_the_cells_frame_noise_floors_are_current(robot: str) -> None:
 def test_a_desired_pose_out_of_reach_is_refused_before_anything_moves(
     mode: str, algorithm: str
 ) -> None:
-    from engine.sim.experiment import _run_cycle, preset
+    from engine.dpc.cycles import CellFacts, run_cycle
+    from engine.sim.experiment import preset
 
     cell = SimCell("lrmate200ic", seed=0)
     link, stream = SimRobotLink(cell), SimTrackerStream(cell)
@@ -285,7 +286,7 @@ def test_a_desired_pose_out_of_reach_is_refused_before_anything_moves(
     before = link.read_pose()
     R_C_U = (cell.tracker.T_C_B @ cell.T_B_U_true)[:3, :3]
     with pytest.raises(InputError, match="out of the robot's reach"):
-        _run_cycle(cell, link, stream, taught, R_C_U, settings, algorithm, None)
+        run_cycle(link, stream, taught, R_C_U, settings, CellFacts.of(cell.spec, algorithm))
     np.testing.assert_allclose(link.read_pose(), before, atol=5e-6)
     assert cell.controller.alarm is None and not cell.controller.dpm.enabled
 

@@ -5,13 +5,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from engine.dpc.cycles import CellFacts
 from engine.dpc.error import TaughtPose, teach
 from engine.dpc.loop import move_pr_and_wait
 from engine.dpc.program import check_program, run_program
 from engine.errors import InputError
 from engine.geometry import pose_from_xyzwpr_mmdeg
 from engine.sim.cell import SimCell
-from engine.sim.experiment import per_correction_limit, preset, run_cube_test
+from engine.sim.experiment import preset, run_cube_test
 from engine.sim.links import SimRobotLink, SimTrackerStream
 
 
@@ -38,14 +39,15 @@ def test_desired_pose_follows_the_cube() -> None:
     assert moved["insertion"] is not None
 
 
-def test_a_program_visits_every_pose_in_order() -> None:
+@pytest.mark.parametrize("algorithm", ["paper", "best"])
+def test_a_program_visits_every_pose_in_order(algorithm: str) -> None:
     cell = SimCell("lrmate200ic", seed=3)
     link, stream = SimRobotLink(cell), SimTrackerStream(cell)
     poses = []
     for offset in ([0, 0, 0, 0, 0, 0], [25, 10, -5, 0, 0, 10]):
         move_pr_and_wait(link, stream, 5, link.read_pose() @ pose_from_xyzwpr_mmdeg(offset), 0.1)
         poses.append(teach(stream, link=link))
-    settings = preset(cell.spec, "paper", "dpm")
+    settings = preset(cell.spec, algorithm, "dpm")
     visited: list[int] = []
     result = run_program(
         link,
@@ -53,8 +55,7 @@ def test_a_program_visits_every_pose_in_order() -> None:
         poses,
         (cell.tracker.T_C_B @ cell.T_B_U_true)[:3, :3],
         settings,
-        cell.spec.controller.io,
-        per_correction_limit(cell, settings),
+        CellFacts.of(cell.spec, algorithm),
         at_pose=lambda i, r: visited.append(i),
     )
     assert visited == [0, 1] and result.converged

@@ -168,6 +168,11 @@ class DpcPreset:
     lever: float | None = None  # [m]: stepwise cycle only
 
 
+# ISO 9283 RP = mean + 3·sd of the distances to the barycentre; for an isotropic 3-D normal
+# error of σ per axis the distance is Maxwell distributed: mean 1.596σ, sd 0.673σ.
+RP_PER_SIGMA = 2 * np.sqrt(2 / np.pi) + 3 * np.sqrt(3 - 8 / np.pi)
+
+
 @dataclass(frozen=True)
 class CellSpec:
     """Everything that describes one simulated cell."""

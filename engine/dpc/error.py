@@ -80,7 +80,7 @@ def teach(
     *,
     max_frames: int = 1000,
     link: RobotLink | None = None,
-    workpiece_centroid: ArrayLike = (0.0, 0.0, 0.0),
+    workpiece_centroid: ArrayLike | None = None,
 ) -> TaughtPose:
     """Record the tool-to-workpiece relation from ``frames`` averaged measurements (and, with
     a ``link``, the robot's position, for programs).
@@ -95,7 +95,8 @@ def teach(
     The workpiece's rotation is averaged over the frames (`StaticModelFilter`) and every
     frame's relation computed with that average and the frame's own position of the
     workpiece at ``workpiece_centroid`` (its targets' centroid in W, where the registration is
-    most precise; the tracker's drift cancels frame by frame).
+    most precise; the tracker's drift cancels frame by frame). By default the centroid of the
+    targets measured in the first frame, brought into W by that frame's pose.
 
     Raises:
         InputError: ``frames`` is not an integer from 1 to ``max_frames``.
@@ -105,8 +106,8 @@ def teach(
     if isinstance(frames, bool) or not isinstance(frames, int) or not 1 <= frames <= max_frames:
         raise InputError(f"teach frames {frames!r} invalid; allowed an integer 1..{max_frames}")
     catch_up(stream)
-    c_W = np.asarray(workpiece_centroid, dtype=np.float64)
-    workpiece = StaticModelFilter(c_W)
+    c_W = None if workpiece_centroid is None else np.asarray(workpiece_centroid, dtype=float)
+    workpiece: StaticModelFilter | None = None
     pairs: list[tuple[NDArray[np.float64], NDArray[np.float64]]] = []
     last = None
     for _ in range(max_frames):
@@ -114,6 +115,12 @@ def teach(
         T_C_T, T_C_W = last.pose("tool"), last.pose("workpiece")
         if T_C_T is None or T_C_W is None:
             continue
+        if c_W is None:
+            points = last.models["workpiece"].points_C
+            seen = points[np.isfinite(points).all(axis=1)].mean(axis=0)
+            c_W = invert_transform(T_C_W)[:3, :3] @ seen + invert_transform(T_C_W)[:3, 3]
+        if workpiece is None:
+            workpiece = StaticModelFilter(c_W)
         workpiece.update(T_C_W)
         if workpiece.frames <= len(pairs):
             raise TrackerError("the workpiece moved while teaching: teach it at rest")

@@ -16,9 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from engine.cell.description import IoMap
-from engine.dpc.cycle_dpm import run_dpm_cycle
-from engine.dpc.cycle_pr import run_pr_cycle
+from engine.dpc.cycles import CellFacts, run_cycle
 from engine.dpc.error import TaughtPose
 from engine.dpc.loop import Observer, move_pr_and_wait
 from engine.dpc.result import CycleResult
@@ -64,8 +62,7 @@ def run_program(
     program: Sequence[TaughtPose],
     R_C_U: NDArray[np.float64],
     settings: DpcSettings,
-    io: IoMap,
-    u_max: NDArray[np.float64],
+    facts: CellFacts,
     *,
     approach_speed: float = 0.1,
     observer: Observer | None = None,
@@ -74,23 +71,13 @@ def run_program(
     """Visit every pose of ``program`` in order and correct each; ``at_pose(i, result)`` runs
     after each cycle (even one that did not converge: it decides)."""
     check_program(program)
-    settings.check_loop(u_max, stream.rate)  # before the first approach move
-    if settings.filter == "stepwise":
-        raise InputError(
-            "programs run the block-wise cycles (filter 'block_rms'); the stepwise "
-            "cycle is not wired into programs yet"
-        )
+    facts.check(settings)  # before the first approach move
     t0 = stream.next_frame().t_delivery
     cycles = []
     for i, pose in enumerate(program):
         assert pose.T_U_T_robot is not None  # check_program
         move_pr_and_wait(link, stream, APPROACH_PR, pose.T_U_T_robot, approach_speed)
-        if settings.mode == "dpm":
-            result = run_dpm_cycle(
-                link, stream, pose, R_C_U, settings, io, u_max, observer=observer
-            )
-        else:
-            result = run_pr_cycle(link, stream, pose, R_C_U, settings, u_max, observer=observer)
+        result = run_cycle(link, stream, pose, R_C_U, settings, facts, observer=observer)
         cycles.append(result)
         if at_pose is not None:
             at_pose(i, result)

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from engine.cell.description import ControllerSpec
+from engine.cell.description import RP_PER_SIGMA, ControllerSpec
 from engine.errors import ControllerAlarm, DpmRefused, GeometryError, RobotError
 from engine.geometry import apply_pose_error, check_transform, invert_transform
 from engine.robot.dpm import DpmChannel
@@ -22,9 +22,6 @@ from engine.robot.joints import fanuc_to_urdf, urdf_to_fanuc
 from engine.robot.model import ArmModel, IkFailure
 from engine.robot.motion import JointPath, LinearPath
 
-# ISO 9283 RP = mean + 3·sd of the distances to the barycentre; for an isotropic 3-D normal
-# error of σ per axis the distance is Maxwell distributed: mean 1.596σ, sd 0.673σ.
-RP_PER_SIGMA = 2 * np.sqrt(2 / np.pi) + 3 * np.sqrt(3 - 8 / np.pi)
 # MOTN-023 when the smallest singular value of the faceplate Jacobian falls below this
 # [m/rad]: there a 1 mm/s TCP speed in the worst direction needs 0.5 rad/s at some joint, so
 # any useful linear speed would exceed the joint speed limits (and IK loses accuracy).

@@ -15,11 +15,8 @@ from numpy.typing import ArrayLike, NDArray
 
 from engine.cell.description import CellSpec
 from engine.control import PidGains
-from engine.dpc.cycle_dpm import run_dpm_cycle
-from engine.dpc.cycle_pr import run_pr_cycle
-from engine.dpc.cycle_stepwise import run_stepwise_cycle
-from engine.dpc.error import TaughtPose, cycle_error, teach
-from engine.dpc.loop import Observer
+from engine.dpc.cycles import CellFacts, run_cycle
+from engine.dpc.error import cycle_error, teach
 from engine.dpc.program import run_program
 from engine.dpc.records import TO_MM_DEG
 from engine.dpc.result import CycleResult
@@ -33,7 +30,6 @@ from engine.geometry import (
     wpr_to_matrix,
     xyzwpr_from_pose,
 )
-from engine.robot.controller import RP_PER_SIGMA
 from engine.sim.cell import SimCell
 from engine.sim.links import SimRobotLink, SimTrackerStream
 from engine.sim.task import insert_and_extract, jog_to_hole
@@ -96,60 +92,7 @@ def displaced(T_U_des: NDArray[np.float64], error: NDArray[np.float64]) -> NDArr
 
 def per_correction_limit(cell: SimCell, settings: DpcSettings) -> NDArray[np.float64]:
     """The largest offset the DPM schedule can apply between two estimates, per axis."""
-    dpm = cell.spec.controller.dpm
-    frames = settings.filter_length if settings.filter == "block_rms" else 1
-    periods = frames / cell.spec.tracker.rate / cell.spec.controller.itp
-    return np.minimum(
-        dpm.per_itp * periods,
-        dpm.per_path,
-    )
-
-
-def correction_limit(cell: SimCell, settings: DpcSettings) -> NDArray[np.float64]:
-    """The largest single correction of a block-wise cycle: what DPM applies between two
-    estimates, or (without DPM) the same per-path safety limit on a corrective move."""
-    if settings.mode == "dpm":
-        return per_correction_limit(cell, settings)
-    return cell.spec.controller.dpm.per_path
-
-
-def _run_cycle(
-    cell: SimCell,
-    link: SimRobotLink,
-    stream: SimTrackerStream,
-    taught: TaughtPose,
-    R_C_U: NDArray[np.float64],
-    settings: DpcSettings,
-    algorithm: str,
-    observe: Observer | None,
-) -> CycleResult:
-    """The cycle of the settings' kind, with the cell's limits."""
-    ctl = cell.spec.controller
-    path_limit = ctl.dpm.per_path
-    if settings.filter == "stepwise":
-        p = cell.spec.dpc[algorithm]
-        assert p.frame_sigma is not None and p.lever is not None  # the loader ensures it
-        rate = ctl.dpm.per_itp / ctl.itp
-        return run_stepwise_cycle(
-            link,
-            stream,
-            taught,
-            R_C_U,
-            settings,
-            ctl.io,
-            path_limit,
-            p.frame_sigma,
-            settings.pr_settle,
-            ctl.servo_tau,
-            p.lever,
-            rate * ctl.servo_tau,
-            stop_sigma=cell.spec.repeatability / RP_PER_SIGMA,
-            observer=observe,
-        )
-    limit = correction_limit(cell, settings)
-    if settings.mode == "dpm":
-        return run_dpm_cycle(link, stream, taught, R_C_U, settings, ctl.io, limit, observer=observe)
-    return run_pr_cycle(link, stream, taught, R_C_U, settings, limit, observer=observe)
+    return CellFacts.of(cell.spec).per_correction_limit(settings)
 
 
 def run_experiment(
@@ -185,7 +128,8 @@ def run_experiment(
             f"{path_limit[3]:g} deg (the cell's max offset per path)"
         )
     settings = replace(settings or preset(cell.spec, algorithm, mode_), mode=mode_)
-    settings.check_loop(correction_limit(cell, settings), cell.spec.tracker.rate)
+    facts = CellFacts.of(cell.spec, algorithm)
+    facts.check(settings)  # before anything moves
     link, stream = SimRobotLink(cell), SimTrackerStream(cell)
     T_C_U = cell.tracker.T_C_B @ cell.T_B_U_true  # the user frame as probed in C
     if insert:
@@ -205,7 +149,7 @@ def run_experiment(
     link.move_pr(1, 0.1)
     while not link.motion_done():
         pass
-    result = _run_cycle(cell, link, stream, taught, T_C_U[:3, :3], settings, algorithm, observe)
+    result = run_cycle(link, stream, taught, T_C_U[:3, :3], settings, facts, observer=observe)
     try:
         trical = (cell.trical_read() * 1e3).round(3).tolist()
     except RobotError:  # beyond the indicators' travel: no reading
@@ -262,7 +206,8 @@ def run_cube_test(
     jog_to_hole(cell, link)
     taught = teach(stream, link=link, workpiece_centroid=workpiece_centroid(cell))
     T_C_U = cell.tracker.T_C_B @ cell.T_B_U_true
-    limit = correction_limit(cell, settings)
+    facts = CellFacts.of(cell.spec, algorithm)
+    facts.check(settings)
     T_B_W0 = cell.T_B_W.copy()
     rows = []
     for move in moves:
@@ -280,8 +225,7 @@ def run_cube_test(
             [taught],
             T_C_U[:3, :3],
             settings,
-            cell.spec.controller.io,
-            limit,
+            facts,
             at_pose=insert,
         )
         cycle = program.cycles[0]

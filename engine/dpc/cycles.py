@@ -1,0 +1,136 @@
+"""One entry point to the correction cycles, with what they need to know of the cell.
+
+A cycle needs more than its settings: the DPM schedule's limits, the TP program's signals,
+the arm's servo time constant and repeatability, and, for the stepwise cycle, the tracker's
+noise floor. `CellFacts` gathers them from a cell description (the simulated cell's file
+today, a real cell's configuration tomorrow), and `run_cycle` runs the cycle the settings
+name: scripts, programs, experiments and the HMI all go through it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from engine.cell.description import RP_PER_SIGMA, CellSpec, IoMap
+from engine.dpc.cycle_dpm import run_dpm_cycle
+from engine.dpc.cycle_pr import run_pr_cycle
+from engine.dpc.cycle_stepwise import run_stepwise_cycle
+from engine.dpc.error import TaughtPose
+from engine.dpc.loop import Observer
+from engine.dpc.result import CycleResult
+from engine.dpc.settings import DpcSettings
+from engine.errors import InputError
+from engine.interfaces import RobotLink, TrackerStream
+
+
+@dataclass(frozen=True)
+class CellFacts:
+    """What the cycles need to know of the cell (SI units).
+
+    Attributes:
+        io: The TP program's handshake signals.
+        rate: The tracker's frame rate [Hz].
+        itp: The controller's interpolation period [s].
+        dpm_per_itp: DPM's largest offset per interpolation period, per axis.
+        dpm_per_path: DPM's largest offset per path (and the limit of one corrective move).
+        servo_tau: The arm's servo time constant [s].
+        stop_sigma: Per-axis position scatter of a FINE stop [m] (the datasheet's RP / 3.62).
+        frame_sigma: One frame's noise of the error at the TCP, per axis (stepwise only).
+        lever: A rotation lag's second-order displacement of the TCP [m/rad²] (stepwise only).
+    """
+
+    io: IoMap
+    rate: float
+    itp: float
+    dpm_per_itp: NDArray[np.float64]
+    dpm_per_path: NDArray[np.float64]
+    servo_tau: float
+    stop_sigma: float
+    frame_sigma: NDArray[np.float64] | None = None
+    lever: float | None = None
+
+    @classmethod
+    def of(cls, spec: CellSpec, algorithm: str = "paper") -> CellFacts:
+        """The facts of a cell description, with the noise floor of its ``algorithm`` preset."""
+        ctl = spec.controller
+        preset = spec.dpc.get(algorithm)
+        return cls(
+            io=ctl.io,
+            rate=spec.tracker.rate,
+            itp=ctl.itp,
+            dpm_per_itp=ctl.dpm.per_itp,
+            dpm_per_path=ctl.dpm.per_path,
+            servo_tau=ctl.servo_tau,
+            stop_sigma=spec.repeatability / RP_PER_SIGMA,
+            frame_sigma=None if preset is None else preset.frame_sigma,
+            lever=None if preset is None else preset.lever,
+        )
+
+    def per_correction_limit(self, settings: DpcSettings) -> NDArray[np.float64]:
+        """The largest offset the DPM schedule can apply between two estimates, per axis."""
+        frames = settings.filter_length if settings.filter == "block_rms" else 1
+        periods = frames / self.rate / self.itp
+        return np.minimum(self.dpm_per_itp * periods, self.dpm_per_path)
+
+    def correction_limit(self, settings: DpcSettings) -> NDArray[np.float64]:
+        """The largest single correction: for the block-wise cycles with DPM, what DPM applies
+        between two estimates; otherwise (a PR move, the stepwise cycle's one full offset)
+        the per-path limit."""
+        if settings.mode == "dpm" and settings.filter != "stepwise":
+            return self.per_correction_limit(settings)
+        return self.dpm_per_path
+
+    def check(self, settings: DpcSettings) -> None:
+        """Refuse, before anything moves, settings this cell cannot run.
+
+        Raises:
+            InputError: Gains the loop cannot run with (`DpcSettings.check_loop`), or the
+                stepwise cycle on a cell without its noise floor.
+        """
+        settings.check_loop(self.correction_limit(settings), self.rate)
+        if settings.filter == "stepwise" and (self.frame_sigma is None or self.lever is None):
+            raise InputError(
+                "the stepwise cycle needs the tracker's noise floor (frame_sigma_mm, "
+                "frame_sigma_deg, lever_mm) in the cell file's preset"
+            )
+
+
+def run_cycle(
+    link: RobotLink,
+    stream: TrackerStream,
+    taught: TaughtPose,
+    R_C_U: NDArray[np.float64],
+    settings: DpcSettings,
+    facts: CellFacts,
+    *,
+    observer: Observer | None = None,
+) -> CycleResult:
+    """Run the cycle ``settings`` name (the paper's with or without DPM, or the stepwise)."""
+    facts.check(settings)
+    limit = facts.correction_limit(settings)
+    if settings.filter == "stepwise":
+        assert facts.frame_sigma is not None and facts.lever is not None  # check()
+        return run_stepwise_cycle(
+            link,
+            stream,
+            taught,
+            R_C_U,
+            settings,
+            facts.io,
+            limit,
+            facts.frame_sigma,
+            settings.pr_settle,
+            facts.servo_tau,
+            facts.lever,
+            facts.dpm_per_itp / facts.itp * facts.servo_tau,
+            stop_sigma=facts.stop_sigma,
+            observer=observer,
+        )
+    if settings.mode == "dpm":
+        return run_dpm_cycle(
+            link, stream, taught, R_C_U, settings, facts.io, limit, observer=observer
+        )
+    return run_pr_cycle(link, stream, taught, R_C_U, settings, limit, observer=observer)
