@@ -72,6 +72,12 @@ def test_run_json(tmp_path, capsys: pytest.CaptureFixture[str]) -> None:
 
     run, cols = read_run(folder)
     assert run["seed"] == 3 and {"t_s", "error_x_mm", "truth_x_mm", "pose_z_mm"} <= set(cols)
+    # The record keeps what produced it: the cycle's settings (the cell file's preset) and
+    # how long the pose was taught.
+    assert run["settings"]["mode"] == "pr" and run["settings"]["filter"] == "block_rms"
+    assert run["settings"]["tolerance_mm"] == pytest.approx(0.05)
+    assert run["settings"]["pr_speed_mm_s"] == pytest.approx(20.0)  # [dpc.paper] of the cell
+    assert run["teach_frames"] == 300
 
 
 @pytest.mark.parametrize("bad", ["1,2,3", "1,2,3,4,5,nan", "500,0,0,0,0,0", "a,b,c,d,e,f"])

@@ -88,6 +88,25 @@ class DpcSettings:
                 "use 'block_rms' or 'stepwise'"
             )
 
+    def as_record(self) -> dict:
+        """The settings as a run record keeps them (JSON; mm, degrees, seconds)."""
+        kp, ki, kd = self.gains.arrays()
+        return {
+            "mode": self.mode,
+            "filter": self.filter,
+            "filter_length": self.filter_length,
+            "kp": kp.tolist(),
+            "ki_per_s": ki.tolist(),
+            "kd_s": kd.tolist(),
+            "tolerance_mm": self.tolerance_pos * 1e3,
+            "tolerance_deg": math.degrees(self.tolerance_rot),
+            "dwell_s": self.dwell,
+            "timeout_s": self.timeout,
+            "divergence": self.divergence,
+            "pr_speed_mm_s": self.pr_speed * 1e3,
+            "pr_settle_s": self.pr_settle,
+        }
+
     def estimate_period(self, rate: float) -> float:
         """Time between two estimates of the block-wise cycles [s] (their correction period)."""
         return (self.filter_length if self.filter == "block_rms" else 1) / rate

@@ -179,6 +179,9 @@ def run_experiment(
         "trical_mm": trical,
         "max_offset": (result.max_offset * TO_MM_DEG).round(4).tolist(),
         "insertion": insertion,
+        "robot_seed": robot_seed,
+        "teach_frames": taught.frames,
+        "settings": settings.as_record(),
         "record": result.record,
     }
 
