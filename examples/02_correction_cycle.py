@@ -1,25 +1,27 @@
 """02 — One correction cycle, step by step through the engine API.
 
 A cell is built, the desired pose taught where the robot stands, the robot moved away by the
-paper's Table 1 error, and the paper's algorithm (DPC with DPM) brings it back; the TriCal
-reads the ground truth.
+paper's Table 1 error, and a correction cycle with DPM brings it back (the paper's algorithm,
+or the project's with ``best``); the TriCal reads the ground truth.
 
-Run: python examples/02_correction_cycle.py
+Run: python examples/02_correction_cycle.py [paper|best]
 """
 
 from __future__ import annotations
 
+import sys
+
 import numpy as np
 
 from engine import SimCell, SimRobotLink, SimTrackerStream
-from engine.dpc.cycle_dpm import run_dpm_cycle
+from engine.dpc.cycles import CellFacts, run_cycle
 from engine.dpc.error import teach
-from engine.sim.experiment import displaced, per_correction_limit, preset
+from engine.sim.experiment import displaced, preset
 
 MM, DEG = 1e-3, np.pi / 180
 
 
-def main(seed: int = 1) -> dict:
+def main(seed: int = 1, algorithm: str = "paper") -> dict:
     cell = SimCell("lrmate200ic", seed=seed)
     robot, tracker = SimRobotLink(cell), SimTrackerStream(cell)
     taught = teach(tracker)  # the tool-to-workpiece relation, 300 frames averaged
@@ -31,17 +33,10 @@ def main(seed: int = 1) -> dict:
     while not robot.motion_done():
         pass
 
-    settings = preset(cell.spec, "paper", "dpm")  # block RMS of 10, P per block
+    settings = preset(cell.spec, algorithm, "dpm")  # the cell file's [dpc.<algorithm>]
     R_C_U = (cell.tracker.T_C_B @ cell.T_B_U_true)[:3, :3]  # the user frame, probed in C
-    result = run_dpm_cycle(
-        robot,
-        tracker,
-        taught,
-        R_C_U,
-        settings,
-        cell.spec.controller.io,
-        per_correction_limit(cell, settings),
-    )
+    facts = CellFacts.of(cell.spec, algorithm)  # DPM limits, signals, servo, noise floor
+    result = run_cycle(robot, tracker, taught, R_C_U, settings, facts)
     print(
         f"{result.reason} after {result.time_to_tolerance:.2f} s, {result.corrections} corrections"
     )
@@ -50,4 +45,4 @@ def main(seed: int = 1) -> dict:
 
 
 if __name__ == "__main__":
-    main()
+    main(algorithm=sys.argv[1] if len(sys.argv) > 1 else "paper")

@@ -146,29 +146,6 @@ def test_gains_the_loop_cannot_run_with_are_refused_before_anything_moves() -> N
     DpcSettings(gains=PidGains(kp=0.75)).check_loop(tight, 29.0)
 
 
-def test_correction_aware_cycle_converges_and_ends_tracking() -> None:
-    from engine.dpc.cycle_best import run_dpm_cycle_best
-    from engine.filters.kalman import CorrectionAwareKalman
-
-    cell, link, stream, taught, R_C_U = _away_from_taught(4)
-    ctl = cell.spec.controller
-    per_frame = ctl.dpm.per_itp * (1 / cell.spec.tracker.rate) / ctl.itp
-    kf = CorrectionAwareKalman([20e-6] * 3 + [2.6e-4] * 3, np.zeros(6), delay=0.012, tau=0.1)
-    result = run_dpm_cycle_best(
-        link,
-        stream,
-        taught,
-        R_C_U,
-        DpcSettings(),
-        cell.spec.controller.io,
-        per_frame,
-        kf,
-    )
-    assert result.converged and result.corrections >= 5
-    assert np.all(np.abs(result.final_error) <= 0.5 * DpcSettings().tolerance)
-    assert not cell.controller.dpm.enabled
-
-
 @pytest.mark.parametrize("mode", ["dpm", "pr"])
 def test_stepwise_cycle_converges_with_few_corrections(mode: str) -> None:
     from engine.dpc.cycle_stepwise import run_stepwise_cycle

@@ -5,6 +5,8 @@ from __future__ import annotations
 import importlib.util
 from pathlib import Path
 
+import pytest
+
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 
 
@@ -20,8 +22,9 @@ def test_01_tracker_noise() -> None:
     assert len(_load("01_tracker_noise").main(repeats=3)["rows"]) == 6
 
 
-def test_02_correction_cycle() -> None:
-    assert _load("02_correction_cycle").main()["converged"]
+@pytest.mark.parametrize("algorithm", ["paper", "best"])
+def test_02_correction_cycle(algorithm: str) -> None:
+    assert _load("02_correction_cycle").main(algorithm=algorithm)["converged"]
 
 
 def test_03_cube_test() -> None:

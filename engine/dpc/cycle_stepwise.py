@@ -209,14 +209,17 @@ def run_stepwise_cycle(
         after.prior, after.prior_var = mean, sem**2
         after.corrected(u, 0.0 if dpm else stop_sigma)
         left = np.hypot(sem, 0.0 if dpm else stop_sigma)  # the error expected after it
-        rate = 1 / frame_period
-        return busy * rate + 1 + frames_to_confirm(left, after.prior_var, sigma_frame, fixed, tol)
+        # Frames lost beside: the one that sees the execution done (polled once a frame), and
+        # the tracker's latency before the first frame exposed at rest arrives.
+        lost = (busy + latency) / frame_period + 1
+        return lost + frames_to_confirm(left, after.prior_var, sigma_frame, fixed, tol)
 
     with dpm_tracking(link, stream, io) if dpm else contextlib.nullcontext():
         catch_up(stream)
         first = stream.next_frame()
         t_start = first.t_delivery
         frame_period = 1 / stream.rate
+        latency = first.t_delivery - first.t_exposure
         estimate = RestEstimate(sigma_frame)
         # The workpiece as averaged while teaching, for as long as the frames agree with it.
         centroid = np.zeros(3) if taught.workpiece_centroid is None else taught.workpiece_centroid
