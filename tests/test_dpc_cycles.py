@@ -277,3 +277,26 @@ def test_check_reach_says_why_and_raises_no_alarm() -> None:
     far[:3, 3] += [2.0, 0.0, 0.0]
     assert "not reachable" in str(link.check_reach(far))
     assert cell.controller.alarm is None
+
+
+@pytest.mark.parametrize(
+    ("robot", "mode"), [(r, m) for r in ("lrmate200ic", "m20ia") for m in ("dpm", "pr")]
+)
+def test_the_projects_cycle_ends_truly_inside_and_sooner(robot: str, mode: str) -> None:
+    # The simulation's ground truth, not the cycle's own estimate: for initial errors of the
+    # paper's size the project's cycle ends with the true tool inside the tolerance, and
+    # takes less simulated time than the paper's algorithm on the same draws.
+    from engine.bench.dpc import ROBOTS, initial_error
+
+    times: dict[str, list[float]] = {"paper": [], "best": []}
+    for k in range(3):
+        e0 = initial_error(ROBOTS[robot], np.random.default_rng([k, 17]))
+        for algorithm in ("paper", "best"):
+            r = run_experiment(
+                robot, mode=mode, algorithm=algorithm, initial_error_mmdeg=e0, seed=k
+            )
+            assert r["converged"], r["reason"]
+            times[algorithm].append(r["time_to_tolerance_s"])
+            if algorithm == "best":
+                assert np.all(np.abs(r["final_error_true"]) <= 0.050), r["final_error_true"]
+    assert np.median(times["best"]) < np.median(times["paper"])
