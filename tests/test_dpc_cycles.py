@@ -300,3 +300,59 @@ def test_the_projects_cycle_ends_truly_inside_and_sooner(robot: str, mode: str) 
             if algorithm == "best":
                 assert np.all(np.abs(r["final_error_true"]) <= 0.050), r["final_error_true"]
     assert np.median(times["best"]) < np.median(times["paper"])
+
+
+def test_gains_stable_per_block_but_not_over_a_pr_move_are_refused() -> None:
+    # Kp 0.75 with Ki 3 1/s is stable at one correction every block (0.34 s), but a PR
+    # correction takes a move and the settling: at 1.2 s between corrections the same gains
+    # oscillate (radius 2.2). Refused before anything moves.
+    from engine.control import closed_loop_radius
+
+    gains = PidGains(kp=0.75, ki=3.0)
+    assert closed_loop_radius(gains, 10 / 29)[0] < 1 < closed_loop_radius(gains, 1.2)[0]
+    settings = DpcSettings(mode="pr", gains=gains, pr_speed=0.02, pr_settle=0.5)
+    with pytest.raises(InputError, match="between corrections"):
+        run_experiment("lrmate200ic", mode="pr", settings=settings)
+
+
+def test_a_cube_nudged_below_one_frames_noise_is_found_out() -> None:
+    # Between teaching and the cycle the cube turns by 0.08° about its targets' centroid:
+    # under the 0.17° a single frame must jump to look like a move on this cell, but through
+    # the 180 mm lever 0.25 mm at the TCP. Holding the taught rotation would converge onto
+    # the old pose; the cycle's frames depart from it, the cycle averages afresh, and ends
+    # with the true tool inside the tolerance of the nudged cube.
+    from engine.dpc.cycles import CellFacts, run_cycle
+    from engine.geometry import exp_so3, invert_transform, make_transform, pose_error
+    from engine.sim.experiment import displaced, preset, workpiece_centroid
+
+    cell = SimCell("lrmate200ic", seed=1)
+    link, stream = SimRobotLink(cell), SimTrackerStream(cell)
+    c = workpiece_centroid(cell)
+    taught = teach(stream, workpiece_centroid=c)
+    T_W_T = invert_transform(cell.T_B_W) @ cell.true_tool_pose()
+    axis = np.cross(T_W_T[:3, 3] - c, [0.0, 0.0, 1.0])
+    about = make_transform(np.eye(3), c)
+    turn = make_transform(exp_so3(axis / np.linalg.norm(axis) * np.radians(0.08)), np.zeros(3))
+    cell.move_workpiece(cell.T_B_W @ about @ turn @ invert_transform(about))
+    start = displaced(link.read_pose(), np.array([1e-3, 1e-3, 1e-3, 0.0035, 0.0017, 0.0017]))
+    move_pr_and_wait(link, stream, 1, start, 0.1)
+    settings = preset(cell.spec, "best", "dpm")
+    R_C_U = (cell.tracker.T_C_B @ cell.T_B_U_true)[:3, :3]
+    r = run_cycle(link, stream, taught, R_C_U, settings, CellFacts.of(cell.spec, "best"))
+    true = pose_error(cell.true_tool_pose(), cell.T_B_W @ T_W_T, cell.T_B_U_true[:3, :3])
+    assert r.converged, r.reason
+    assert np.all(np.abs(true[:3]) <= 0.050e-3) and np.all(np.abs(true[3:]) <= np.radians(0.05))
+
+
+def test_the_stepwise_cycle_refuses_a_pose_taught_over_too_few_frames() -> None:
+    from engine.dpc.cycles import CellFacts, run_cycle
+    from engine.sim.experiment import preset
+
+    cell = SimCell("lrmate200ic", seed=0)
+    link, stream = SimRobotLink(cell), SimTrackerStream(cell)
+    taught = teach(stream, 5)
+    R_C_U = (cell.tracker.T_C_B @ cell.T_B_U_true)[:3, :3]
+    settings = preset(cell.spec, "best", "dpm")
+    with pytest.raises(InputError, match="at least 10 frames"):
+        run_cycle(link, stream, taught, R_C_U, settings, CellFacts.of(cell.spec, "best"))
+    assert not cell.controller.dpm.enabled

@@ -34,27 +34,31 @@ def test_two_teachings_agree_within_their_standard_errors() -> None:
 
 
 def test_the_taught_workpiece_rotation_cancels_in_the_desired_pose() -> None:
-    # With the workpiece's rotation as averaged while teaching, the desired pose of the tool
-    # in C is the taught tool's average: the workpiece's rotation noise (through a 180 mm
-    # lever, about 0.1 mm a frame) is gone, and the standard error is the tool's alone.
+    # The desired pose from the workpiece's rotation as averaged while teaching (and each
+    # frame's centroid) against the one from each frame's own workpiece pose, both with the
+    # tool where it truly is: the first leaves the centroid's noise (0.02-0.03 mm), the
+    # second adds the workpiece's rotation noise through the 180 mm lever (about 0.1 mm).
+    from engine.filters.static_model import StaticModelFilter
+
     cell = SimCell("lrmate200ic", seed=3)
     stream = SimTrackerStream(cell)
     taught = teach(stream, workpiece_centroid=workpiece_centroid(cell))
-    assert taught.workpiece is not None and taught.workpiece.frames == 300
-    held, free = taught.sigma(True), taught.sigma(False)
-    assert np.all(held <= free) and free[0] > 2 * held[0]
-    T_C_W = np.eye(4)
-    T_C_W[:3, :3] = taught.workpiece.R
-    frame = stream.next_frame()
-    W = frame.pose("workpiece")
-    assert W is not None
-    c = W[:3, :3] @ taught.workpiece_centroid + W[:3, 3]
-    T_C_W[:3, 3] = c - taught.workpiece.R @ taught.workpiece_centroid
-    R_C_U = np.eye(3)
+    assert taught.workpiece is not None and taught.workpiece_centroid is not None
+    assert taught.workpiece.frames == 300
+    held = StaticModelFilter(taught.workpiece_centroid, reference=taught.workpiece)
     true = cell.tracker.T_C_B @ cell.true_tool_pose()
-    e = cycle_error(true, T_C_W, taught, R_C_U)
-    # One frame's workpiece position noise at the centroid remains (0.02–0.03 mm).
-    assert np.all(np.abs(e[:3]) < 0.08e-3)
+    with_held, with_raw = [], []
+    for _ in range(60):
+        W = stream.next_frame().pose("workpiece")
+        assert W is not None
+        with_held.append(cycle_error(true, held.update(W), taught, np.eye(3))[:3])
+        with_raw.append(cycle_error(true, W, taught, np.eye(3))[:3])
+    assert held.holds_reference
+    rms_held = np.sqrt(np.mean(np.square(with_held)))
+    rms_raw = np.sqrt(np.mean(np.square(with_raw)))
+    assert rms_held < 0.4 * rms_raw and rms_held < 0.03e-3, (rms_held, rms_raw)
+    # And the standard error it states without the held rotation is the larger one.
+    assert np.all(taught.sigma(False) > taught.sigma(True))
 
 
 def test_a_workpiece_moved_while_teaching_is_refused() -> None:

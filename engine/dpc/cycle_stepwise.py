@@ -30,7 +30,7 @@ from numpy.typing import NDArray
 
 from engine.cell.description import IoMap
 from engine.dpc.cycle_pr import PR_INDEX
-from engine.dpc.error import TaughtPose, catch_up, cycle_error
+from engine.dpc.error import TaughtPose, cycle_error
 from engine.dpc.loop import (
     CycleLog,
     Observer,
@@ -40,18 +40,19 @@ from engine.dpc.loop import (
 )
 from engine.dpc.result import CycleResult
 from engine.dpc.settings import DpcSettings
-from engine.errors import ControllerAlarm
+from engine.errors import ControllerAlarm, InputError
 from engine.filters.static_model import StaticModelFilter
 from engine.geometry import apply_pose_error
 from engine.interfaces import RobotLink, TrackerStream
 
 CONFIDENCE = 3.0  # k: converged when |mean| + k·sem <= tolerance on every axis
 MIN_FRAMES = 2  # at rest, before any decision
+MIN_TEACH_FRAMES = 10  # a taught pose's standard error needs a scatter to come from
 # The arm is at rest, for measuring, once its servo lag is below this fraction of the position
 # tolerance (2.5 µm of 0.050 mm): what is left biases the mean of the next frames by less than
 # a quarter of the finest standard error a cycle reaches (0.01 mm).
 SETTLED = 0.05
-# How well a correction is executed, as a bound: to 1 % of itself on its own axis (the
+# How well a correction is executed, as a bound: to 1 % of its size on every axis (the
 # controller's user frame is taught to 0.05–0.1°, 0.1–0.2 %, and the arm's kinematic errors
 # add a few 0.1 % over a small move), and a rotation moves the TCP by up to 1 mm per radian
 # (the controller's tool frame is taught to 0.2–0.3 mm). A 0.1 mm correction is thus known to
@@ -117,8 +118,12 @@ class RestEstimate:
         execution and by ``stop_sigma``, the position scatter of a FINE stop [m] (a move
         ends somewhere new within the arm's repeatability); new frames follow."""
         mean, sem = self.value()
-        execution = EXECUTION * np.abs(u)
-        execution[:3] += ROTATION_LEVER * float(np.abs(u[3:]).max())
+        # A misaligned frame or the arm's errors put part of a correction onto the other
+        # axes: its size, not its own component, bounds every axis.
+        execution = np.repeat(
+            [EXECUTION * np.linalg.norm(u[:3]), EXECUTION * np.linalg.norm(u[3:])], 3
+        )
+        execution[:3] += ROTATION_LEVER * float(np.linalg.norm(u[3:]))
         execution[:3] = np.hypot(execution[:3], stop_sigma)
         self.prior, self.prior_var = mean - u, sem**2 + execution**2
         self.samples = []
@@ -208,23 +213,50 @@ def run_stepwise_cycle(
         after = RestEstimate(sigma_frame)
         after.prior, after.prior_var = mean, sem**2
         after.corrected(u, 0.0 if dpm else stop_sigma)
-        left = np.hypot(sem, 0.0 if dpm else stop_sigma)  # the error expected after it
+        left = sem.copy()  # the error expected after it
+        left[:3] = np.hypot(left[:3], 0.0 if dpm else stop_sigma)
         # Frames lost beside: the one that sees the execution done (polled once a frame), and
         # the tracker's latency before the first frame exposed at rest arrives.
         lost = (busy + latency) / frame_period + 1
         return lost + frames_to_confirm(left, after.prior_var, sigma_frame, fixed, tol)
 
+    if taught.frames < MIN_TEACH_FRAMES or not np.all(np.isfinite(taught.sigma(False))):
+        raise InputError(
+            "the stepwise cycle needs the taught relation's standard error: teach the pose "
+            f"over at least {MIN_TEACH_FRAMES} frames (it was taught over {taught.frames})"
+        )
+
+    def should_correct(
+        mean: NDArray[np.float64], sem: NDArray[np.float64], fixed: NDArray[np.float64], n: int
+    ) -> bool:
+        """Correct now: it is expected to confirm convergence sooner than more frames; or
+        neither can confirm (the workpiece not yet known well enough) and the error is
+        surely there; or the cap of frames is reached (correct what is left)."""
+        wait = frames_to_confirm(mean, sem**2, sigma_frame, fixed, tol)
+        cost = cost_of_correcting(mean, sem, fixed)
+        if cost < wait or n >= settings.filter_length:
+            return True
+        return bool(np.isinf(cost) and np.any(np.abs(mean) > CONFIDENCE * sem))
+
     with dpm_tracking(link, stream, io) if dpm else contextlib.nullcontext():
-        catch_up(stream)
-        first = stream.next_frame()
+        # The workpiece as averaged while teaching, for as long as the frames agree with it;
+        # the frames queued since (the approach, the handshake) are read for it, not dropped.
+        centroid = np.zeros(3) if taught.workpiece_centroid is None else taught.workpiece_centroid
+        workpiece = StaticModelFilter(centroid, reference=taught.workpiece)
+        newest = stream.latest()
+        while True:
+            first = stream.next_frame()
+            if (W0 := first.pose("workpiece")) is not None:
+                workpiece.update(W0)
+            if newest is None or first.index >= newest.index:
+                break
         t_start = first.t_delivery
         frame_period = 1 / stream.rate
         latency = first.t_delivery - first.t_exposure
         estimate = RestEstimate(sigma_frame)
-        # The workpiece as averaged while teaching, for as long as the frames agree with it.
-        centroid = np.zeros(3) if taught.workpiece_centroid is None else taught.workpiece_centroid
-        workpiece = StaticModelFilter(centroid, reference=taught.workpiece)
+        epoch = workpiece.epoch
         sent: NDArray[np.float64] | None = None  # a correction being executed
+        total = np.zeros(6)  # the DPM offsets of this path so far (DPM cuts beyond per path)
         t_ready = -np.inf  # frames exposed before this see the arm still moving
         try:
             for t, frame, T_C_T, T_C_W in timed_frames(stream, t_start, settings.timeout):
@@ -235,6 +267,10 @@ def run_stepwise_cycle(
                         continue
                     t_ready = frame.t_delivery + settle_time(sent)
                     sent = None
+                if workpiece.epoch != epoch:
+                    # The workpiece moved, or left the taught average: what was measured
+                    # against the old estimate of it no longer counts.
+                    estimate, epoch = RestEstimate(sigma_frame), workpiece.epoch
                 if frame.t_exposure < t_ready or T_C_T is None or W is None:
                     continue  # no decision on a moving arm or a frame without both models
                 estimate.add(cycle_error(T_C_T, W, taught, R_C_U))
@@ -252,14 +288,13 @@ def run_stepwise_cycle(
                 if np.all(np.abs(mean) + CONFIDENCE * np.hypot(sem, sigma_taught) <= tol):
                     t_in_tol = t
                     reason = "converged"
-                elif (
-                    cost_of_correcting(mean, sem, sigma_taught)
-                    < frames_to_confirm(mean, sem**2, sigma_frame, sigma_taught, tol)
-                    or estimate.frames >= settings.filter_length  # the cap: correct what is left
-                ):
+                elif should_correct(mean, sem, sigma_taught, estimate.frames):
                     if not log.corrections:
                         refuse_unreachable(link, mean)  # before the first correction
                     u = np.clip(mean, -u_max, u_max)
+                    if dpm:  # within what DPM still allows on this path
+                        u = np.clip(u, -u_max - total, u_max - total)
+                        total += u
                     log.estimate(t, mean, u)  # recorded as estimated, before the correction
                     send(u)
                     estimate.corrected(u, 0.0 if dpm else stop_sigma)

@@ -42,12 +42,12 @@ class TaughtPose:
         return float(np.linalg.norm(self.T_W_Tdes[:3, 3] - c))
 
     def sigma(self, workpiece_held: bool = True) -> NDArray[np.float64]:
-        """The standard error as a 6-vector (x, y, z [m], w, p, r [rad]); 0 where unknown.
-        Unless the cycle holds the taught workpiece rotation (``workpiece_held``), that
-        rotation's own error adds in."""
-        pos, rot = (0.0 if not np.isfinite(v) else v for v in self.standard_error)
-        if not workpiece_held and self.workpiece is not None and np.isfinite(self.workpiece.sem):
-            w = self.workpiece.sem
+        """The standard error as a 6-vector (x, y, z [m], w, p, r [rad]); infinite where
+        unknown (a pose taught from one frame). Unless the cycle holds the taught workpiece
+        rotation (``workpiece_held``), that rotation's own error adds in."""
+        pos, rot = (v if np.isfinite(v) else np.inf for v in self.standard_error)
+        if not workpiece_held:
+            w = np.inf if self.workpiece is None else self.workpiece.sem
             pos, rot = float(np.hypot(pos, self.lever() * w)), float(np.hypot(rot, w))
         return np.array([pos] * 3 + [rot] * 3)
 

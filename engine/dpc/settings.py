@@ -111,30 +111,45 @@ class DpcSettings:
         """Time between two estimates of the block-wise cycles [s] (their correction period)."""
         return (self.filter_length if self.filter == "block_rms" else 1) / rate
 
+    def correction_periods(self, rate: float, u_max: NDArray[np.float64]) -> tuple[float, float]:
+        """The shortest and the longest time between two corrections of the block-wise
+        cycles [s] (the PID's dt): a block of frames, and with DPM the execution of an offset
+        within its per-block limit (at most one more block, and a frame each to see it done
+        and to start afresh); without DPM the corrective move (at most twice its length over
+        the speed, accelerations included) and the settling."""
+        block = self.estimate_period(rate)
+        if self.mode == "dpm":
+            return block, 2 * block + 2 / rate
+        move = 2 * float(np.max(u_max[:3])) / self.pr_speed
+        return block + self.pr_settle, block + self.pr_settle + move
+
     def check_loop(self, u_max: NDArray[np.float64], rate: float) -> None:
         """Refuse gains the correction loop cannot run with, before anything moves: gains
         that make it unstable at one correction per estimate (`closed_loop_radius` of 1 or
-        more), or so large that an error the size of the tolerance already asks for more
-        than the DPM limits allow between two estimates (``u_max``): such a loop saturates at
-        every step near convergence and oscillates about the desired pose. The stepwise cycle
-        uses no gains.
+        more at any time between corrections the cycle can take), or so large that an error
+        the size of the tolerance already asks for more than the DPM limits allow between two
+        estimates (``u_max``): such a loop saturates at every step near convergence and
+        oscillates about the desired pose. The stepwise cycle uses no gains.
 
         Raises:
             InputError: Naming the axis, the figure, and what is allowed.
         """
         if self.filter == "stepwise":
             return
-        dt = self.estimate_period(rate)
-        radius = closed_loop_radius(self.gains, dt)
+        lo, hi = self.correction_periods(rate, u_max)
         kp, ki, kd = self.gains.arrays()
-        for i, axis in enumerate("XYZWPR"):
-            if radius[i] >= 1.0:
-                raise InputError(
-                    f"gains on {axis} (Kp {kp[i]:g}, Ki {ki[i]:g} 1/s, Kd {kd[i]:g} s) make "
-                    f"the correction loop unstable at one correction every {dt:.3f} s "
-                    f"(closed-loop spectral radius {radius[i]:.2f}); allowed: a radius "
-                    f"below 1, e.g. 0 < Kp < 2 with Ki = Kd = 0"
-                )
+        for dt in np.linspace(lo, hi, 9):
+            radius = closed_loop_radius(self.gains, float(dt))
+            for i, axis in enumerate("XYZWPR"):
+                if radius[i] >= 1.0:
+                    raise InputError(
+                        f"gains on {axis} (Kp {kp[i]:g}, Ki {ki[i]:g} 1/s, Kd {kd[i]:g} s) "
+                        f"make the correction loop unstable with {dt:.3f} s between "
+                        f"corrections (closed-loop spectral radius {radius[i]:.2f}; this "
+                        f"cycle takes {lo:.2f} to {hi:.2f} s); allowed: a radius below 1 "
+                        f"throughout, e.g. 0 < Kp < 2 with Ki = Kd = 0"
+                    )
+        dt = lo
         alpha = dt / (0.05 + dt)  # the derivative's low-pass, as in Pid
         step = (kp + ki * dt + kd * alpha / dt) * self.tolerance
         unit = np.array([1e3] * 3 + [180 / np.pi] * 3)

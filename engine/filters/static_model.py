@@ -15,8 +15,12 @@ average every few frames and leaves its early, noisy estimate in every error.
 A *reference* average (the workpiece as it was averaged while a pose was taught) is held for
 as long as the frames agree with it: then the desired pose, computed from the same averaged
 rotation that the taught relation was computed with, carries none of the workpiece's rotation
-noise. Agreement is a test of the running mean against the reference, not of single frames,
-so a cube nudged by less than one frame's noise is still found out.
+noise. Agreement is a test of the running mean against the reference (3 standard errors of
+their difference), not of single frames, so it finds a cube nudged by less than one frame's
+noise, given frames enough: its resolution after n frames is 3·rms·√(1/N + 1/n) (on the
+M-20iA, 0.06° a frame: 0.04° after 20 frames, 0.02° after 150). Holding the reference assumes
+what a fixtured workpiece gives: that it has not moved by less than that resolution since it
+was taught. A cycle that must not assume it averages afresh (``reference=None``).
 """
 
 from __future__ import annotations
@@ -31,8 +35,12 @@ from engine.geometry import rotation_angle
 
 # A frame this many RMS deviations from the running mean (rotation angle, centroid distance)
 # is a move: for Gaussian noise the RMS of the 3-D deviation is √3 σ, so 5 RMS is 8.7 σ of the
-# worst axis, a chance below 1e-15 a frame. The same factor tests a mean against a reference.
+# worst axis, a chance below 1e-15 a frame.
 JUMP_RMS = 5.0
+# The running mean this many standard errors of its difference from the reference (both
+# means' errors, RMS angles) has left it. Tested at every frame, a false departure costs only
+# time (the cycle then averages afresh); a missed one costs accuracy: so 3, not 5.
+DEPART_RMS = 3.0
 LEARN = 5  # frames before the scatter is known; until then only a gross move is detected ...
 JUMP_ROT_GROSS = np.radians(0.5)  # ... beyond any frame's noise in this tracker's volume
 JUMP_POS_GROSS = 1.0e-3  # [m]
@@ -67,6 +75,7 @@ class StaticModelFilter:
         self.c_M = np.asarray(centroid_M, dtype=np.float64)
         self.reference = reference
         self._held = reference is not None
+        self.epoch = 0  # counts the starts and the departures: the estimate's basis changed
         self.reset()
 
     def reset(self) -> None:
@@ -102,7 +111,7 @@ class StaticModelFilter:
         """The running mean (with this frame) disagrees with the reference."""
         R_mean = average_rotation(self._R_sum[None] / self._n)
         rms = ref.rms if self._n < LEARN else max(ref.rms, self.average().rms)
-        limit = JUMP_RMS * rms * np.sqrt(1 / ref.frames + 1 / self._n)
+        limit = DEPART_RMS * rms * np.sqrt(1 / ref.frames + 1 / self._n)
         return rotation_angle(R_mean @ ref.R.T) > max(JUMP_ROT_MIN, limit)
 
     def update(self, T_C_M: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -111,11 +120,13 @@ class StaticModelFilter:
         if self._n and self._jumped(R, c):
             self.reset()
             self._held = False
+            self.epoch += 1
         self._R_sum += R
         self._c_sum += c
         self._n += 1
         if self._held and self.reference is not None and self._departed(self.reference):
             self._held = False
+            self.epoch += 1
         if self._held and self.reference is not None:
             R_est = self.reference.R
         else:
