@@ -85,7 +85,7 @@ def test_lost_workpiece_holds_the_robot() -> None:
         cell.spec.controller.io,
         per_correction_limit(cell, settings),
     )
-    assert not result.converged and result.reason == "timeout"
+    assert not result.converged and result.reason.startswith("timeout: workpiece lost (")
     assert result.corrections == 0
     # Nothing was sent: the pose moves only by the servo settling inside its FINE band.
     np.testing.assert_allclose(link.read_pose(), before, atol=5e-6)
@@ -356,3 +356,41 @@ def test_the_stepwise_cycle_refuses_a_pose_taught_over_too_few_frames() -> None:
     with pytest.raises(InputError, match="at least 10 frames"):
         run_cycle(link, stream, taught, R_C_U, settings, CellFacts.of(cell.spec, "best"))
     assert not cell.controller.dpm.enabled
+
+
+@pytest.mark.parametrize("algorithm", ["paper", "best"])
+def test_a_cycle_holds_while_the_workpiece_is_hidden_and_resumes(algorithm: str) -> None:
+    # Someone walks between the tracker and the cube for a second, early in the cycle: no
+    # correction is sent on the frames without it, and the cycle carries on once it is back.
+    from engine.dpc.cycles import CellFacts, run_cycle
+    from engine.sim.experiment import preset
+
+    cell, link, stream, taught, R_C_U = _away_from_taught(6)
+    here, away = cell.T_B_W.copy(), cell.T_B_W @ pose_from_xyzwpr_mmdeg([0, 0, -3000, 0, 0, 0])
+    hidden: list[bool] = []
+
+    t_begin = cell.now
+
+    class Walker(SimTrackerStream):
+        def next_frame(self):  # type: ignore[override]
+            t = cell.now - t_begin
+            cell.move_workpiece(away if 0.3 <= t < 1.3 else here)
+            frame = super().next_frame()
+            hidden.append(frame.pose("workpiece") is None)
+            return frame
+
+    sent_while_hidden = []
+    link_write = link.dpm_write
+
+    def watched_write(u):  # type: ignore[no-untyped-def]
+        sent_while_hidden.append(bool(hidden and hidden[-1]))
+        link_write(u)
+
+    link.dpm_write = watched_write  # type: ignore[method-assign]
+    settings = preset(cell.spec, algorithm, "dpm")
+    result = run_cycle(
+        link, Walker(cell), taught, R_C_U, settings, CellFacts.of(cell.spec, algorithm)
+    )
+    assert sum(hidden) >= 20  # hidden for most of the second
+    assert result.converged, result.reason
+    assert not any(sent_while_hidden)

@@ -66,7 +66,7 @@ def run_dpm_cycle(
         catch_up(stream)
         t_start = stream.next_frame().t_delivery
         try:
-            for t, _frame, T_C_T, T_C_W in timed_frames(stream, t_start, settings.timeout):
+            for t, _frame, T_C_T, T_C_W in timed_frames(stream, t_start, settings.timeout, log):
                 step = judged(estimate, judge, t, T_C_T, T_C_W)  # lost: hold, send nothing
                 if step is None:
                     continue

@@ -54,7 +54,7 @@ def run_pr_cycle(
     e = np.full(6, np.nan)
     reason = "timeout"
     try:
-        for t, _frame, T_C_T, T_C_W in timed_frames(stream, t_start, settings.timeout):
+        for t, _frame, T_C_T, T_C_W in timed_frames(stream, t_start, settings.timeout, log):
             step = judged(estimate, judge, t, T_C_T, T_C_W)
             if step is None:
                 continue

@@ -259,7 +259,7 @@ def run_stepwise_cycle(
         total = np.zeros(6)  # the DPM offsets of this path so far (DPM cuts beyond per path)
         t_ready = -np.inf  # frames exposed before this see the arm still moving
         try:
-            for t, frame, T_C_T, T_C_W in timed_frames(stream, t_start, settings.timeout):
+            for t, frame, T_C_T, T_C_W in timed_frames(stream, t_start, settings.timeout, log):
                 W = None if T_C_W is None else workpiece.update(T_C_W)  # at rest throughout
                 if sent is not None:
                     # Executing: poll once a frame; once done, wait out the settling.

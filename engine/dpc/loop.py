@@ -71,6 +71,16 @@ class CycleLog:
         self.observer = observer
         self.corrections = 0
         self.max_offset = np.zeros(6)
+        self.lost: str | None = None  # why the last frame had a model lost, if it had
+
+    def seen(self, frame: TrackerFrame) -> None:
+        """A frame was read: remember which model it lost, and why (for the result)."""
+        lost = [
+            f"{name} lost ({frame.models[name].lost_reason})"
+            for name in ("tool", "workpiece")
+            if frame.pose(name) is None
+        ]
+        self.lost = "; ".join(lost) or None
 
     def correction(self, u: NDArray[np.float64]) -> None:
         """A correction ``u`` was sent."""
@@ -88,6 +98,8 @@ class CycleLog:
     def result(
         self, reason: str, t_in_tol: float | None, error: NDArray[np.float64]
     ) -> CycleResult:
+        if reason == "timeout" and self.lost is not None:
+            reason = f"timeout: {self.lost}"  # held to the end on a lost model
         converged = reason == "converged"
         return CycleResult(
             converged,
@@ -101,15 +113,17 @@ class CycleLog:
 
 
 def timed_frames(
-    stream: TrackerStream, t_start: float, timeout: float
+    stream: TrackerStream, t_start: float, timeout: float, log: CycleLog | None = None
 ) -> Iterator[tuple[float, TrackerFrame, NDArray[np.float64] | None, NDArray[np.float64] | None]]:
     """The cycle's frames until ``timeout``: time since the start [s], the frame, and the
-    tool's and the workpiece's poses in C (None where a model is lost)."""
+    tool's and the workpiece's poses in C (None where a model is lost; ``log`` keeps why)."""
     while True:
         frame = stream.next_frame()
         t = frame.t_delivery - t_start
         if t > timeout:
             return
+        if log is not None:
+            log.seen(frame)
         yield t, frame, frame.pose("tool"), frame.pose("workpiece")
 
 
