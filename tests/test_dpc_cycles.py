@@ -365,7 +365,7 @@ def test_a_cycle_holds_while_the_workpiece_is_hidden_and_resumes(algorithm: str)
     from engine.dpc.cycles import CellFacts, run_cycle
     from engine.sim.experiment import preset
 
-    cell, link, stream, taught, R_C_U = _away_from_taught(6)
+    cell, link, _stream, taught, R_C_U = _away_from_taught(6)
     here, away = cell.T_B_W.copy(), cell.T_B_W @ pose_from_xyzwpr_mmdeg([0, 0, -3000, 0, 0, 0])
     hidden: list[bool] = []
 
