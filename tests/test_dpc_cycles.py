@@ -3,6 +3,8 @@ handshake, holding on a lost model, bad settings refused before anything moves."
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -394,3 +396,23 @@ def test_a_cycle_holds_while_the_workpiece_is_hidden_and_resumes(algorithm: str)
     assert sum(hidden) >= 20  # hidden for most of the second
     assert result.converged, result.reason
     assert not any(sent_while_hidden)
+
+
+def test_the_stepwise_cycle_holds_a_dwell() -> None:
+    # With a dwell, convergence is declared only once the confirmed estimate has stayed
+    # inside that long; the time to tolerance is when it got there.
+    from engine.bench.dpc import ROBOTS, initial_error
+
+    e0 = initial_error(ROBOTS["lrmate200ic"], np.random.default_rng([0, 17]))
+    base = run_experiment("lrmate200ic", algorithm="best", initial_error_mmdeg=e0, seed=0)
+    from engine.sim.cell import SimCell as _Cell
+    from engine.sim.experiment import preset
+
+    settings = replace(preset(_Cell("lrmate200ic").spec, "best", "dpm"), dwell=0.5)
+    held = run_experiment(
+        "lrmate200ic", algorithm="best", initial_error_mmdeg=e0, seed=0, settings=settings
+    )
+    assert base["converged"] and held["converged"]
+    t = held["record"].t
+    assert t[-1] - held["time_to_tolerance_s"] >= 0.5 - 1e-9
+    assert np.all(np.abs(held["final_error_true"]) <= 0.050)

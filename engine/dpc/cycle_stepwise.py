@@ -256,6 +256,7 @@ def run_stepwise_cycle(
         estimate = RestEstimate(sigma_frame)
         epoch = workpiece.epoch
         sent: NDArray[np.float64] | None = None  # a correction being executed
+        e0: float | None = None  # the first estimate's size, in tolerances
         total = np.zeros(6)  # the DPM offsets of this path so far (DPM cuts beyond per path)
         t_ready = -np.inf  # frames exposed before this see the arm still moving
         try:
@@ -285,9 +286,15 @@ def run_stepwise_cycle(
                 # Where the tool truly is against where it was taught: the measured error and
                 # the taught relation's own error, which no frame of the cycle can see.
                 sigma_taught = taught.sigma(workpiece.holds_reference)
-                if np.all(np.abs(mean) + CONFIDENCE * np.hypot(sem, sigma_taught) <= tol):
-                    t_in_tol = t
-                    reason = "converged"
+                scaled = float((np.abs(mean) / tol).max())
+                e0 = scaled if e0 is None else e0
+                confirmed = np.all(np.abs(mean) + CONFIDENCE * np.hypot(sem, sigma_taught) <= tol)
+                t_in_tol = (t if t_in_tol is None else t_in_tol) if confirmed else None
+                if t_in_tol is not None:  # converged once confirmed inside for the dwell
+                    if t - t_in_tol >= settings.dwell - 1e-9:
+                        reason = "converged"
+                elif scaled > settings.divergence * max(e0, 1.0):
+                    reason = f"diverged: error grew to {scaled:.1f} tolerances"
                 elif should_correct(mean, sem, sigma_taught, estimate.frames):
                     if not log.corrections:
                         refuse_unreachable(link, mean)  # before the first correction
