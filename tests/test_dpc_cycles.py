@@ -170,6 +170,7 @@ def test_stepwise_cycle_converges_with_few_corrections(mode: str) -> None:
         spec.servo_tau,
         0.7,
         rate * spec.servo_tau,
+        itp=spec.itp,
     )
     assert result.converged and 1 <= result.corrections <= 6
     assert np.all(np.abs(result.final_error) <= settings.tolerance)
@@ -416,3 +417,36 @@ def test_the_stepwise_cycle_holds_a_dwell() -> None:
     t = held["record"].t
     assert t[-1] - held["time_to_tolerance_s"] >= 0.5 - 1e-9
     assert np.all(np.abs(held["final_error_true"]) <= 0.050)
+
+
+@pytest.mark.parametrize("robot", ["lrmate200ic", "m20ia"])
+def test_the_servo_decay_after_a_small_dpm_step_is_as_the_stepwise_cycle_models_it(
+    robot: str,
+) -> None:
+    # The stepwise cycle subtracts u·exp(-(t - t_sent - itp/4)/τ) from frames after a
+    # one-period step u, and trusts it to |u|·(itp/τ)·exp(-Δt/τ) (the decay begins a quarter
+    # period after sending, give or take one). The simulated arm must be inside that bound.
+    cell = SimCell(robot, seed=0)
+    link = SimRobotLink(cell)
+    ctl = cell.spec.controller
+    tau, itp = ctl.servo_tau, ctl.itp
+    link.set_di(ctl.io.di_start, True)
+    while not link.get_do(ctl.io.do_ready):
+        cell.advance(itp)
+    for phase in (0.0, 0.003, 0.0061):
+        cell.advance(0.4 + phase)
+        u = np.array([0.08e-3, -0.05e-3, 0.03e-3, 0.0, 0.0, 0.0])
+        t_sent = cell.now
+        link.dpm_write(u)
+        samples = []
+        for _ in range(40):
+            cell.advance(0.003)
+            samples.append((cell.now - t_sent - itp / 4, cell.true_tool_pose()[:3, 3].copy()))
+        cell.advance(0.5)
+        final = cell.true_tool_pose()[:3, 3]
+        size = np.linalg.norm(u[:3])
+        for dt, p in samples:
+            if dt < 2 * itp:
+                continue
+            model = size * np.exp(-dt / tau)
+            assert abs(np.linalg.norm(final - p) - model) <= size * itp / tau * np.exp(-dt / tau)

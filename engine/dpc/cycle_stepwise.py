@@ -14,8 +14,9 @@ the first block inside the tolerance. This cycle instead, with the robot at rest
    schedule's full rate, or one PR move) as soon as that is expected to reach a confirmed
    convergence sooner than more frames would: a correction costs its execution and settling,
    but leaves an error that needs fewer frames to confirm; then waits until it is executed
-   and the arm has settled, and goes on. What was measured before a small correction still
-   counts, moved by it (`RestEstimate`).
+   and the arm has settled (after a small offset, applied in one interpolation period, the
+   servo's known decay is subtracted from the frames instead of waited out), and goes on.
+   What was measured before a small correction still counts, moved by it (`RestEstimate`).
 
 So the time goes into moving and into the few frames the statistics need, not into fixed
 blocks; and "converged" means the true error is inside the tolerance with high probability.
@@ -46,7 +47,7 @@ from engine.geometry import apply_pose_error
 from engine.interfaces import RobotLink, TrackerStream
 
 CONFIDENCE = 3.0  # k: converged when |mean| + k·sem <= tolerance on every axis
-MIN_FRAMES = 2  # at rest, before any decision
+MIN_FRAMES = 2  # at rest, before any decision (one, when what came before still counts)
 MIN_TEACH_FRAMES = 10  # a taught pose's standard error needs a scatter to come from
 # The arm is at rest, for measuring, once its servo lag is below this fraction of the position
 # tolerance (2.5 µm of 0.050 mm): what is left biases the mean of the next frames by less than
@@ -100,6 +101,12 @@ class RestEstimate:
     def frames(self) -> int:
         return len(self.samples)
 
+    @property
+    def informed(self) -> bool:
+        """What was measured before the last correction still says something here (it was
+        a small one): no sample of its own is needed to make sense of a new frame."""
+        return bool(np.all(np.isfinite(self.prior_var)) and np.all(self.prior_var < self.floor**2))
+
     def value(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """The error and its standard error per axis (the prior alone before any frame)."""
         if not self.samples:
@@ -143,6 +150,7 @@ def run_stepwise_cycle(
     lever: float,
     ramp_lag: NDArray[np.float64],
     *,
+    itp: float,
     stop_sigma: float = 0.0,
     observer: Observer | None = None,
 ) -> CycleResult:
@@ -160,6 +168,8 @@ def run_stepwise_cycle(
             about the TCP moves it only to second order).
         ramp_lag: The servo lag behind a correction executed at the DPM's full rate, per axis
             (rate × servo time constant) [m, rad].
+        itp: The controller's interpolation period [s]: a DPM offset within one period's
+            limit is applied at the next period or the one after.
         stop_sigma: Per-axis position scatter of a FINE stop [m] (the arm's repeatability,
             ISO RP over 3.62 for a 3-D Gaussian): a PR move's end is known only to this.
         Others: as `engine.dpc.cycle_dpm.run_dpm_cycle`.
@@ -196,6 +206,15 @@ def run_stepwise_cycle(
         rest_pos, rest_rot = SETTLED * float(tol[:3].min()), SETTLED * float(tol[3:].min())
         decays = (lag_pos / rest_pos, lag_rot / rest_rot, lever * lag_rot**2 / rest_pos)
         return servo_tau * float(np.log(max(*decays, 1.0)))
+
+    def modelled_settle_time(u: NDArray[np.float64]) -> float:
+        """After a one-period step ``u``, how long until the unknown part of its modelled
+        servo decay (its timing, within one period either way of the model's) is below
+        SETTLED of the tolerance [s]."""
+        unknown = np.abs(u) * (itp / servo_tau)  # the decay's error per unit of timing
+        rest = np.repeat([SETTLED * float(tol[:3].min()), SETTLED * float(tol[3:].min())], 3)
+        second = lever * float(np.abs(u[3:]).max()) ** 2 / rest[0]  # not modelled: wait it out
+        return servo_tau * float(np.log(max(float((unknown / rest).max()), second, 1.0)))
 
     def cost_of_correcting(
         mean: NDArray[np.float64], sem: NDArray[np.float64], fixed: NDArray[np.float64]
@@ -259,14 +278,26 @@ def run_stepwise_cycle(
         e0: float | None = None  # the first estimate's size, in tolerances
         total = np.zeros(6)  # the DPM offsets of this path so far (DPM cuts beyond per path)
         t_ready = -np.inf  # frames exposed before this see the arm still moving
+        t_sent, polled = -np.inf, False  # when the last correction went, and if polled since
+        lag_model: tuple[float, NDArray[np.float64]] | None = None  # a step's servo decay
+        per_itp = ramp_lag * itp / servo_tau  # DPM's largest offset per period
         try:
             for t, frame, T_C_T, T_C_W in timed_frames(stream, t_start, settings.timeout, log):
                 W = None if T_C_W is None else workpiece.update(T_C_W)  # at rest throughout
                 if sent is not None:
                     # Executing: poll once a frame; once done, wait out the settling.
                     if not (link.dpm_consumed() if dpm else link.motion_done()):
+                        polled = True
                         continue
                     t_ready = frame.t_delivery + settle_time(sent)
+                    if dpm and not polled and np.all(np.abs(sent) <= per_itp):
+                        # One period's step, applied by now: the servo's decay from it is
+                        # known but for when it began, a quarter period after sending give or
+                        # take one (the write's transit, the period's phase; a servo updated
+                        # once a period leads a continuous one by up to a period): subtract
+                        # it from the frames, and use them once what is unknown of it is small.
+                        lag_model = (t_sent + itp / 4, sent)
+                        t_ready = min(t_ready, t_sent + itp / 4 + modelled_settle_time(sent))
                     sent = None
                 if workpiece.epoch != epoch:
                     # The workpiece moved, or left the taught average: what was measured
@@ -274,8 +305,12 @@ def run_stepwise_cycle(
                     estimate, epoch = RestEstimate(sigma_frame), workpiece.epoch
                 if frame.t_exposure < t_ready or T_C_T is None or W is None:
                     continue  # no decision on a moving arm or a frame without both models
-                estimate.add(cycle_error(T_C_T, W, taught, R_C_U))
-                if estimate.frames < MIN_FRAMES:
+                e = cycle_error(T_C_T, W, taught, R_C_U)
+                if lag_model is not None:
+                    t_step, step = lag_model
+                    e = e - step * np.exp(-max(frame.t_exposure - t_step, 0.0) / servo_tau)
+                estimate.add(e)
+                if estimate.frames < (1 if estimate.informed else MIN_FRAMES):
                     continue
                 mean, sem = estimate.value()
                 # Every sample shares the workpiece's averaged rotation: its error, through the
@@ -305,7 +340,7 @@ def run_stepwise_cycle(
                     log.estimate(t, mean, u)  # recorded as estimated, before the correction
                     send(u)
                     estimate.corrected(u, 0.0 if dpm else stop_sigma)
-                    sent = u
+                    sent, t_sent, polled, lag_model = u, frame.t_delivery, False, None
                     continue
                 log.estimate(t, mean, u)
                 if reason != "timeout":

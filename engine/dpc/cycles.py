@@ -126,6 +126,7 @@ def run_cycle(
             facts.servo_tau,
             facts.lever,
             facts.dpm_per_itp / facts.itp * facts.servo_tau,
+            itp=facts.itp,
             stop_sigma=facts.stop_sigma,
             observer=observer,
         )
