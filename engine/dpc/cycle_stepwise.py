@@ -47,7 +47,7 @@ from engine.geometry import apply_pose_error
 from engine.interfaces import RobotLink, TrackerStream
 
 CONFIDENCE = 3.0  # k: converged when |mean| + k·sem <= tolerance on every axis
-MIN_FRAMES = 2  # at rest, before any decision (one, when what came before still counts)
+MIN_FRAMES = 2  # at rest, before any decision
 MIN_TEACH_FRAMES = 10  # a taught pose's standard error needs a scatter to come from
 # The arm is at rest, for measuring, once its servo lag is below this fraction of the position
 # tolerance (2.5 µm of 0.050 mm): what is left biases the mean of the next frames by less than
@@ -100,12 +100,6 @@ class RestEstimate:
     @property
     def frames(self) -> int:
         return len(self.samples)
-
-    @property
-    def informed(self) -> bool:
-        """What was measured before the last correction still says something here (it was
-        a small one): no sample of its own is needed to make sense of a new frame."""
-        return bool(np.all(np.isfinite(self.prior_var)) and np.all(self.prior_var < self.floor**2))
 
     def value(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """The error and its standard error per axis (the prior alone before any frame)."""
@@ -310,7 +304,7 @@ def run_stepwise_cycle(
                     t_step, step = lag_model
                     e = e - step * np.exp(-max(frame.t_exposure - t_step, 0.0) / servo_tau)
                 estimate.add(e)
-                if estimate.frames < (1 if estimate.informed else MIN_FRAMES):
+                if estimate.frames < MIN_FRAMES:
                     continue
                 mean, sem = estimate.value()
                 # Every sample shares the workpiece's averaged rotation: its error, through the
