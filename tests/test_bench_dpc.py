@@ -35,4 +35,4 @@ def test_bench_reports_every_row() -> None:
     assert [(r["algorithm"]) for r in out["rows"]] == ["paper", "best"]
     for row in out["rows"]:
         assert {"success_rate", "median_time_s", "p95_time_s"} <= set(row)
-    assert out["iteration_us"] > 0
+    assert out["iteration_us"]["paper"] > 0 and out["iteration_us"]["best"] > 0

@@ -18,10 +18,14 @@ import numpy as np
 
 from engine.cell.description import load_cell
 from engine.control import Pid
+from engine.dpc.cycle_stepwise import RestEstimate, frames_to_confirm
+from engine.dpc.cycles import CellFacts
 from engine.dpc.error import cycle_error, teach
+from engine.dpc.settings import DpcSettings
+from engine.filters.static_model import StaticModelFilter
 from engine.reproduce.tables import TABLE_1, TABLE_3
 from engine.sim.cell import SimCell
-from engine.sim.experiment import per_correction_limit, preset, run_experiment
+from engine.sim.experiment import per_correction_limit, preset, run_experiment, workpiece_centroid
 from engine.sim.links import SimTrackerStream
 
 ROBOTS = {"lrmate200ic": TABLE_1, "m20ia": TABLE_3}
@@ -45,28 +49,49 @@ def _trial(args: tuple[str, str, str, int]) -> tuple[bool, bool, float | None]:
     return r["converged"], r["converged"] and inside, r["time_to_tolerance_s"]
 
 
-def iteration_time_us(robot: str = "lrmate200ic", n: int = 2000) -> float:
-    """Median compute time of one control iteration: both models registered from their
-    targets (a tracker frame), the filter, the error (eq. 6–14), the control law."""
+def iteration_time_us(robot: str = "lrmate200ic", n: int = 2000) -> dict[str, float]:
+    """Median compute time of one control iteration [µs], for each algorithm: both models
+    registered from their targets (a tracker frame), the filter, the error (eq. 6–14), and the
+    control law (the paper's: block RMS and the PID; the project's: the workpiece held as
+    taught, the estimate at rest, and the decision between confirming and correcting)."""
     cell = SimCell(robot, seed=0)
     stream = SimTrackerStream(cell)
-    taught = teach(stream)
+    taught = teach(stream, workpiece_centroid=workpiece_centroid(cell))
+    R_C_U = (cell.tracker.T_C_B @ cell.T_B_U_true)[:3, :3]
     settings = preset(cell.spec, "paper", "dpm")
     pid = Pid(settings.gains, per_correction_limit(cell, settings))
     f_tool, f_work = settings.make_filter(), settings.make_filter()
-    R_C_U = (cell.tracker.T_C_B @ cell.T_B_U_true)[:3, :3]
-    times = []
+    facts = CellFacts.of(cell.spec, "best")
+    assert facts.frame_sigma is not None and taught.workpiece_centroid is not None
+    tol = DpcSettings().tolerance
+    workpiece = StaticModelFilter(taught.workpiece_centroid, reference=taught.workpiece)
+    estimate = RestEstimate(facts.frame_sigma)
+    paper, best = [], []
     for k in range(n):
         t0 = time.perf_counter()
         frame = cell._expose(k / 29.0)  # registration of every model's visible targets
         T_C_T, T_C_W = frame.pose("tool"), frame.pose("workpiece")
         assert T_C_T is not None and T_C_W is not None  # the home pose sees every target
+        t1 = time.perf_counter()
         f_tool.update(T_C_T)
         f_work.update(T_C_W)
         e = cycle_error(T_C_T, T_C_W, taught, R_C_U)
         pid.update(e, 1 / 29)
-        times.append(time.perf_counter() - t0)
-    return float(np.median(times) * 1e6)
+        t2 = time.perf_counter()
+        estimate.add(cycle_error(T_C_T, workpiece.update(T_C_W), taught, R_C_U))
+        mean, sem = estimate.value()
+        fixed = taught.sigma(workpiece.holds_reference)
+        frames_to_confirm(mean, sem**2, facts.frame_sigma, fixed, tol)
+        after = RestEstimate(facts.frame_sigma)
+        after.prior, after.prior_var = mean, sem**2
+        after.corrected(mean)
+        frames_to_confirm(sem, after.prior_var, facts.frame_sigma, fixed, tol)
+        t3 = time.perf_counter()
+        if estimate.frames >= 30:  # a cycle corrects or converges long before
+            estimate = RestEstimate(facts.frame_sigma)
+        paper.append(t2 - t0)
+        best.append((t1 - t0) + (t3 - t2))
+    return {"paper": float(np.median(paper) * 1e6), "best": float(np.median(best) * 1e6)}
 
 
 def lower_bound_s(robot: str, mode: str) -> float:
@@ -140,7 +165,7 @@ def bench_dpc(
         "workers": workers,
         "rows": rows,
         "ratios": ratios,
-        "iteration_us": round(iteration_time_us(), 1),
+        "iteration_us": {k: round(v, 1) for k, v in iteration_time_us().items()},
         "targets": {
             "paper_within": 0.35,
             "best_success_rate": 0.99,

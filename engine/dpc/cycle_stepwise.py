@@ -90,28 +90,41 @@ class RestEstimate:
 
     def __init__(self, floor: NDArray[np.float64]) -> None:
         self.floor = floor
-        self.samples: list[NDArray[np.float64]] = []
         self.prior = np.zeros(6)
         self.prior_var = np.full(6, np.inf)
+        self._start()
+
+    def _start(self) -> None:
+        self._n = 0
+        self._first = np.zeros(6)  # sums of the samples' deviations from the first sample,
+        self._sum = np.zeros(6)  # which keeps the variance's arithmetic exact for any offset
+        self._sum_sq = np.zeros(6)
 
     def add(self, e: NDArray[np.float64]) -> None:
-        self.samples.append(e)
+        if self._n == 0:
+            self._first = np.array(e, dtype=np.float64)
+        d = e - self._first
+        self._n += 1
+        self._sum += d
+        self._sum_sq += d * d
 
     @property
     def frames(self) -> int:
-        return len(self.samples)
+        return self._n
 
     def value(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """The error and its standard error per axis (the prior alone before any frame)."""
-        if not self.samples:
+        n = self._n
+        if n == 0:
             return self.prior.copy(), np.sqrt(self.prior_var)
-        Z = np.array(self.samples)
-        n = len(Z)
-        sd = Z.std(axis=0, ddof=1) if n > 2 else self.floor
-        var = (np.maximum(sd, self.floor) ** 2) / n
-        w = 1 / var
+        d_mean = self._sum / n
+        if n > 2:
+            sd = np.sqrt(np.maximum(self._sum_sq - n * d_mean**2, 0.0) / (n - 1))
+        else:
+            sd = self.floor
+        w = n / np.maximum(sd, self.floor) ** 2
         w_p = np.where(np.isfinite(self.prior_var), 1 / self.prior_var, 0.0)
-        mean = (Z.mean(axis=0) * w + self.prior * w_p) / (w + w_p)
+        mean = ((self._first + d_mean) * w + self.prior * w_p) / (w + w_p)
         return mean, 1 / np.sqrt(w + w_p)
 
     def corrected(self, u: NDArray[np.float64], stop_sigma: float = 0.0) -> None:
@@ -127,7 +140,7 @@ class RestEstimate:
         execution[:3] += ROTATION_LEVER * float(np.linalg.norm(u[3:]))
         execution[:3] = np.hypot(execution[:3], stop_sigma)
         self.prior, self.prior_var = mean - u, sem**2 + execution**2
-        self.samples = []
+        self._start()
 
 
 def run_stepwise_cycle(
