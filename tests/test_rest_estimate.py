@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from engine.dpc.cycle_stepwise import EXECUTION, RestEstimate, frames_to_confirm
+from engine.dpc.rest_estimate import EXECUTION, RestEstimate, frames_to_confirm
 
 
 def test_frames_alone_give_their_mean_and_standard_error() -> None:

@@ -18,9 +18,9 @@ import numpy as np
 
 from engine.cell.description import load_cell
 from engine.control import Pid
-from engine.dpc.cycle_stepwise import RestEstimate, frames_to_confirm
 from engine.dpc.cycles import CellFacts
 from engine.dpc.error import cycle_error, teach
+from engine.dpc.rest_estimate import RestEstimate, frames_to_confirm
 from engine.dpc.settings import DpcSettings
 from engine.filters.static_model import StaticModelFilter
 from engine.reproduce.tables import TABLE_1, TABLE_3

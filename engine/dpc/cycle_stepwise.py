@@ -39,6 +39,7 @@ from engine.dpc.loop import (
     refuse_unreachable,
     timed_frames,
 )
+from engine.dpc.rest_estimate import CONFIDENCE, RestEstimate, frames_to_confirm
 from engine.dpc.result import CycleResult
 from engine.dpc.settings import DpcSettings
 from engine.errors import ControllerAlarm, InputError
@@ -46,101 +47,12 @@ from engine.filters.static_model import StaticModelFilter
 from engine.geometry import apply_pose_error
 from engine.interfaces import RobotLink, TrackerStream
 
-CONFIDENCE = 3.0  # k: converged when |mean| + k·sem <= tolerance on every axis
 MIN_FRAMES = 2  # at rest, before any decision
 MIN_TEACH_FRAMES = 10  # a taught pose's standard error needs a scatter to come from
 # The arm is at rest, for measuring, once its servo lag is below this fraction of the position
 # tolerance (2.5 µm of 0.050 mm): what is left biases the mean of the next frames by less than
 # a quarter of the finest standard error a cycle reaches (0.01 mm).
 SETTLED = 0.05
-# How well a correction is executed, as a bound: to 1 % of its size on every axis (the
-# controller's user frame is taught to 0.05–0.1°, 0.1–0.2 %, and the arm's kinematic errors
-# add a few 0.1 % over a small move), and a rotation moves the TCP by up to 1 mm per radian
-# (the controller's tool frame is taught to 0.2–0.3 mm). A 0.1 mm correction is thus known to
-# 1 µm, and what was measured before it still counts; a 20 mm one is not, and starts afresh.
-EXECUTION = 0.01
-ROTATION_LEVER = 1e-3  # [m/rad]
-
-
-def frames_to_confirm(
-    error: NDArray[np.float64],
-    var: NDArray[np.float64],
-    sigma_frame: NDArray[np.float64],
-    sigma_fixed: NDArray[np.float64],
-    tol: NDArray[np.float64],
-) -> float:
-    """How many more frames an estimate ``error`` of variance ``var`` needs before every axis
-    is confirmed inside: |error| + k·sqrt(var' + sigma_fixed²) <= tol, each frame adding
-    1/sigma_frame² to the inverse variance (inf where no number of frames can do)."""
-    margin = (tol - np.abs(error)) / CONFIDENCE
-    room = margin**2 - sigma_fixed**2
-    if np.any(margin <= 0) or np.any(room <= 0):
-        return float("inf")
-    return float(np.max(np.maximum(sigma_frame**2 * (1 / room - 1 / var), 0.0)))
-
-
-class RestEstimate:
-    """Per-axis estimate of the error while the robot is at rest, carried over corrections.
-
-    The frames since the robot came to rest give a mean and its standard error (the sample
-    scatter, never below ``floor``, the tracker's known noise of one frame); what was known
-    before the last correction, moved by the correction and made uncertain by its execution,
-    is combined with them by inverse variance.
-    """
-
-    def __init__(self, floor: NDArray[np.float64]) -> None:
-        self.floor = floor
-        self.prior = np.zeros(6)
-        self.prior_var = np.full(6, np.inf)
-        self._start()
-
-    def _start(self) -> None:
-        self._n = 0
-        self._first = np.zeros(6)  # sums of the samples' deviations from the first sample,
-        self._sum = np.zeros(6)  # which keeps the variance's arithmetic exact for any offset
-        self._sum_sq = np.zeros(6)
-
-    def add(self, e: NDArray[np.float64]) -> None:
-        if self._n == 0:
-            self._first = np.array(e, dtype=np.float64)
-        d = e - self._first
-        self._n += 1
-        self._sum += d
-        self._sum_sq += d * d
-
-    @property
-    def frames(self) -> int:
-        return self._n
-
-    def value(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """The error and its standard error per axis (the prior alone before any frame)."""
-        n = self._n
-        if n == 0:
-            return self.prior.copy(), np.sqrt(self.prior_var)
-        d_mean = self._sum / n
-        if n > 2:
-            sd = np.sqrt(np.maximum(self._sum_sq - n * d_mean**2, 0.0) / (n - 1))
-        else:
-            sd = self.floor
-        w = n / np.maximum(sd, self.floor) ** 2
-        w_p = np.where(np.isfinite(self.prior_var), 1 / self.prior_var, 0.0)
-        mean = ((self._first + d_mean) * w + self.prior * w_p) / (w + w_p)
-        return mean, 1 / np.sqrt(w + w_p)
-
-    def corrected(self, u: NDArray[np.float64], stop_sigma: float = 0.0) -> None:
-        """A correction ``u`` was executed: what was known moves by it, made uncertain by its
-        execution and by ``stop_sigma``, the position scatter of a FINE stop [m] (a move
-        ends somewhere new within the arm's repeatability); new frames follow."""
-        mean, sem = self.value()
-        # A misaligned frame or the arm's errors put part of a correction onto the other
-        # axes: its size, not its own component, bounds every axis.
-        execution = np.repeat(
-            [EXECUTION * np.linalg.norm(u[:3]), EXECUTION * np.linalg.norm(u[3:])], 3
-        )
-        execution[:3] += ROTATION_LEVER * float(np.linalg.norm(u[3:]))
-        execution[:3] = np.hypot(execution[:3], stop_sigma)
-        self.prior, self.prior_var = mean - u, sem**2 + execution**2
-        self._start()
 
 
 def run_stepwise_cycle(
