@@ -93,6 +93,12 @@ def run_stepwise_cycle(
             ISO RP over 3.62 for a 3-D Gaussian): a PR move's end is known only to this.
         Others: as `engine.dpc.cycle_dpm.run_dpm_cycle`.
     """
+    if taught.frames < MIN_TEACH_FRAMES or not np.all(np.isfinite(taught.sigma(False))):
+        raise InputError(
+            "the stepwise cycle needs the taught relation's standard error: teach the pose "
+            f"over at least {MIN_TEACH_FRAMES} frames (it was taught over {taught.frames})"
+        )
+
     tol = settings.tolerance
     log = CycleLog(observer)
     dpm = settings.mode == "dpm"
@@ -157,12 +163,6 @@ def run_stepwise_cycle(
         # the tracker's latency before the first frame exposed at rest arrives.
         lost = (busy + latency) / frame_period + 1
         return lost + frames_to_confirm(left, after.prior_var, sigma_frame, fixed, tol)
-
-    if taught.frames < MIN_TEACH_FRAMES or not np.all(np.isfinite(taught.sigma(False))):
-        raise InputError(
-            "the stepwise cycle needs the taught relation's standard error: teach the pose "
-            f"over at least {MIN_TEACH_FRAMES} frames (it was taught over {taught.frames})"
-        )
 
     def should_correct(
         mean: NDArray[np.float64], sem: NDArray[np.float64], fixed: NDArray[np.float64], n: int
