@@ -450,3 +450,20 @@ def test_the_servo_decay_after_a_small_dpm_step_is_as_the_stepwise_cycle_models_
                 continue
             model = size * np.exp(-dt / tau)
             assert abs(np.linalg.norm(final - p) - model) <= size * itp / tau * np.exp(-dt / tau)
+
+
+@pytest.mark.parametrize("algorithm", ["paper", "best"])
+def test_a_cycle_whose_corrections_make_it_worse_aborts(algorithm: str) -> None:
+    # The user frame given to the cycle is turned 180° about its z axis (a wrongly probed
+    # frame): every X and Y correction goes the wrong way, the error grows, and the cycle
+    # ends "diverged" instead of driving the tool away until the timeout.
+    from engine.dpc.cycles import CellFacts, run_cycle
+    from engine.geometry import rot_z
+    from engine.sim.experiment import preset
+
+    cell, link, stream, taught, R_C_U = _away_from_taught(7, e0_mmdeg=(2, 3, 0, 0, 0, 0))
+    wrong = R_C_U @ rot_z(np.pi)
+    settings = preset(cell.spec, algorithm, "dpm")
+    result = run_cycle(link, stream, taught, wrong, settings, CellFacts.of(cell.spec, algorithm))
+    assert result.reason.startswith("diverged"), result.reason
+    assert not cell.controller.dpm.enabled

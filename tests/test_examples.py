@@ -30,3 +30,10 @@ def test_02_correction_cycle(algorithm: str) -> None:
 def test_03_cube_test() -> None:
     rows = _load("03_cube_test").main()["rows"]
     assert len(rows) == 3 and all(r["converged"] for r in rows)
+
+
+def test_04_gain_sweep() -> None:
+    # Small: two gains, two runs each. A larger gain corrects more per block: never slower.
+    rows = _load("04_gain_sweep").main(kps=(0.5, 1.0), runs=2, trials=2)["rows"]
+    assert [r["kp"] for r in rows] == [0.5, 1.0]
+    assert rows[1]["table_s"] <= rows[0]["table_s"]
