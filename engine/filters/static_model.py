@@ -79,12 +79,17 @@ class StaticModelFilter:
         self.reset()
 
     def reset(self) -> None:
-        """Start the average again (and let go of the reference: the model moved)."""
+        """Start the average again."""
         self._R_sum = np.zeros((3, 3))
+        self._R_mean = np.eye(3)  # the running mean, kept: one SVD a frame
         self._n = 0
         self._c_sum = np.zeros(3)
         self._rot_sq = 0.0  # sums of squared deviations from the running mean
         self._pos_sq = 0.0
+
+    def _rms(self) -> float:
+        """RMS deviation angle of one frame from the running mean [rad]."""
+        return float(np.sqrt(self._rot_sq / (self._n - 1))) if self._n > 1 else float("inf")
 
     @property
     def holds_reference(self) -> bool:
@@ -92,8 +97,7 @@ class StaticModelFilter:
         return self._held
 
     def _jumped(self, R: NDArray[np.float64], c: NDArray[np.float64]) -> bool:
-        R_mean = average_rotation(self._R_sum[None] / self._n)
-        d_rot = rotation_angle(R @ R_mean.T)
+        d_rot = rotation_angle(R @ self._R_mean.T)
         d_pos = float(np.linalg.norm(c - self._c_sum / self._n))
         if self._n < LEARN:
             lim_rot, lim_pos = JUMP_ROT_GROSS, JUMP_POS_GROSS
@@ -109,10 +113,9 @@ class StaticModelFilter:
 
     def _departed(self, ref: RotationAverage) -> bool:
         """The running mean (with this frame) disagrees with the reference."""
-        R_mean = average_rotation(self._R_sum[None] / self._n)
-        rms = ref.rms if self._n < LEARN else max(ref.rms, self.average().rms)
+        rms = ref.rms if self._n < LEARN else max(ref.rms, self._rms())
         limit = DEPART_RMS * rms * np.sqrt(1 / ref.frames + 1 / self._n)
-        return rotation_angle(R_mean @ ref.R.T) > max(JUMP_ROT_MIN, limit)
+        return rotation_angle(self._R_mean @ ref.R.T) > max(JUMP_ROT_MIN, limit)
 
     def update(self, T_C_M: NDArray[np.float64]) -> NDArray[np.float64]:
         """Add a frame's pose; return the estimate ``T_C_M`` for this frame."""
@@ -124,13 +127,11 @@ class StaticModelFilter:
         self._R_sum += R
         self._c_sum += c
         self._n += 1
+        self._R_mean = average_rotation(self._R_sum[None] / self._n)
         if self._held and self.reference is not None and self._departed(self.reference):
             self._held = False
             self.epoch += 1
-        if self._held and self.reference is not None:
-            R_est = self.reference.R
-        else:
-            R_est = average_rotation(self._R_sum[None] / self._n)
+        R_est = self.reference.R if self._held and self.reference is not None else self._R_mean
         out = np.eye(4)
         out[:3, :3] = R_est
         out[:3, 3] = c - R_est @ self.c_M
@@ -142,10 +143,7 @@ class StaticModelFilter:
 
     def average(self) -> RotationAverage:
         """The average since the last start (not the reference)."""
-        if self._n == 0:
-            return RotationAverage(np.eye(3), 0, float("inf"))
-        rms = np.sqrt(self._rot_sq / (self._n - 1)) if self._n > 1 else float("inf")
-        return RotationAverage(average_rotation(self._R_sum[None] / self._n), self._n, rms)
+        return RotationAverage(self._R_mean.copy(), self._n, self._rms())
 
     def rotation_sem(self) -> float:
         """Standard error of the rotation in use [rad]: 0 while the reference is held (the
