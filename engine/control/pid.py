@@ -24,6 +24,7 @@ from numpy.typing import ArrayLike, NDArray
 from engine.errors import InputError
 
 KP_MAX = 1.9  # [-] beyond 2 a loop that corrects once per measurement oscillates and diverges
+DERIVATIVE_TAU = 0.05  # [s] the derivative's low-pass: 1.5 tracker frames, smooths one frame
 
 
 def _axes(values: ArrayLike, what: str, lo: float, hi: float) -> NDArray[np.float64]:
@@ -63,7 +64,7 @@ class PidGains:
 
 
 def closed_loop_radius(
-    gains: PidGains, dt: float, derivative_tau: float = 0.05
+    gains: PidGains, dt: float, derivative_tau: float = DERIVATIVE_TAU
 ) -> NDArray[np.float64]:
     """Per axis, the spectral radius of the correction loop that `Pid` closes when each
     correction is executed before the next estimate, ``dt`` seconds later: the error
@@ -99,7 +100,9 @@ class Pid:
         derivative_tau: Time constant of the derivative's low-pass [s].
     """
 
-    def __init__(self, gains: PidGains, u_max: ArrayLike, derivative_tau: float = 0.05) -> None:
+    def __init__(
+        self, gains: PidGains, u_max: ArrayLike, derivative_tau: float = DERIVATIVE_TAU
+    ) -> None:
         self.gains = gains
         self.u_max = _axes(u_max, "u_max", 0.0, math.inf)
         if not math.isfinite(derivative_tau) or derivative_tau < 0:

@@ -71,8 +71,6 @@ def run_dpm_cycle(
                 if step is None:
                     continue
                 e, verdict, inside = step
-                if not log.corrections and not log.record.t:
-                    refuse_unreachable(link, e)  # before the first correction
                 u = np.zeros(6)
                 if verdict is not None:
                     reason = verdict
@@ -82,6 +80,7 @@ def run_dpm_cycle(
                     if inside:
                         u = np.zeros(6)  # inside, not yet for the dwell: nothing is sent
                     else:
+                        refuse_unreachable(link, log, e)
                         link.dpm_write(u)
                         log.correction(u)
                         # The next block starts once the arm has executed this offset: frames

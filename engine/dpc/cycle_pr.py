@@ -59,12 +59,11 @@ def run_pr_cycle(
             if step is None:
                 continue
             e, verdict, inside = step
-            if not log.corrections and not log.record.t:
-                refuse_unreachable(link, e)  # before the first correction
             u = np.zeros(6)
             if verdict is not None:
                 reason = verdict
             elif not inside:
+                refuse_unreachable(link, log, e)
                 dt = t - t_prev if t_prev is not None else 1.0
                 u = pid.update(e, max(dt, 1e-3))
                 t_prev = t

@@ -250,8 +250,7 @@ def run_stepwise_cycle(
                 elif scaled > settings.divergence * max(e0, 1.0):
                     reason = f"diverged: error grew to {scaled:.1f} tolerances"
                 elif should_correct(mean, sem, sigma_taught, estimate.frames):
-                    if not log.corrections:
-                        refuse_unreachable(link, mean)  # before the first correction
+                    refuse_unreachable(link, log, mean)
                     u = np.clip(mean, -u_max, u_max)
                     if dpm:  # within what DPM still allows on this path
                         u = np.clip(u, -u_max - total, u_max - total)

@@ -122,7 +122,7 @@ def teach(
         if workpiece is None:
             workpiece = StaticModelFilter(c_W)
         workpiece.update(T_C_W)
-        if workpiece.frames <= len(pairs):
+        if workpiece.epoch:  # the average restarted: a frame jumped beyond the noise
             raise TrackerError("the workpiece moved while teaching: teach it at rest")
         pairs.append((T_C_T, T_C_W[:3, :3] @ c_W + T_C_W[:3, 3]))
         if len(pairs) == frames:

@@ -199,14 +199,16 @@ def judged(
     return e, verdict, inside
 
 
-def refuse_unreachable(link: RobotLink, error: NDArray[np.float64]) -> None:
-    """Before a cycle sends its first correction: the pose that corrects ``error`` (x, y, z
-    [m], w, p, r [rad] in U) must be one the arm can stand at (the workpiece may have been
-    moved out of reach since the pose was taught).
+def refuse_unreachable(link: RobotLink, log: CycleLog, error: NDArray[np.float64]) -> None:
+    """Before a cycle sends its first correction (none in ``log`` yet): the pose that corrects
+    ``error`` (x, y, z [m], w, p, r [rad] in U) must be one the arm can stand at (the workpiece
+    may have been moved out of reach since the pose was taught). Later corrections are small.
 
     Raises:
         InputError: Naming why not; nothing has been sent.
     """
+    if log.corrections:
+        return
     why = link.check_reach(apply_pose_error(link.read_pose(), error, np.eye(3)))
     if why is not None:
         raise InputError(

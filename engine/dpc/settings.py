@@ -10,6 +10,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from engine.control import PidGains, closed_loop_radius
+from engine.control.pid import DERIVATIVE_TAU
 from engine.errors import InputError
 from engine.filters import BlockRms, PoseFilter, SlidingAverage
 
@@ -150,7 +151,7 @@ class DpcSettings:
                         f"throughout, e.g. 0 < Kp < 2 with Ki = Kd = 0"
                     )
         dt = lo
-        alpha = dt / (0.05 + dt)  # the derivative's low-pass, as in Pid
+        alpha = dt / (DERIVATIVE_TAU + dt)  # the derivative's low-pass, as in Pid
         step = (kp + ki * dt + kd * alpha / dt) * self.tolerance
         unit = np.array([1e3] * 3 + [180 / np.pi] * 3)
         for i, axis in enumerate("XYZWPR"):
