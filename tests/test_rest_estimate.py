@@ -5,7 +5,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from engine.dpc.error import cycle_error, teach
+from engine.dpc.loop import PairEstimate
 from engine.dpc.rest_estimate import EXECUTION, RestEstimate, frames_to_confirm
+from engine.dpc.settings import DpcSettings
+from engine.filters.static_model import StaticModelFilter
+from engine.sim.cell import SimCell
+from engine.sim.experiment import workpiece_centroid
+from engine.sim.links import SimTrackerStream
 
 
 def test_frames_alone_give_their_mean_and_standard_error() -> None:
@@ -58,3 +65,35 @@ def test_frames_to_confirm_by_hand() -> None:
     # in all, 10 more than the two.
     assert frames_to_confirm(error, var, sigma_frame, fixed, tol) == pytest.approx(10.0)
     assert frames_to_confirm(np.full(6, 40e-6), var, sigma_frame, fixed, tol) == np.inf
+
+
+def test_on_the_same_frames_it_beats_equation_5() -> None:
+    # The tool at rest where it was taught: the true error is zero. Blocks of 10 frames of the
+    # LR Mate cell: the paper's RMS of each model's pose per block (equation 5, through
+    # PairEstimate), against the mean of the same frames' errors with the workpiece held as
+    # taught. On the worst axis the paper's estimate is off by 0.03 mm RMS (the workpiece's
+    # rotation noise through the lever), the held one by 0.01 mm.
+
+    cell = SimCell("lrmate200ic", seed=4)
+    stream = SimTrackerStream(cell)
+    taught = teach(stream, workpiece_centroid=workpiece_centroid(cell))
+    assert taught.workpiece_centroid is not None
+    R_C_U = (cell.tracker.T_C_B @ cell.T_B_U_true)[:3, :3]
+    paper = PairEstimate(DpcSettings(filter="block_rms", filter_length=10), taught, R_C_U)
+    held = StaticModelFilter(taught.workpiece_centroid, reference=taught.workpiece)
+    e_paper, e_best, block = [], [], RestEstimate(np.full(6, 30e-6))
+    for _ in range(400):
+        f = stream.next_frame()
+        T, W = f.pose("tool"), f.pose("workpiece")
+        assert T is not None and W is not None
+        block.add(cycle_error(T, held.update(W), taught, R_C_U))
+        e = paper.update(T, W)
+        if e is not None:  # a block of 10 is complete
+            e_paper.append(e[:3])
+            e_best.append(block.value()[0][:3])
+            block = RestEstimate(np.full(6, 30e-6))
+    rms_paper = np.sqrt(np.mean(np.square(e_paper), axis=0))
+    rms_best = np.sqrt(np.mean(np.square(e_best), axis=0))
+    assert len(e_paper) == 40
+    assert rms_best.max() < 0.5 * rms_paper.max(), (rms_best, rms_paper)
+    assert np.linalg.norm(rms_best) < 0.6 * np.linalg.norm(rms_paper)
