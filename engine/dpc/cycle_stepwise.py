@@ -39,6 +39,7 @@ from engine.dpc.loop import (
     refuse_unreachable,
     timed_frames,
 )
+from engine.dpc.moving_estimate import MovingEstimate
 from engine.dpc.rest_estimate import CONFIDENCE, RestEstimate, frames_to_confirm
 from engine.dpc.result import CycleResult
 from engine.dpc.settings import DpcSettings
@@ -132,14 +133,9 @@ def run_stepwise_cycle(
         decays = (lag_pos / rest_pos, lag_rot / rest_rot, lever * lag_rot**2 / rest_pos)
         return servo_tau * float(np.log(max(*decays, 1.0)))
 
-    def modelled_settle_time(u: NDArray[np.float64]) -> float:
-        """After a one-period step ``u``, how long until the unknown part of its modelled
-        servo decay (its timing, within one period either way of the model's) is below
-        SETTLED of the tolerance [s]."""
-        unknown = np.abs(u) * (itp / servo_tau)  # the decay's error per unit of timing
-        rest = np.repeat([SETTLED * float(tol[:3].min()), SETTLED * float(tol[3:].min())], 3)
-        second = lever * float(np.abs(u[3:]).max()) ** 2 / rest[0]  # not modelled: wait it out
-        return servo_tau * float(np.log(max(float((unknown / rest).max()), second, 1.0)))
+    def begin(u: NDArray[np.float64], t_begin: float = 0.0) -> MovingEstimate:
+        """The model of a DPM correction ``u`` the schedule begins applying at ``t_begin``."""
+        return MovingEstimate(u, t_begin, itp, rate, servo_tau, lever, sigma_frame, still)
 
     def cost_of_correcting(
         mean: NDArray[np.float64], sem: NDArray[np.float64], fixed: NDArray[np.float64]
@@ -150,8 +146,8 @@ def run_stepwise_cycle(
         the estimate's precision with the execution's added (a large correction's residual is
         measured afresh; one more small correction, if it needs it, is not counted)."""
         u = np.clip(mean, -u_max, u_max)
-        if dpm:
-            busy = float(np.max(np.abs(u) * servo_tau / ramp_lag)) + settle_time(u)
+        if dpm:  # until the frames know the motion to its end (see MovingEstimate)
+            busy = begin(u).known_after() + MIN_FRAMES * frame_period
         else:
             busy = float(np.linalg.norm(u[:3])) / settings.pr_speed + settle_time(u)
         after = RestEstimate(sigma_frame)
@@ -197,40 +193,52 @@ def run_stepwise_cycle(
         e0: float | None = None  # the first estimate's size, in tolerances
         total = np.zeros(6)  # the DPM offsets of this path so far (DPM cuts beyond per path)
         t_ready = -np.inf  # frames exposed before this see the arm still moving
-        t_sent, polled = -np.inf, False  # when the last correction went, and if polled since
-        lag_model: tuple[float, NDArray[np.float64]] | None = None  # a step's servo decay
-        per_itp = ramp_lag * itp / servo_tau  # DPM's largest offset per period
+        # A DPM correction's execution, modelled: frames taken meanwhile estimate the error it
+        # will leave, and frames after it have what is left of its motion subtracted.
+        moving: MovingEstimate | None = None
+        informing = False  # the moving estimate still takes the frames
+        rate = ramp_lag / servo_tau  # DPM's rate limit per axis
+        still = SETTLED * np.repeat([float(tol[:3].min()), float(tol[3:].min())], 3)
         try:
             for t, frame, T_C_T, T_C_W in timed_frames(stream, t_start, settings.timeout, log):
                 W = None if T_C_W is None else workpiece.update(T_C_W)  # at rest throughout
-                if sent is not None:
-                    # Executing: poll once a frame; once done, wait out the settling.
-                    if not (link.dpm_consumed() if dpm else link.motion_done()):
-                        polled = True
-                        continue
-                    t_ready = frame.t_delivery + settle_time(sent)
-                    if dpm and not polled and np.all(np.abs(sent) <= per_itp):
-                        # One period's step, applied by now: the servo's decay from it is
-                        # known but for when it began, a quarter period after sending give or
-                        # take one (the write's transit, the period's phase; a servo updated
-                        # once a period leads a continuous one by up to a period): subtract
-                        # it from the frames, and use them once what is unknown of it is small.
-                        lag_model = (t_sent + itp / 4, sent)
-                        t_ready = min(t_ready, t_sent + itp / 4 + modelled_settle_time(sent))
-                    sent = None
+                e = None if T_C_T is None or W is None else cycle_error(T_C_T, W, taught, R_C_U)
                 if workpiece.epoch != epoch:
                     # The workpiece moved, or left the taught average: what was measured
                     # against the old estimate of it no longer counts.
                     estimate, epoch = RestEstimate(sigma_frame), workpiece.epoch
-                if frame.t_exposure < t_ready or T_C_T is None or W is None:
-                    continue  # no decision on a moving arm or a frame without both models
-                e = cycle_error(T_C_T, W, taught, R_C_U)
-                if lag_model is not None:
-                    t_step, step = lag_model
-                    e = e - step * np.exp(-max(frame.t_exposure - t_step, 0.0) / servo_tau)
-                estimate.add(e)
-                if estimate.frames < MIN_FRAMES:
-                    continue
+                    if informing and moving is not None:
+                        moving.clear()
+                if sent is not None:
+                    # Executing: poll once a frame; once done, wait out the settling, or let
+                    # the model of the motion say when the frames are of the arm at rest.
+                    done = link.dpm_consumed() if dpm else link.motion_done()
+                    if moving is not None and not moving.as_modelled(frame.t_delivery, done):
+                        moving, informing = None, False  # not executed as modelled: wait
+                    if not done:
+                        if informing and e is not None and moving is not None:
+                            moving.add(frame.t_exposure, e)
+                        continue
+                    t_ready = frame.t_delivery + settle_time(sent)
+                    sent = None
+                if e is None:
+                    continue  # no decision on a frame without both models
+                if informing and moving is not None:
+                    moving.add(frame.t_exposure, e)
+                    if moving.n_known < MIN_FRAMES:
+                        continue  # part of the arm's remaining motion still unknown
+                    # The arm's motion is known to the end: what the frames taken during it
+                    # say of the error it leaves is what the frames at rest start from.
+                    informing = False
+                    estimate.informed(*moving.value())
+                else:
+                    if moving is not None:
+                        e = e - moving.remaining(frame.t_exposure)
+                    elif frame.t_exposure < t_ready:
+                        continue  # no decision on a moving arm
+                    estimate.add(e)
+                    if estimate.frames < MIN_FRAMES and moving is None:
+                        continue
                 mean, sem = estimate.value()
                 # Every sample shares the workpiece's averaged rotation: its error, through the
                 # lever to the TCP, does not average out over the samples.
@@ -258,7 +266,12 @@ def run_stepwise_cycle(
                     log.estimate(t, mean, u)  # recorded as estimated, before the correction
                     send(u)
                     estimate.corrected(u, 0.0 if dpm else stop_sigma)
-                    sent, t_sent, polled, lag_model = u, frame.t_delivery, False, None
+                    sent, moving, informing = u, None, False
+                    if dpm:
+                        # Applied from the next interpolation period: a quarter period after
+                        # sending, give or take one (the write's transit, the period's phase;
+                        # a servo updated once a period leads a continuous one by up to one).
+                        moving, informing = begin(u, frame.t_delivery + itp / 4), True
                     continue
                 log.estimate(t, mean, u)
                 if reason != "timeout":
