@@ -133,9 +133,13 @@ def run_stepwise_cycle(
         decays = (lag_pos / rest_pos, lag_rot / rest_rot, lever * lag_rot**2 / rest_pos)
         return servo_tau * float(np.log(max(*decays, 1.0)))
 
-    def begin(u: NDArray[np.float64], t_begin: float = 0.0) -> MovingEstimate:
+    def begin(
+        u: NDArray[np.float64],
+        t_begin: float = 0.0,
+        prior: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None,
+    ) -> MovingEstimate:
         """The model of a DPM correction ``u`` the schedule begins applying at ``t_begin``."""
-        return MovingEstimate(u, t_begin, itp, rate, servo_tau, lever, sigma_frame, still)
+        return MovingEstimate(u, t_begin, itp, rate, servo_tau, lever, sigma_frame, still, prior)
 
     def cost_of_correcting(
         mean: NDArray[np.float64], sem: NDArray[np.float64], fixed: NDArray[np.float64]
@@ -193,10 +197,9 @@ def run_stepwise_cycle(
         e0: float | None = None  # the first estimate's size, in tolerances
         total = np.zeros(6)  # the DPM offsets of this path so far (DPM cuts beyond per path)
         t_ready = -np.inf  # frames exposed before this see the arm still moving
-        # A DPM correction's execution, modelled: frames taken meanwhile estimate the error it
-        # will leave, and frames after it have what is left of its motion subtracted.
+        # A DPM correction's execution, modelled: the frames taken while it executes, and at
+        # rest after it, estimate the error it leaves (PR moves: frames at rest only).
         moving: MovingEstimate | None = None
-        informing = False  # the moving estimate still takes the frames
         rate = ramp_lag / servo_tau  # DPM's rate limit per axis
         still = SETTLED * np.repeat([float(tol[:3].min()), float(tol[3:].min())], 3)
         try:
@@ -207,43 +210,44 @@ def run_stepwise_cycle(
                     # The workpiece moved, or left the taught average: what was measured
                     # against the old estimate of it no longer counts.
                     estimate, epoch = RestEstimate(sigma_frame), workpiece.epoch
-                    if informing and moving is not None:
-                        moving.clear()
+                    if moving is not None:
+                        moving.clear(forget_prior=True)
                 if sent is not None:
-                    # Executing: poll once a frame; once done, wait out the settling, or let
-                    # the model of the motion say when the frames are of the arm at rest.
+                    # Executing: poll once a frame; once done, wait out the settling, unless
+                    # the model of the motion takes the frames.
                     done = link.dpm_consumed() if dpm else link.motion_done()
                     if moving is not None and not moving.as_modelled(frame.t_delivery, done):
-                        moving, informing = None, False  # not executed as modelled: wait
+                        # Not executed as modelled (a joint at its speed limit, say): what
+                        # was known before it still holds; wait the motion out.
+                        estimate = RestEstimate(sigma_frame)
+                        estimate.prior, estimate.prior_var = moving.prior
+                        moving = None
                     if not done:
-                        if informing and e is not None and moving is not None:
+                        if moving is not None and e is not None:
                             moving.add(frame.t_exposure, e)
                         continue
                     t_ready = frame.t_delivery + settle_time(sent)
                     sent = None
                 if e is None:
                     continue  # no decision on a frame without both models
-                if informing and moving is not None:
+                if moving is not None:
                     moving.add(frame.t_exposure, e)
                     if moving.n_known < MIN_FRAMES:
-                        continue  # part of the arm's remaining motion still unknown
-                    # The arm's motion is known to the end: what the frames taken during it
-                    # say of the error it leaves is what the frames at rest start from.
-                    informing = False
-                    estimate.informed(*moving.value())
+                        continue  # part of the arm's remaining motion still unmodelled
+                    mean, var = moving.value()
+                    n = moving.n_known
                 else:
-                    if moving is not None:
-                        e = e - moving.remaining(frame.t_exposure)
-                    elif frame.t_exposure < t_ready:
+                    if frame.t_exposure < t_ready:
                         continue  # no decision on a moving arm
                     estimate.add(e)
-                    if estimate.frames < MIN_FRAMES and moving is None:
+                    if estimate.frames < MIN_FRAMES:
                         continue
-                mean, sem = estimate.value()
+                    mean, sem = estimate.value()
+                    var, n = sem**2, estimate.frames
                 # Every sample shares the workpiece's averaged rotation: its error, through the
                 # lever to the TCP, does not average out over the samples.
                 w_sem = workpiece.rotation_sem()
-                sem = np.sqrt(sem**2 + np.repeat([lever_w * w_sem, w_sem], 3) ** 2)
+                sem = np.sqrt(var + np.repeat([lever_w * w_sem, w_sem], 3) ** 2)
                 u = np.zeros(6)
                 # Where the tool truly is against where it was taught: the measured error and
                 # the taught relation's own error, which no frame of the cycle can see.
@@ -257,7 +261,7 @@ def run_stepwise_cycle(
                         reason = "converged"
                 elif scaled > settings.divergence * max(e0, 1.0):
                     reason = f"diverged: error grew to {scaled:.1f} tolerances"
-                elif should_correct(mean, sem, sigma_taught, estimate.frames):
+                elif should_correct(mean, sem, sigma_taught, n):
                     refuse_unreachable(link, log, mean)
                     u = np.clip(mean, -u_max, u_max)
                     if dpm:  # within what DPM still allows on this path
@@ -265,13 +269,19 @@ def run_stepwise_cycle(
                         total += u
                     log.estimate(t, mean, u)  # recorded as estimated, before the correction
                     send(u)
+                    # What is known now, moved by the correction and made uncertain by its
+                    # execution, is what the frames after it start from.
+                    estimate = RestEstimate(sigma_frame)
+                    estimate.prior, estimate.prior_var = mean, var
                     estimate.corrected(u, 0.0 if dpm else stop_sigma)
-                    sent, moving, informing = u, None, False
+                    sent, moving = u, None
                     if dpm:
                         # Applied from the next interpolation period: a quarter period after
                         # sending, give or take one (the write's transit, the period's phase;
                         # a servo updated once a period leads a continuous one by up to one).
-                        moving, informing = begin(u, frame.t_delivery + itp / 4), True
+                        t_begin = frame.t_delivery + itp / 4
+                        prior = (estimate.prior, estimate.prior_var)
+                        moving = begin(u, t_begin, prior)
                     continue
                 log.estimate(t, mean, u)
                 if reason != "timeout":

@@ -6,19 +6,23 @@ from what was sent: each channel ramps at its per-period limit from when the off
 and the arm follows through its first-order servo. So every frame taken meanwhile is the final
 error plus the motion still to come, and the motion to come is modelled, except for
 
-- when it began (the write's transit and the interpolation period's phase: within ``timing``
-  of the model's start), which matters only while a channel still moves fast;
+- when it began: the write's transit and the interpolation period's phase put the start
+  within ``timing`` of the model's; one unknown shift delta for all channels, entering each
+  frame through the channel's velocity (linear in delta; a frame counts on an axis only while
+  the model's curvature over ``timing`` is small);
 - how the remaining rotation moves the true TCP: the controller turns about its own tool
   frame, taught to a few 0.1 mm, and its model of the arm is not the arm's, so the position
   moves by M·rho for a remaining rotation rho, M unknown but bounded (`ROTATION_LEVER` per
   radian); and a rotation's servo lag displaces the TCP to second order (the path's chord),
-  b·s(t) with s the lag's square relative to its largest, b bounded by ``lever`` × lag².
+  b·s(t) with s the lag's square relative to its largest, b bounded by ``lever`` × lag²;
+- how well the controller executes the motion still to come (`EXECUTION` of it): a frame
+  counts on an axis only once that is small.
 
-Per position axis this is a linear model, the final error p and the unknown coefficients
-[p, M_row, b], with the bounds as Gaussian priors (p has none): Bayesian least squares over the
-frames whose remaining translation is known to a small fraction of the tolerance. Orientation
-frames count once what is unknown of the remaining rotation (its timing, its execution) is as
-small; each is then a sample of the final orientation error.
+So the frames fit a linear model, the final error e (6), delta, M (3 × 3) and b (3), with the
+bounds as Gaussian priors and what was known before the correction, moved by it, as e's
+prior: Bayesian least squares, per axis weighted by the tracker's noise (or the residuals'
+scatter when larger). After the motion the same model goes on taking the frames at rest,
+where it is simply their average, so the estimate carries over from moving to rest.
 """
 
 from __future__ import annotations
@@ -27,42 +31,51 @@ import numpy as np
 from numpy.typing import NDArray
 
 from engine.dpc.rest_estimate import EXECUTION, ROTATION_LEVER
+from engine.geometry import matrix_to_wpr, wpr_to_matrix
 
-# Beyond this many frames their own scatter is trusted over the known noise, if larger.
+# Beyond this many frames on an axis its residuals' scatter is trusted over the known noise,
+# if larger.
 SCATTER_FRAMES = 8
-# The controller reports the offset consumed within the model's timing and this many of it
-# again (the poll's own transit) of the ramp's modelled end.
+# The controller reports the offset consumed within the model's timing and once more that
+# (the poll's own transit) of the ramp's modelled end.
 PERIOD_SLACK = 1.0
+N_PARAMS = 19  # e (6), delta, M (9), b (3)
+_H = 1e-5  # [s] step of the numerical derivative in time
 
 
-def _lagged(s: NDArray[np.float64], u: NDArray[np.float64], rate: NDArray[np.float64], tau: float):
+def _lagged(
+    s: NDArray[np.float64], u: NDArray[np.float64], rate: NDArray[np.float64], tau: float
+) -> NDArray[np.float64]:
     """What the arm has executed, per channel, ``s`` seconds after a ramp to ``u`` at ``rate``
     began: the ramp (then hold) through a first-order servo of time constant ``tau``."""
     size = np.abs(u)
     T = size / rate  # each channel's ramp duration
-    ramp = np.minimum(s, T)
+    ramp = np.clip(s, 0.0, T)
     # During the ramp the servo output is rate·(s − τ(1 − e^{−s/τ})); after it the lag left at
     # the ramp's end decays with τ.
     done = rate * (ramp - tau * (1 - np.exp(-ramp / tau)))
-    after = np.maximum(s - T, 0.0)
     lag_end = size - done
-    y = np.where(s > T, size - lag_end * np.exp(-after / tau), done)
-    return np.sign(u) * np.where(s > 0, y, 0.0)
+    y = np.where(s > T, size - lag_end * np.exp(-np.maximum(s - T, 0.0) / tau), done)
+    return np.asarray(np.sign(u) * np.where(s > 0, y, 0.0))
 
 
 class MovingEstimate:
-    """The error left by one DPM correction ``u``, from frames taken while it executes.
+    """The error left by one DPM correction ``u``, from the frames taken while it executes
+    and after.
 
     Args:
         u: The offset sent [m, rad].
         t_begin: The model's time the schedule began applying it [s, the frames' clock].
-        timing: How far either way of ``t_begin`` it may truly have begun [s].
+        timing: How far either way of ``t_begin`` it may truly have begun [s] (one sigma of
+            the shift's prior).
         rate: DPM's per-channel rate limit [m/s, rad/s].
         servo_tau: The arm's servo time constant [s].
         lever: A rotation lag's second-order displacement of the TCP [m/rad²].
-        floor: One frame's noise of the error, per axis (the measured scatter's floor).
-        still: Per axis, how little of the remaining motion may be unknown for a frame to
+        floor: One frame's noise of the error, per axis.
+        still: Per axis, how little of the remaining motion may be unmodelled for a frame to
             count [m, rad].
+        prior: What was known of the error before, moved by the correction: mean and
+            variance per axis (inf where nothing).
     """
 
     def __init__(
@@ -75,6 +88,7 @@ class MovingEstimate:
         lever: float,
         floor: NDArray[np.float64],
         still: NDArray[np.float64],
+        prior: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None,
     ) -> None:
         self.u = np.array(u, dtype=np.float64)
         self.t_begin, self.timing = t_begin, timing
@@ -83,16 +97,20 @@ class MovingEstimate:
         self.lag_rot = float(np.linalg.norm(np.minimum(np.abs(self.u[3:]), rate[3:] * servo_tau)))
         self.chord = lever * self.lag_rot**2  # the bound on b
         self.duration = float((np.abs(self.u) / rate).max())  # the longest channel's ramp
+        self._R_u = wpr_to_matrix(*self.u[3:])
+        self.prior = prior if prior is not None else (np.zeros(6), np.full(6, np.inf))
         self.clear()
 
-    def clear(self) -> None:
-        """Forget the frames (they were measured against a workpiece estimate now gone)."""
-        # Per position axis: the regression's normal equations over [p, M_row (3), b].
-        self._xtx = np.zeros((5, 5))
-        self._xty = np.zeros((3, 5))
-        self._yty = np.zeros(3)
-        self.n_pos = 0
-        self._rot: list[NDArray[np.float64]] = []
+    def clear(self, forget_prior: bool = False) -> None:
+        """Forget the frames (and the prior): they were measured against a workpiece
+        estimate now gone."""
+        if forget_prior:
+            self.prior = (np.zeros(6), np.full(6, np.inf))
+        # Per axis: the normal equations of that axis's equations over the 19 parameters.
+        self._A = np.zeros((6, N_PARAMS, N_PARAMS))
+        self._c = np.zeros((6, N_PARAMS))
+        self._yy = np.zeros(6)
+        self._n = np.zeros(6, dtype=int)
         self.n_known = 0  # frames that counted on every axis
 
     def as_modelled(self, t: float, done: bool) -> bool:
@@ -103,6 +121,22 @@ class MovingEstimate:
         slack = self.timing + PERIOD_SLACK * self.timing
         return (t >= end - slack) if done else (t <= end + slack)
 
+    def known_after(self) -> float:
+        """How long after the modelled start every axis counts [s]: each channel's ramp and
+        the timing (the ramp's end out of the shift's range), then the decay of its lag
+        until what the model leaves out of it is below ``still``: for a decaying lag L the
+        linear model in the shift misses L·(e^{T/τ} − 1 − T/τ) over a timing T, and the
+        execution misses `EXECUTION`·L (a bound, per axis: the cycle's own test bounds the
+        execution by the size of all the motion to come)."""
+        size = np.abs(self.u)
+        T = size / self.rate
+        lag = self.rate * self.tau * (1 - np.exp(-T / self.tau))
+        k = self.timing / self.tau
+        share = np.expm1(k) - k + EXECUTION
+        with np.errstate(divide="ignore"):
+            decay = self.tau * np.log(np.maximum(lag * share / self.still, 1.0))
+        return float(np.max(np.where(size > 0, T + self.timing + decay, 0.0)))
+
     def remaining(self, t: float, shift: float = 0.0) -> NDArray[np.float64]:
         """The motion still to come at ``t`` [m, rad], with the start moved by ``shift``."""
         s = np.full(6, t - self.t_begin - shift)
@@ -110,60 +144,89 @@ class MovingEstimate:
 
     def add(self, t: float, e: NDArray[np.float64]) -> bool:
         """A frame exposed at ``t`` with the measured error ``e``; True when every axis of it
-        counted (what is unknown of the remaining motion is small on all)."""
+        counted."""
         mid = self.remaining(t)
-        early, late = self.remaining(t, -self.timing), self.remaining(t, self.timing)
-        unknown = np.abs(late - early) / 2 + EXECUTION * np.abs(mid)
+        v = (self.remaining(t, _H) - self.remaining(t, -_H)) / (2 * _H)  # d remaining / d delta
+        # What the linear model in delta leaves out over the timing's range, and the
+        # execution's share of what is still to come.
+        curve = np.maximum(
+            np.abs(self.remaining(t, self.timing) - mid - self.timing * v),
+            np.abs(self.remaining(t, -self.timing) - mid + self.timing * v),
+        )
+        # The execution's error is bounded by the size of what is still to come, not by its
+        # own component (a misaligned frame puts part of it onto the other axes).
+        execution = np.repeat(
+            [EXECUTION * np.linalg.norm(mid[:3]), EXECUTION * np.linalg.norm(mid[3:])], 3
+        )
+        counts = curve + execution <= self.still
         rho = mid[3:]
-        if np.all(unknown[:3] <= self.still[:3]):
-            s = 0.0
-            if self.lag_rot > 0:
-                s = float(np.linalg.norm(np.minimum(np.abs(rho), self.rate[3:] * self.tau)))
-                s = (s / self.lag_rot) ** 2
-            x = np.concatenate([[1.0], rho, [s]])
-            y = e[:3] - mid[:3]
-            self._xtx += np.outer(x, x)
-            self._xty += y[:, None] * x[None, :]
-            self._yty += y * y
-            self.n_pos += 1
-        if rot := bool(np.all(unknown[3:] <= self.still[3:])):
-            self._rot.append(e[3:] - rho)
-        known = rot and bool(np.all(unknown[:3] <= self.still[:3]))
+        s = 0.0
+        if self.lag_rot > 0:
+            s = float(np.linalg.norm(np.minimum(np.abs(rho), self.rate[3:] * self.tau)))
+            s = (s / self.lag_rot) ** 2
+        y = e - mid
+        # DPM turns the tool by the channels' sums as one rotation Rz(R)·Ry(P)·Rx(W), so the
+        # orientation error left at the end is the measured one composed with the rotation
+        # to come, exactly (a difference of W, P, R would be off by their products); the
+        # shift enters through the same composition.
+        y[3:] = self._orientation_left(e, mid)
+        ahead = self._orientation_left(e, self.remaining(t, _H))
+        behind = self._orientation_left(e, self.remaining(t, -_H))
+        v[3:] = -(ahead - behind) / (2 * _H)
+        for i in np.flatnonzero(counts):
+            x = np.zeros(N_PARAMS)
+            x[i] = 1.0
+            x[6] = v[i]
+            if i < 3:
+                x[7 + 3 * i : 10 + 3 * i] = rho
+                x[16 + i] = s
+            self._A[i] += np.outer(x, x)
+            self._c[i] += x * y[i]
+            self._yy[i] += y[i] ** 2
+            self._n[i] += 1
+        known = bool(counts.all())
         self.n_known += known
         return known
 
-    def known_after(self) -> float:
-        """How long after the modelled start every axis's remaining motion is known to
-        ``still`` [s]: each channel's ramp, then the decay of its lag (its timing's and its
-        execution's share) below ``still``."""
-        size = np.abs(self.u)
-        T = size / self.rate
-        lag = self.rate * self.tau * (1 - np.exp(-T / self.tau))
-        share = np.sinh(self.timing / self.tau) + EXECUTION
-        with np.errstate(divide="ignore"):
-            decay = self.tau * np.log(np.maximum(lag * share / self.still, 1.0))
-        return float(np.max(np.where(size > 0, T + decay, 0.0)))
+    def _orientation_left(
+        self, e: NDArray[np.float64], rest: NDArray[np.float64]
+    ) -> NDArray[np.float64]:
+        """The orientation error at the end, from ``e`` measured with ``rest`` still to come."""
+        done = wpr_to_matrix(*(self.u[3:] - rest[3:]))
+        R_end = wpr_to_matrix(*e[3:]) @ done @ self._R_u.T
+        return np.array(matrix_to_wpr(R_end))
+
+    def _solve(self, var: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        mean0, var0 = self.prior
+        precision = np.zeros((N_PARAMS, N_PARAMS))
+        g = np.zeros(N_PARAMS)
+        known = np.isfinite(var0)
+        p_e = np.where(known, 1 / np.where(known, var0, 1.0), 0.0)
+        precision[np.arange(6), np.arange(6)] = p_e
+        g[:6] = p_e * np.where(known, mean0, 0.0)
+        precision[6, 6] = self.timing**-2
+        precision[np.arange(7, 16), np.arange(7, 16)] = ROTATION_LEVER**-2
+        precision[np.arange(16, 19), np.arange(16, 19)] = max(self.chord, 1e-12) ** -2
+        precision += np.tensordot(1 / var, self._A, axes=1)
+        g += (self._c / var[:, None]).sum(axis=0)
+        # Axes never seen nor known before stay unknown: keep the system solvable.
+        blind = precision[np.arange(6), np.arange(6)] == 0
+        precision[np.flatnonzero(blind), np.flatnonzero(blind)] = 1.0
+        cov = np.asarray(np.linalg.inv(precision), dtype=np.float64)
+        theta: NDArray[np.float64] = cov @ g
+        return theta, cov
 
     def value(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """The final error per axis and its variance (inf where no frame has counted)."""
-        mean, var = np.zeros(6), np.full(6, np.inf)
-        n = self.n_pos
-        if n >= 1:
-            sigma = self.floor[:3]
-            prior = np.diag([0.0, *[ROTATION_LEVER**-2] * 3, max(self.chord, 1e-12) ** -2])
-            for i in range(3):
-                precision = self._xtx / sigma[i] ** 2 + prior
-                cov = np.linalg.inv(precision)
-                theta = cov @ self._xty[i] / sigma[i] ** 2
-                mean[i], var[i] = theta[0], cov[0, 0]
-                if n > SCATTER_FRAMES:  # the residuals' scatter, if above the known noise
-                    rss = self._yty[i] - 2 * theta @ self._xty[i] + theta @ self._xtx @ theta
-                    excess = max(rss, 0.0) / (n - len(theta)) / sigma[i] ** 2
-                    var[i] *= max(excess, 1.0)
-        if self._rot:
-            r = np.array(self._rot)
-            sd = self.floor[3:]
-            if len(r) > SCATTER_FRAMES:
-                sd = np.maximum(r.std(axis=0, ddof=1), sd)
-            mean[3:], var[3:] = r.mean(axis=0), sd**2 / len(r)
-        return mean, var
+        """The final error per axis and its variance (inf where nothing is known)."""
+        var = self.floor**2
+        theta, cov = self._solve(var)
+        # Where an axis's residuals scatter more than the tracker's known noise, trust them.
+        rss = self._yy - 2 * self._c @ theta + np.einsum("j,ijk,k->i", theta, self._A, theta)
+        dof = np.maximum(self._n - 2, 1)
+        excess = np.where(self._n > SCATTER_FRAMES, np.maximum(rss, 0.0) / dof / var, 1.0)
+        if np.any(excess > 1.0):
+            theta, cov = self._solve(var * np.maximum(excess, 1.0))
+        out_var = np.array(np.diag(cov)[:6], dtype=np.float64)
+        unknown = (self._n == 0) & ~np.isfinite(self.prior[1])
+        out_var[unknown] = np.inf
+        return theta[:6], out_var

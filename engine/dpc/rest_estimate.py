@@ -102,14 +102,3 @@ class RestEstimate:
         execution[:3] = np.hypot(execution[:3], stop_sigma)
         self.prior, self.prior_var = mean - u, sem**2 + execution**2
         self._start()
-
-    def informed(self, mean: NDArray[np.float64], var: NDArray[np.float64]) -> None:
-        """Combine an independent estimate of the error (``var`` inf where it knows nothing)
-        into what is known before the frames at rest, by inverse variance."""
-        w_p = np.where(np.isfinite(self.prior_var), 1 / self.prior_var, 0.0)
-        w = np.where(np.isfinite(var), 1 / var, 0.0)
-        known = w_p + w > 0
-        total = np.where(known, w_p + w, 1.0)
-        weighted = self.prior * w_p + np.where(w > 0, mean, 0.0) * w
-        self.prior = np.where(known, weighted / total, 0.0)
-        self.prior_var = np.where(known, 1 / total, np.inf)

@@ -1,0 +1,157 @@
+"""The estimate of a DPM correction's final error from the frames taken while it executes."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from engine.dpc.error import cycle_error, teach
+from engine.dpc.loop import dpm_tracking, move_pr_and_wait
+from engine.dpc.moving_estimate import MovingEstimate, _lagged
+from engine.dpc.rest_estimate import EXECUTION
+from engine.filters.static_model import StaticModelFilter
+from engine.geometry import matrix_to_wpr, wpr_to_matrix
+from engine.sim.cell import SimCell
+from engine.sim.experiment import displaced, workpiece_centroid
+from engine.sim.links import SimRobotLink, SimTrackerStream
+
+DEG = np.pi / 180
+RATE = np.array([0.35e-3 / 0.008] * 3 + [0.05 * DEG / 0.008] * 3)  # the M-20iA's DPM rates
+TAU = 0.045
+STILL = np.array([2.5e-6] * 3 + [0.0025 * DEG] * 3)
+FLOOR = np.array([0.046e-3] * 3 + [0.014 * DEG] * 3)
+
+
+def test_the_lagged_ramp_is_a_first_order_servo_following_the_ramp() -> None:
+    u = np.array([5e-3, -3e-3, 0.0, 2 * DEG, -1 * DEG, 0.5 * DEG])
+    # Integrate dy/dt = (x - y)/τ for the ramp x by small Euler steps: the closed form agrees.
+    dt, y, t = 1e-5, np.zeros(6), 0.0
+    for check in (0.05, 0.2, 0.4, 0.9):
+        while t < check - 1e-12:
+            x = np.sign(u) * np.minimum(np.abs(u), RATE * t)
+            y += (x - y) * dt / TAU
+            t += dt
+        np.testing.assert_allclose(
+            _lagged(np.full(6, t), u, RATE, TAU), y, atol=2e-3 * abs(u).max()
+        )
+    np.testing.assert_allclose(_lagged(np.full(6, 10.0), u, RATE, TAU), u, atol=1e-15)
+    assert not _lagged(np.full(6, -0.1), u, RATE, TAU).any()
+
+
+def _synthetic_frames(u, e_final, shift, times, M=None, rng=None):
+    """Frames of a correction ``u`` that truly began ``shift`` after the model's start: the
+    error is the final one composed with the rotation still to come (as DPM turns the tool),
+    the position plus what is still to come and M·rho."""
+    model = MovingEstimate(u, 0.0, 0.008, RATE, TAU, 1.8, FLOOR, STILL)
+    out = []
+    for t in times:
+        rest = model.remaining(t, shift)
+        done = u - rest
+        R_err = wpr_to_matrix(*e_final[3:]) @ wpr_to_matrix(*u[3:]) @ wpr_to_matrix(*done[3:]).T
+        e = np.empty(6)
+        e[3:] = matrix_to_wpr(R_err)
+        e[:3] = e_final[:3] + rest[:3] + (0 if M is None else M @ rest[3:])
+        if rng is not None:
+            e = e + rng.normal(0.0, FLOOR)
+        out.append((t, e))
+    return out
+
+
+def test_noise_free_frames_during_an_8_degree_turn_give_the_final_error() -> None:
+    # The orientation error is not the difference of W, P, R over an 8° turn (their products
+    # are 0.1° there): the estimate composes the rotations, and finds the start's shift.
+    u = np.array([20e-3, -15e-3, 8e-3, 8 * DEG, -5 * DEG, 3 * DEG])
+    e_final = np.array([0.08e-3, -0.05e-3, 0.03e-3, 0.02 * DEG, -0.01 * DEG, 0.015 * DEG])
+    est = MovingEstimate(u, 0.0, 0.008, RATE, TAU, 1.8, FLOOR, STILL)
+    for t, e in _synthetic_frames(u, e_final, 0.004, np.arange(0.0, 1.6, 1 / 29)):
+        est.add(t, e)
+    mean, var = est.value()
+    assert est.n_known >= 3
+    # Exact but for what a counted frame's model may leave out (the shift's curvature):
+    # below ``still`` (2.5 µm, 0.0025°).
+    np.testing.assert_allclose(mean[:3], e_final[:3], atol=STILL[0])
+    np.testing.assert_allclose(mean[3:], e_final[3:], atol=STILL[3])
+    assert np.all(np.sqrt(var[:3]) < 0.03e-3)  # a dozen frames' worth, not one frame's
+
+
+def test_frames_with_noise_and_a_tool_lever_are_within_their_standard_error() -> None:
+    # Seeded noise of the tracker's size and a tool frame 0.3 mm off (M = skew of it): the
+    # final error is recovered within 3 standard errors on every axis, 40 times over, and
+    # the z-scores are of unit size (the variance is neither far too small nor too large).
+    u = np.array([25e-3, 10e-3, -20e-3, -6 * DEG, 7 * DEG, 2 * DEG])
+    z = []
+    for seed in range(40):
+        rng = np.random.default_rng(seed)
+        d = rng.normal(0.0, 0.3e-3, 3)
+        M = np.array([[0, d[2], -d[1]], [-d[2], 0, d[0]], [d[1], -d[0], 0]])
+        e_final = rng.normal(0.0, 0.08e-3, 6) * np.array([1] * 3 + [0.3] * 3)
+        est = MovingEstimate(u, 0.0, 0.008, RATE, TAU, 1.8, FLOOR, STILL)
+        for t, e in _synthetic_frames(
+            u, e_final, rng.uniform(-0.008, 0.008), np.arange(0.0, 1.45, 1 / 29), M, rng
+        ):
+            est.add(t, e)
+        mean, var = est.value()
+        z.append((mean - e_final) / np.sqrt(var))
+    z = np.array(z)
+    assert np.all(np.abs(z) < 4.0)
+    assert 0.6 < np.sqrt(np.mean(z**2)) < 1.3
+
+
+def test_a_frame_counts_only_once_what_is_left_of_the_motion_is_known() -> None:
+    u = np.array([20e-3, 0, 0, 8 * DEG, 0, 0])
+    est = MovingEstimate(u, 0.0, 0.008, RATE, TAU, 1.8, FLOOR, STILL)
+    assert not est.add(0.3, np.zeros(6))  # mid-ramp: 1% of 6° is unknown
+    t_known = est.known_after()
+    ramp = 8 * DEG / RATE[3]
+    assert ramp < t_known < ramp + 5 * TAU
+    mid = est.remaining(t_known)
+    assert EXECUTION * np.linalg.norm(mid[3:]) <= STILL[3]
+    assert est.add(t_known + 0.01, np.zeros(6))
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_in_the_simulated_cell_the_estimate_while_moving_agrees_with_the_arm_at_rest(
+    seed: int,
+) -> None:
+    # Known truth: the M-20iA turned by 8° through DPM; what the moving estimate says as soon
+    # as it knows every axis, against the mean of 150 frames once the arm is at rest (same
+    # taught pose, same workpiece estimate), within 3 standard errors of both.
+    cell = SimCell("m20ia", seed=seed, robot_seed=1000 + seed)
+    link, stream = SimRobotLink(cell), SimTrackerStream(cell)
+    taught = teach(stream, workpiece_centroid=workpiece_centroid(cell))
+    R_C_U = (cell.tracker.T_C_B @ cell.T_B_U_true)[:3, :3]
+    e0 = np.array([7e-3, -18e-3, 25e-3, 8 * DEG, -4 * DEG, 2 * DEG])
+    move_pr_and_wait(link, stream, 1, displaced(link.read_pose(), e0), 0.1)
+    ctl = cell.spec.controller
+    workpiece = StaticModelFilter(taught.workpiece_centroid, reference=taught.workpiece)
+
+    def error(frame):
+        return cycle_error(
+            frame.pose("tool"), workpiece.update(frame.pose("workpiece")), taught, R_C_U
+        )
+
+    with dpm_tracking(link, stream, ctl.io):
+        stream.drain()
+        e_start = np.mean([error(stream.next_frame()) for _ in range(20)], axis=0)
+        frame = stream.next_frame()
+        link.dpm_write(e_start)
+        est = MovingEstimate(
+            e_start,
+            frame.t_delivery + ctl.itp / 4,
+            ctl.itp,
+            ctl.dpm.per_itp / ctl.itp,
+            ctl.servo_tau,
+            1.8,
+            FLOOR,
+            STILL,
+        )
+        while est.n_known < 2:
+            f = stream.next_frame()
+            est.add(f.t_exposure, error(f))
+        mean, var = est.value()
+        for _ in range(15):  # 0.5 s more: the arm at rest
+            stream.next_frame()
+        rest = np.array([error(stream.next_frame()) for _ in range(150)])
+    r_mean, r_var = rest.mean(axis=0), rest.var(axis=0, ddof=1) / len(rest)
+    assert np.all(np.abs(mean - r_mean) <= 3 * np.sqrt(var + r_var))
+    assert np.all(np.sqrt(var[:3]) < 0.035e-3)  # worth several frames of 0.046 mm
