@@ -20,6 +20,7 @@ from engine.cell.description import load_cell
 from engine.control import Pid
 from engine.dpc.cycles import CellFacts
 from engine.dpc.error import cycle_error, teach
+from engine.dpc.moving_estimate import MovingEstimate
 from engine.dpc.rest_estimate import RestEstimate, frames_to_confirm
 from engine.dpc.settings import DpcSettings
 from engine.filters.static_model import StaticModelFilter
@@ -53,7 +54,8 @@ def iteration_time_us(robot: str = "lrmate200ic", n: int = 2000) -> dict[str, fl
     """Median compute time of one control iteration [µs], for each algorithm: both models
     registered from their targets (a tracker frame), the filter, the error (eq. 6–14), and the
     control law (the paper's: block RMS and the PID; the project's: the workpiece held as
-    taught, the estimate at rest, and the decision between confirming and correcting)."""
+    taught, the estimate at rest and the one of a DPM correction's frames, and the decision
+    between confirming and correcting)."""
     cell = SimCell(robot, seed=0)
     stream = SimTrackerStream(cell)
     taught = teach(stream, workpiece_centroid=workpiece_centroid(cell))
@@ -65,7 +67,18 @@ def iteration_time_us(robot: str = "lrmate200ic", n: int = 2000) -> dict[str, fl
     assert facts.frame_sigma is not None and taught.workpiece_centroid is not None
     tol = DpcSettings().tolerance
     workpiece = StaticModelFilter(taught.workpiece_centroid, reference=taught.workpiece)
-    estimate = RestEstimate(facts.frame_sigma)
+    ctl = cell.spec.controller
+    assert facts.lever is not None
+    lever, floor = facts.lever, facts.frame_sigma
+
+    def begin() -> MovingEstimate:
+        """The model of a correction of the paper's size sent just before the frames."""
+        u = np.array(TABLE_1) * np.array([1e-3] * 3 + [np.pi / 180] * 3)
+        still = 0.05 * np.repeat([tol[0], tol[3]], 3)
+        rate = ctl.dpm.per_itp / ctl.itp
+        return MovingEstimate(u, -1.0, ctl.itp, rate, ctl.servo_tau, lever, floor, still)
+
+    moving = begin()
     paper, best = [], []
     for k in range(n):
         t0 = time.perf_counter()
@@ -78,8 +91,12 @@ def iteration_time_us(robot: str = "lrmate200ic", n: int = 2000) -> dict[str, fl
         e = cycle_error(T_C_T, T_C_W, taught, R_C_U)
         pid.update(e, 1 / 29)
         t2 = time.perf_counter()
-        estimate.add(cycle_error(T_C_T, workpiece.update(T_C_W), taught, R_C_U))
-        mean, sem = estimate.value()
+        e_best = cycle_error(T_C_T, workpiece.update(T_C_W), taught, R_C_U)
+        # With DPM every frame after a correction goes to the moving estimate (the costlier
+        # path; at rest after a PR move, RestEstimate takes the frame instead).
+        moving.add(k / 29.0, e_best)
+        mean, var = moving.value()
+        sem = np.sqrt(var)
         fixed = taught.sigma(workpiece.holds_reference)
         frames_to_confirm(mean, sem**2, facts.frame_sigma, fixed, tol)
         after = RestEstimate(facts.frame_sigma)
@@ -87,8 +104,8 @@ def iteration_time_us(robot: str = "lrmate200ic", n: int = 2000) -> dict[str, fl
         after.corrected(mean)
         frames_to_confirm(sem, after.prior_var, facts.frame_sigma, fixed, tol)
         t3 = time.perf_counter()
-        if estimate.frames >= 30:  # a cycle corrects or converges long before
-            estimate = RestEstimate(facts.frame_sigma)
+        if moving.n_known >= 30:  # a cycle corrects or converges long before
+            moving = begin()
         paper.append(t2 - t0)
         best.append((t1 - t0) + (t3 - t2))
     return {"paper": float(np.median(paper) * 1e6), "best": float(np.median(best) * 1e6)}

@@ -13,10 +13,15 @@ the first block inside the tolerance. This cycle instead, with the robot at rest
 3. otherwise sends the whole of it in one correction (one DPM offset, executed at the
    schedule's full rate, or one PR move) as soon as that is expected to reach a confirmed
    convergence sooner than more frames would: a correction costs its execution and settling,
-   but leaves an error that needs fewer frames to confirm; then waits until it is executed
-   and the arm has settled (after a small offset, applied in one interpolation period, the
-   servo's known decay is subtracted from the frames instead of waited out), and goes on.
-   What was measured before a small correction still counts, moved by it (`RestEstimate`).
+   but leaves an error that needs fewer frames to confirm. What was measured before a small
+   correction still counts, moved by it (`RestEstimate`).
+4. With DPM the frames keep counting while the correction executes: the schedule's ramps and
+   the servo's lag are modelled, so each frame is the error the correction will leave plus
+   the modelled motion still to come (`MovingEstimate`: the start's timing, the tool's lever
+   and the path's chord fitted as bounded unknowns). The cycle decides again as soon as the
+   model knows every axis's remaining motion, a few servo time constants before the arm is at
+   rest, with the frames of the move's tail already counted. After a PR move it waits for
+   the FINE stop and the settling.
 
 So the time goes into moving and into the few frames the statistics need, not into fixed
 blocks; and "converged" means the true error is inside the tolerance with high probability.

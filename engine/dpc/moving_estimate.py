@@ -97,7 +97,7 @@ class MovingEstimate:
         self.lag_rot = float(np.linalg.norm(np.minimum(np.abs(self.u[3:]), rate[3:] * servo_tau)))
         self.chord = lever * self.lag_rot**2  # the bound on b
         self.duration = float((np.abs(self.u) / rate).max())  # the longest channel's ramp
-        self._R_u = wpr_to_matrix(*self.u[3:])
+        self._R_u_T = wpr_to_matrix(*self.u[3:]).T
         self.prior = prior if prior is not None else (np.zeros(6), np.full(6, np.inf))
         self.clear()
 
@@ -145,13 +145,14 @@ class MovingEstimate:
     def add(self, t: float, e: NDArray[np.float64]) -> bool:
         """A frame exposed at ``t`` with the measured error ``e``; True when every axis of it
         counted."""
-        mid = self.remaining(t)
-        v = (self.remaining(t, _H) - self.remaining(t, -_H)) / (2 * _H)  # d remaining / d delta
-        # What the linear model in delta leaves out over the timing's range, and the
-        # execution's share of what is still to come.
+        # The motion to come as modelled, and with the start shifted by ±h (its derivative
+        # in the shift) and by ±timing (how far the linear model in the shift is right).
+        shifts = np.array([0.0, _H, -_H, self.timing, -self.timing])
+        rest = self.u - _lagged(t - self.t_begin - shifts[:, None], self.u, self.rate, self.tau)
+        mid = rest[0]
+        v = (rest[1] - rest[2]) / (2 * _H)  # d remaining / d delta
         curve = np.maximum(
-            np.abs(self.remaining(t, self.timing) - mid - self.timing * v),
-            np.abs(self.remaining(t, -self.timing) - mid + self.timing * v),
+            np.abs(rest[3] - mid - self.timing * v), np.abs(rest[4] - mid + self.timing * v)
         )
         # The execution's error is bounded by the size of what is still to come, not by its
         # own component (a misaligned frame puts part of it onto the other axes).
@@ -159,6 +160,8 @@ class MovingEstimate:
             [EXECUTION * np.linalg.norm(mid[:3]), EXECUTION * np.linalg.norm(mid[3:])], 3
         )
         counts = curve + execution <= self.still
+        if not counts.any():
+            return False
         rho = mid[3:]
         s = 0.0
         if self.lag_rot > 0:
@@ -169,32 +172,34 @@ class MovingEstimate:
         # orientation error left at the end is the measured one composed with the rotation
         # to come, exactly (a difference of W, P, R would be off by their products); the
         # shift enters through the same composition.
-        y[3:] = self._orientation_left(e, mid)
-        ahead = self._orientation_left(e, self.remaining(t, _H))
-        behind = self._orientation_left(e, self.remaining(t, -_H))
+        R_e = wpr_to_matrix(*e[3:])
+        y[3:] = self._orientation_left(R_e, mid)
+        ahead, behind = self._orientation_left(R_e, rest[1]), self._orientation_left(R_e, rest[2])
         v[3:] = -(ahead - behind) / (2 * _H)
-        for i in np.flatnonzero(counts):
-            x = np.zeros(N_PARAMS)
-            x[i] = 1.0
-            x[6] = v[i]
-            if i < 3:
-                x[7 + 3 * i : 10 + 3 * i] = rho
-                x[16 + i] = s
-            self._A[i] += np.outer(x, x)
-            self._c[i] += x * y[i]
-            self._yy[i] += y[i] ** 2
-            self._n[i] += 1
+        # Each axis's equation: its own final error, the shift, and for a position axis its
+        # row of M and its chord coefficient.
+        X = np.zeros((6, N_PARAMS))
+        X[np.arange(6), np.arange(6)] = 1.0
+        X[:, 6] = v
+        for i in range(3):
+            X[i, 7 + 3 * i : 10 + 3 * i] = rho
+            X[i, 16 + i] = s
+        idx = np.flatnonzero(counts)
+        self._A[idx] += X[idx, :, None] * X[idx, None, :]
+        self._c[idx] += X[idx] * y[idx, None]
+        self._yy[idx] += y[idx] ** 2
+        self._n[idx] += 1
         known = bool(counts.all())
         self.n_known += known
         return known
 
     def _orientation_left(
-        self, e: NDArray[np.float64], rest: NDArray[np.float64]
+        self, R_e: NDArray[np.float64], rest: NDArray[np.float64]
     ) -> NDArray[np.float64]:
-        """The orientation error at the end, from ``e`` measured with ``rest`` still to come."""
+        """The orientation error at the end, from the measured error rotation ``R_e`` with
+        ``rest`` still to come."""
         done = wpr_to_matrix(*(self.u[3:] - rest[3:]))
-        R_end = wpr_to_matrix(*e[3:]) @ done @ self._R_u.T
-        return np.array(matrix_to_wpr(R_end))
+        return np.array(matrix_to_wpr(R_e @ done @ self._R_u_T))
 
     def _solve(self, var: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         mean0, var0 = self.prior
