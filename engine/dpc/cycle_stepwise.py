@@ -52,6 +52,7 @@ from engine.errors import ControllerAlarm, InputError
 from engine.filters.static_model import StaticModelFilter
 from engine.geometry import apply_pose_error
 from engine.interfaces import RobotLink, TrackerStream
+from engine.robot.motion import Trapezoid
 
 MIN_FRAMES = 2  # at rest, before any decision
 MIN_TEACH_FRAMES = 10  # a taught pose's standard error needs a scatter to come from
@@ -77,6 +78,8 @@ def run_stepwise_cycle(
     *,
     itp: float,
     stop_sigma: float = 0.0,
+    move_limits: tuple[float, float, float] | None = None,
+    fine_settle: float = 0.0,
     observer: Observer | None = None,
 ) -> CycleResult:
     """Run the stepwise cycle in ``settings.mode`` (``dpm`` or ``pr``).
@@ -97,6 +100,11 @@ def run_stepwise_cycle(
             limit is applied at the next period or the one after.
         stop_sigma: Per-axis position scatter of a FINE stop [m] (the arm's repeatability,
             ISO RP over 3.62 for a 3-D Gaussian): a PR move's end is known only to this.
+        move_limits: The controller's linear acceleration [m/s²], rotation speed [rad/s] and
+            rotation acceleration [rad/s²]: how long a PR move takes (None: its distance at
+            the PR speed).
+        fine_settle: The controller's settling after a FINE move reaches its position [s]:
+            the first guess of a move's time beyond its motion, until one is measured.
         Others: as `engine.dpc.cycle_dpm.run_dpm_cycle`.
     """
     if taught.frames < MIN_TEACH_FRAMES or not np.all(np.isfinite(taught.sigma(False))):
@@ -138,6 +146,16 @@ def run_stepwise_cycle(
         decays = (lag_pos / rest_pos, lag_rot / rest_rot, lever * lag_rot**2 / rest_pos)
         return servo_tau * float(np.log(max(*decays, 1.0)))
 
+    def move_time(u: NDArray[np.float64]) -> float:
+        """How long the controller's linear move of ``u`` takes [s]: the slower of its
+        translation's and its rotation's trapezoidal profiles (the speed asked for)."""
+        if move_limits is None:
+            return float(np.linalg.norm(u[:3])) / settings.pr_speed
+        accel, rot_speed, rot_accel = move_limits
+        lin = Trapezoid.plan(float(np.linalg.norm(u[:3])), settings.pr_speed, accel)
+        rot = Trapezoid.plan(float(np.linalg.norm(u[3:])), rot_speed, rot_accel)
+        return max(lin.duration, rot.duration)
+
     def begin(
         u: NDArray[np.float64],
         t_begin: float = 0.0,
@@ -157,8 +175,9 @@ def run_stepwise_cycle(
         u = np.clip(mean, -u_max, u_max)
         if dpm:  # until the frames know the motion to its end (see MovingEstimate)
             busy = begin(u).known_after() + MIN_FRAMES * frame_period
-        else:
-            busy = float(np.linalg.norm(u[:3])) / settings.pr_speed + settle_time(u)
+        else:  # the move, what a FINE move takes beside (as last measured), the settling;
+            # and the frames at rest any decision needs
+            busy = move_time(u) + fine_overhead + settle_time(u) + MIN_FRAMES * frame_period
         after = RestEstimate(sigma_frame)
         after.prior, after.prior_var = mean, sem**2
         after.corrected(u, 0.0 if dpm else stop_sigma)
@@ -205,6 +224,11 @@ def run_stepwise_cycle(
         # A DPM correction's execution, modelled: the frames taken while it executes, and at
         # rest after it, estimate the error it leaves (PR moves: frames at rest only).
         moving: MovingEstimate | None = None
+        t_sent = -np.inf  # when the last correction was decided
+        # What a FINE move takes beside its motion (the calls, the in-position wait, the
+        # controller's settling, the poll that sees it done): the cell's figure until one
+        # move has measured it.
+        fine_overhead = fine_settle + frame_period
         rate = ramp_lag / servo_tau  # DPM's rate limit per axis
         still = SETTLED * np.repeat([float(tol[:3].min()), float(tol[3:].min())], 3)
         try:
@@ -232,6 +256,8 @@ def run_stepwise_cycle(
                             moving.add(frame.t_exposure, e)
                         continue
                     t_ready = frame.t_delivery + settle_time(sent)
+                    if not dpm:  # what the move took beside its motion: calls, FINE, polling
+                        fine_overhead = max(frame.t_delivery - t_sent - move_time(sent), 0.0)
                     sent = None
                 if e is None:
                     continue  # no decision on a frame without both models
@@ -279,7 +305,7 @@ def run_stepwise_cycle(
                     estimate = RestEstimate(sigma_frame)
                     estimate.prior, estimate.prior_var = mean, var
                     estimate.corrected(u, 0.0 if dpm else stop_sigma)
-                    sent, moving = u, None
+                    sent, moving, t_sent = u, None, frame.t_delivery
                     if dpm:
                         # Applied from the next interpolation period: a quarter period after
                         # sending, give or take one (the write's transit, the period's phase;

@@ -40,6 +40,9 @@ class CellFacts:
         stop_sigma: Per-axis position scatter of a FINE stop [m] (the datasheet's RP / 3.62).
         frame_sigma: One frame's noise of the error at the TCP, per axis (stepwise only).
         lever: A rotation lag's second-order displacement of the TCP [m/rad²] (stepwise only).
+        move_limits: The controller's linear acceleration, rotation speed and acceleration
+            (a PR move's duration).
+        fine_settle: The controller's settling at the end of a FINE move [s].
     """
 
     io: IoMap
@@ -51,6 +54,8 @@ class CellFacts:
     stop_sigma: float
     frame_sigma: NDArray[np.float64] | None = None
     lever: float | None = None
+    move_limits: tuple[float, float, float] | None = None
+    fine_settle: float = 0.0
 
     @classmethod
     def of(cls, spec: CellSpec, algorithm: str = "paper") -> CellFacts:
@@ -67,6 +72,8 @@ class CellFacts:
             stop_sigma=spec.repeatability / RP_PER_SIGMA,
             frame_sigma=None if preset is None else preset.frame_sigma,
             lever=None if preset is None else preset.lever,
+            move_limits=(ctl.linear_accel, ctl.rotation_speed, ctl.rotation_accel),
+            fine_settle=ctl.settle_time,
         )
 
     def per_correction_limit(self, settings: DpcSettings) -> NDArray[np.float64]:
@@ -128,6 +135,8 @@ def run_cycle(
             facts.dpm_per_itp / facts.itp * facts.servo_tau,
             itp=facts.itp,
             stop_sigma=facts.stop_sigma,
+            move_limits=facts.move_limits,
+            fine_settle=facts.fine_settle,
             observer=observer,
         )
     if settings.mode == "dpm":
