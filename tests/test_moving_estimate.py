@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from engine.dpc.cycles import CellFacts
 from engine.dpc.error import cycle_error, teach
 from engine.dpc.loop import dpm_tracking, move_pr_and_wait
 from engine.dpc.moving_estimate import MovingEstimate, _lagged
@@ -71,7 +72,8 @@ def test_noise_free_frames_during_an_8_degree_turn_give_the_final_error() -> Non
     # below ``still`` (2.5 µm, 0.0025°).
     np.testing.assert_allclose(mean[:3], e_final[:3], atol=STILL[0])
     np.testing.assert_allclose(mean[3:], e_final[3:], atol=STILL[3])
-    assert np.all(np.sqrt(var[:3]) < 0.03e-3)  # a dozen frames' worth, not one frame's
+    # The position is known as well as from several frames at rest, not from one or two.
+    assert np.all(np.sqrt(var[:3]) < FLOOR[:3] / np.sqrt(4))
 
 
 def test_frames_with_noise_and_a_tool_lever_are_within_their_standard_error() -> None:
@@ -97,16 +99,69 @@ def test_frames_with_noise_and_a_tool_lever_are_within_their_standard_error() ->
     assert 0.6 < np.sqrt(np.mean(z**2)) < 1.3
 
 
-def test_a_frame_counts_only_once_what_is_left_of_the_motion_is_known() -> None:
-    u = np.array([20e-3, 0, 0, 8 * DEG, 0, 0])
+@pytest.mark.parametrize(
+    "u",
+    [
+        np.array([20e-3, 0, 0, 8 * DEG, 0, 0]),
+        np.array([5e-3, 5e-3, 5e-3, 3 * DEG, 3 * DEG, 3 * DEG]),  # every channel ends at once
+        np.array([0.1e-3, 0, -0.05e-3, 0, 0.01 * DEG, 0]),  # within one period
+    ],
+)
+def test_a_frame_counts_only_once_what_is_left_of_the_motion_is_known(u) -> None:
     est = MovingEstimate(u, 0.0, 0.008, RATE, TAU, 1.8, FLOOR, STILL)
-    assert not est.add(0.3, np.zeros(6))  # mid-ramp: 1% of 6° is unknown
+    ramp = float((np.abs(u) / RATE).max())
+    if ramp > 0.1:
+        assert not est.add(ramp / 2, np.zeros(6))  # mid-ramp: 1 % of the rest is unknown
     t_known = est.known_after()
-    ramp = 8 * DEG / RATE[3]
-    assert ramp < t_known < ramp + 5 * TAU
+    assert ramp < t_known < ramp + 8 * TAU
+    # From the time it names on, every frame counts on every axis (it is a bound, not a guess).
+    for dt in (0.0, 0.001, 0.01, 0.1):
+        assert est.add(t_known + dt, np.zeros(6)), dt
     mid = est.remaining(t_known)
-    assert EXECUTION * np.linalg.norm(mid[3:]) <= STILL[3]
-    assert est.add(t_known + 0.01, np.zeros(6))
+    assert EXECUTION * np.linalg.norm(mid[3:]) <= STILL[3] + 1e-15
+
+
+def test_the_controller_reporting_the_offset_done_too_early_or_too_late_is_caught() -> None:
+    u = np.array([0, 0, 0, 6 * DEG, 0, 0])  # 0.96 s at 6.25 °/s
+    est = MovingEstimate(u, 1.0, 0.008, RATE, TAU, 1.8, FLOOR, STILL)
+    end = 1.0 + 6 * DEG / RATE[3]
+    assert est.as_modelled(end - 0.005, done=True) and est.as_modelled(end + 0.005, done=False)
+    assert not est.as_modelled(end - 0.1, done=True)  # consumed before it could be
+    assert not est.as_modelled(end + 0.1, done=False)  # a joint at its limit slowed it
+
+
+def test_what_was_known_before_is_kept_and_forgotten_with_the_workpiece() -> None:
+    u = np.array([1e-3, 0, 0, 0, 0, 0])
+    prior = (np.full(6, 0.02e-3), np.full(6, (0.01e-3) ** 2))
+    est = MovingEstimate(u, 0.0, 0.008, RATE, TAU, 1.8, FLOOR, STILL, prior)
+    mean, var = est.value()  # no frame yet: the prior, and what a frame's model may miss
+    np.testing.assert_allclose(mean, prior[0])
+    np.testing.assert_allclose(var, prior[1] + STILL**2)
+    for t in np.arange(1.0, 1.5, 1 / 29):
+        est.add(t, np.zeros(6))
+    mean, var = est.value()
+    assert np.all(np.abs(mean) < prior[0]) and np.all(var < prior[1] + STILL**2)
+    est.clear(forget_prior=True)
+    mean, var = est.value()
+    assert np.all(np.isinf(var))
+
+
+def test_a_second_correction_on_the_path_composes_with_what_dpm_applied_before() -> None:
+    # DPM turns the tool by the path's W, P, R sums as one rotation: a 1.5° correction after
+    # 8°, −4°, 2° on the same path is found to the model's bound only when composed with them.
+    applied = np.array([5e-3, 0, 0, 8 * DEG, -4 * DEG, 2 * DEG])
+    u = np.array([0, 0, 0, 1.5 * DEG, 0.5 * DEG, -0.8 * DEG])
+    e_final = np.array([0, 0, 0, 0.02 * DEG, -0.01 * DEG, 0.015 * DEG])
+    model = MovingEstimate(u, 0.0, 0.008, RATE, TAU, 1.8, FLOOR, STILL, applied=applied)
+    A = lambda v: wpr_to_matrix(*v)  # noqa: E731
+    frames = []
+    for t in np.arange(0.0, 1.0, 1 / 29):
+        done = u - model.remaining(t, 0.003)
+        R_err = A(e_final[3:]) @ A(applied[3:] + u[3:]) @ A(applied[3:] + done[3:]).T
+        frames.append((t, np.concatenate([np.zeros(3), matrix_to_wpr(R_err)])))
+    for t, e in frames:
+        model.add(t, e)
+    np.testing.assert_allclose(model.value()[0][3:], e_final[3:], atol=STILL[3])
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
@@ -141,13 +196,16 @@ def test_in_the_simulated_cell_the_estimate_while_moving_agrees_with_the_arm_at_
             ctl.itp,
             ctl.dpm.per_itp / ctl.itp,
             ctl.servo_tau,
-            1.8,
+            CellFacts.of(cell.spec, "best").lever,
             FLOOR,
             STILL,
         )
-        while est.n_known < 2:
+        for _ in range(120):  # 4 s: the turn takes 1.3 s
             f = stream.next_frame()
             est.add(f.t_exposure, error(f))
+            if est.n_known >= 2:
+                break
+        assert est.n_known >= 2
         mean, var = est.value()
         for _ in range(15):  # 0.5 s more: the arm at rest
             stream.next_frame()
@@ -155,3 +213,38 @@ def test_in_the_simulated_cell_the_estimate_while_moving_agrees_with_the_arm_at_
     r_mean, r_var = rest.mean(axis=0), rest.var(axis=0, ddof=1) / len(rest)
     assert np.all(np.abs(mean - r_mean) <= 3 * np.sqrt(var + r_var))
     assert np.all(np.sqrt(var[:3]) < 0.035e-3)  # worth several frames of 0.046 mm
+
+
+@pytest.mark.parametrize("robot", ["lrmate200ic", "m20ia"])
+def test_the_model_of_the_motion_is_the_simulated_controllers(robot: str) -> None:
+    # The controller's own pose (its encoders through its model: no tracker noise, no
+    # kinematic error) fed as the frames, at the tracker's rate and an arbitrary phase: the
+    # final error found is zero to the model's bound, as soon as every axis counts.
+    from engine.geometry import apply_pose_error, pose_error
+
+    cell = SimCell(robot, seed=0)
+    link, ctl = SimRobotLink(cell), cell.spec.controller
+    rate = ctl.dpm.per_itp / ctl.itp
+    lever = CellFacts.of(cell.spec, "best").lever
+    for phase, u in [
+        (0.0, np.array([7e-3, -20e-3, 25e-3, 6 * DEG, -8 * DEG, 2 * DEG])),
+        (0.003, np.array([5e-3, 17e-3, -5e-3, -0.9 * DEG, -0.6 * DEG, -2 * DEG])),
+    ]:
+        u = np.minimum(np.abs(u), 0.9 * ctl.dpm.per_path) * np.sign(u)
+        with dpm_tracking(link, SimTrackerStream(cell), ctl.io):
+            cell.advance(0.1 + phase)
+            start = cell.controller.current_pose().copy()
+            final = apply_pose_error(start, u, np.eye(3))
+            t_sent = cell.now
+            link.dpm_write(u)
+            est = MovingEstimate(
+                u, t_sent + ctl.itp / 4, ctl.itp, rate, ctl.servo_tau, lever, FLOOR, STILL
+            )
+            t = t_sent + 0.011
+            while est.n_known < 2 and t < t_sent + 3.0:
+                cell.advance_to(t)
+                est.add(t, pose_error(cell.controller.current_pose(), final, np.eye(3)))
+                t += 1 / 29
+            mean, _ = est.value()
+        assert est.n_known >= 2
+        assert np.all(np.abs(mean) <= 2 * STILL), mean / STILL

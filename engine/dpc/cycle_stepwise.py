@@ -160,9 +160,13 @@ def run_stepwise_cycle(
         u: NDArray[np.float64],
         t_begin: float = 0.0,
         prior: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None,
+        applied: NDArray[np.float64] | None = None,
     ) -> MovingEstimate:
-        """The model of a DPM correction ``u`` the schedule begins applying at ``t_begin``."""
-        return MovingEstimate(u, t_begin, itp, rate, servo_tau, lever, sigma_frame, still, prior)
+        """The model of a DPM correction ``u`` the schedule begins applying at ``t_begin``,
+        after ``applied`` on the same path."""
+        return MovingEstimate(
+            u, t_begin, itp, rate, servo_tau, lever, sigma_frame, still, prior, applied
+        )
 
     def cost_of_correcting(
         mean: NDArray[np.float64], sem: NDArray[np.float64], fixed: NDArray[np.float64]
@@ -174,19 +178,20 @@ def run_stepwise_cycle(
         measured afresh; one more small correction, if it needs it, is not counted)."""
         u = np.clip(mean, -u_max, u_max)
         if dpm:  # until the frames know the motion to its end (see MovingEstimate)
-            busy = begin(u).known_after() + MIN_FRAMES * frame_period
-        else:  # the move, what a FINE move takes beside (as last measured), the settling;
-            # and the frames at rest any decision needs
-            busy = move_time(u) + fine_overhead + settle_time(u) + MIN_FRAMES * frame_period
+            busy = begin(u).known_after()
+        else:  # the move, what a FINE move takes beside it (as last measured, the poll that
+            # sees it done included), the settling
+            busy = move_time(u) + fine_overhead + settle_time(u)
         after = RestEstimate(sigma_frame)
         after.prior, after.prior_var = mean, sem**2
         after.corrected(u, 0.0 if dpm else stop_sigma)
         left = sem.copy()  # the error expected after it
         left[:3] = np.hypot(left[:3], 0.0 if dpm else stop_sigma)
-        # Frames lost beside: the one that sees the execution done (polled once a frame), and
-        # the tracker's latency before the first frame exposed at rest arrives.
-        lost = (busy + latency) / frame_period + 1
-        return lost + frames_to_confirm(left, after.prior_var, sigma_frame, fixed, tol)
+        # Frames lost beside: the tracker's latency before the first frame exposed then
+        # arrives; then the frames that confirm, never fewer than a decision needs.
+        lost = (busy + latency) / frame_period
+        confirm = frames_to_confirm(left, after.prior_var, sigma_frame, fixed, tol)
+        return lost + max(confirm, MIN_FRAMES)
 
     def should_correct(
         mean: NDArray[np.float64], sem: NDArray[np.float64], fixed: NDArray[np.float64], n: int
@@ -295,6 +300,7 @@ def run_stepwise_cycle(
                 elif should_correct(mean, sem, sigma_taught, n):
                     refuse_unreachable(link, log, mean)
                     u = np.clip(mean, -u_max, u_max)
+                    applied = total.copy()  # the offsets on this path before this one
                     if dpm:  # within what DPM still allows on this path
                         u = np.clip(u, -u_max - total, u_max - total)
                         total += u
@@ -312,7 +318,7 @@ def run_stepwise_cycle(
                         # a servo updated once a period leads a continuous one by up to one).
                         t_begin = frame.t_delivery + itp / 4
                         prior = (estimate.prior, estimate.prior_var)
-                        moving = begin(u, t_begin, prior)
+                        moving = begin(u, t_begin, prior, applied)
                     continue
                 log.estimate(t, mean, u)
                 if reason != "timeout":

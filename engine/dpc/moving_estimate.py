@@ -34,8 +34,8 @@ from engine.dpc.rest_estimate import EXECUTION, ROTATION_LEVER
 from engine.geometry import matrix_to_wpr, wpr_to_matrix
 
 # Beyond this many frames on an axis its residuals' scatter is trusted over the known noise,
-# if larger.
-SCATTER_FRAMES = 8
+# if larger (as `RestEstimate` trusts a sample's scatter from three frames on).
+SCATTER_FRAMES = 2
 # The controller reports the offset consumed within the model's timing and once more that
 # (the poll's own transit) of the ramp's modelled end.
 PERIOD_SLACK = 1.0
@@ -76,6 +76,8 @@ class MovingEstimate:
             count [m, rad].
         prior: What was known of the error before, moved by the correction: mean and
             variance per axis (inf where nothing).
+        applied: The DPM offset already applied on this path before ``u`` [m, rad] (DPM turns
+            the tool by the sums of W, P, R over the path).
     """
 
     def __init__(
@@ -89,6 +91,7 @@ class MovingEstimate:
         floor: NDArray[np.float64],
         still: NDArray[np.float64],
         prior: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None,
+        applied: NDArray[np.float64] | None = None,
     ) -> None:
         self.u = np.array(u, dtype=np.float64)
         self.t_begin, self.timing = t_begin, timing
@@ -97,7 +100,10 @@ class MovingEstimate:
         self.lag_rot = float(np.linalg.norm(np.minimum(np.abs(self.u[3:]), rate[3:] * servo_tau)))
         self.chord = lever * self.lag_rot**2  # the bound on b
         self.duration = float((np.abs(self.u) / rate).max())  # the longest channel's ramp
-        self._R_u_T = wpr_to_matrix(*self.u[3:]).T
+        # DPM turns the tool by the W, P, R sums of the whole path's offsets as one rotation:
+        # those applied before this one, and this one's as it executes.
+        self.applied = np.zeros(6) if applied is None else np.array(applied, dtype=np.float64)
+        self._R_end_T = wpr_to_matrix(*(self.applied[3:] + self.u[3:])).T
         self.prior = prior if prior is not None else (np.zeros(6), np.full(6, np.inf))
         self.clear()
 
@@ -124,17 +130,17 @@ class MovingEstimate:
     def known_after(self) -> float:
         """How long after the modelled start every axis counts [s]: each channel's ramp and
         the timing (the ramp's end out of the shift's range), then the decay of its lag
-        until what the model leaves out of it is below ``still``: for a decaying lag L the
-        linear model in the shift misses L·(e^{T/τ} − 1 − T/τ) over a timing T, and the
-        execution misses `EXECUTION`·L (a bound, per axis: the cycle's own test bounds the
-        execution by the size of all the motion to come)."""
+        until what the model leaves out is below ``still``: for a decaying lag L the linear
+        model in the shift misses L·(e^{T/τ} − 1 − T/τ) over a timing T; the execution
+        misses `EXECUTION` of the whole group's lag (position, orientation), as in `add`."""
         size = np.abs(self.u)
         T = size / self.rate
         lag = self.rate * self.tau * (1 - np.exp(-T / self.tau))
         k = self.timing / self.tau
-        share = np.expm1(k) - k + EXECUTION
+        group = np.repeat([np.linalg.norm(lag[:3]), np.linalg.norm(lag[3:])], 3)
+        missed = lag * (np.expm1(k) - k) + EXECUTION * group
         with np.errstate(divide="ignore"):
-            decay = self.tau * np.log(np.maximum(lag * share / self.still, 1.0))
+            decay = self.tau * np.log(np.maximum(missed / self.still, 1.0))
         return float(np.max(np.where(size > 0, T + self.timing + decay, 0.0)))
 
     def remaining(self, t: float, shift: float = 0.0) -> NDArray[np.float64]:
@@ -198,8 +204,8 @@ class MovingEstimate:
     ) -> NDArray[np.float64]:
         """The orientation error at the end, from the measured error rotation ``R_e`` with
         ``rest`` still to come."""
-        done = wpr_to_matrix(*(self.u[3:] - rest[3:]))
-        return np.array(matrix_to_wpr(R_e @ done @ self._R_u_T))
+        done = wpr_to_matrix(*(self.applied[3:] + self.u[3:] - rest[3:]))
+        return np.array(matrix_to_wpr(R_e @ done @ self._R_end_T))
 
     def _solve(self, var: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         mean0, var0 = self.prior
@@ -227,11 +233,16 @@ class MovingEstimate:
         theta, cov = self._solve(var)
         # Where an axis's residuals scatter more than the tracker's known noise, trust them.
         rss = self._yy - 2 * self._c @ theta + np.einsum("j,ijk,k->i", theta, self._A, theta)
-        dof = np.maximum(self._n - 2, 1)
+        # Degrees of freedom left on each axis: its frames less what the fit spent on them
+        # (the trace of that axis's share of the hat matrix).
+        spent = np.einsum("ijk,kj->i", self._A, cov) / var
+        dof = np.maximum(self._n - spent, 1.0)
         excess = np.where(self._n > SCATTER_FRAMES, np.maximum(rss, 0.0) / dof / var, 1.0)
         if np.any(excess > 1.0):
             theta, cov = self._solve(var * np.maximum(excess, 1.0))
-        out_var = np.array(np.diag(cov)[:6], dtype=np.float64)
+        # What a counted frame's model may leave out (below ``still``) may lean the same way
+        # on every frame: it does not average out.
+        out_var = np.array(np.diag(cov)[:6], dtype=np.float64) + self.still**2
         unknown = (self._n == 0) & ~np.isfinite(self.prior[1])
         out_var[unknown] = np.inf
         return theta[:6], out_var
