@@ -29,6 +29,8 @@ from __future__ import annotations
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.linalg.lapack import dpotrf as _potrf
+from scipy.linalg.lapack import dpotri as _potri
 
 from engine.dpc.rest_estimate import EXECUTION, ROTATION_LEVER
 from engine.geometry import matrix_to_wpr, wpr_to_matrix
@@ -40,6 +42,7 @@ SCATTER_FRAMES = 2
 # (the poll's own transit) of the ramp's modelled end.
 PERIOD_SLACK = 1.0
 N_PARAMS = 19  # e (6), delta, M (9), b (3)
+_E, _M, _B = np.arange(6), np.arange(7, 16), np.arange(16, 19)  # their indices
 _H = 1e-5  # [s] step of the numerical derivative in time
 
 
@@ -117,6 +120,9 @@ class MovingEstimate:
         self._c = np.zeros((6, N_PARAMS))
         self._yy = np.zeros(6)
         self._n = np.zeros(6, dtype=int)
+        self._H = np.zeros((N_PARAMS, N_PARAMS))  # sum of the axes' A, each over its floor²
+        self._G = np.zeros(N_PARAMS)
+        self._P0, self._g0 = self._prior_terms()
         self.n_known = 0  # frames that counted on every axis
 
     def as_modelled(self, t: float, done: bool) -> bool:
@@ -185,14 +191,18 @@ class MovingEstimate:
         # Each axis's equation: its own final error, the shift, and for a position axis its
         # row of M and its chord coefficient.
         X = np.zeros((6, N_PARAMS))
-        X[np.arange(6), np.arange(6)] = 1.0
+        X[_E, _E] = 1.0
         X[:, 6] = v
         for i in range(3):
             X[i, 7 + 3 * i : 10 + 3 * i] = rho
             X[i, 16 + i] = s
         idx = np.flatnonzero(counts)
-        self._A[idx] += X[idx, :, None] * X[idx, None, :]
+        outer = X[idx, :, None] * X[idx, None, :]
+        self._A[idx] += outer
         self._c[idx] += X[idx] * y[idx, None]
+        w = 1 / self.floor[idx] ** 2
+        self._H += np.tensordot(w, outer, axes=1)
+        self._G += w @ (X[idx] * y[idx, None])
         self._yy[idx] += y[idx] ** 2
         self._n[idx] += 1
         known = bool(counts.all())
@@ -207,30 +217,47 @@ class MovingEstimate:
         done = wpr_to_matrix(*(self.applied[3:] + self.u[3:] - rest[3:]))
         return np.array(matrix_to_wpr(R_e @ done @ self._R_end_T))
 
-    def _solve(self, var: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    def _prior_terms(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """The priors' precision and information vector (fixed until the prior changes)."""
         mean0, var0 = self.prior
         precision = np.zeros((N_PARAMS, N_PARAMS))
         g = np.zeros(N_PARAMS)
         known = np.isfinite(var0)
         p_e = np.where(known, 1 / np.where(known, var0, 1.0), 0.0)
-        precision[np.arange(6), np.arange(6)] = p_e
+        precision[_E, _E] = p_e
         g[:6] = p_e * np.where(known, mean0, 0.0)
         precision[6, 6] = self.timing**-2
-        precision[np.arange(7, 16), np.arange(7, 16)] = ROTATION_LEVER**-2
-        precision[np.arange(16, 19), np.arange(16, 19)] = max(self.chord, 1e-12) ** -2
-        precision += np.tensordot(1 / var, self._A, axes=1)
-        g += (self._c / var[:, None]).sum(axis=0)
+        precision[_M, _M] = ROTATION_LEVER**-2
+        precision[_B, _B] = max(self.chord, 1e-12) ** -2
         # Axes never seen nor known before stay unknown: keep the system solvable.
-        blind = precision[np.arange(6), np.arange(6)] == 0
-        precision[np.flatnonzero(blind), np.flatnonzero(blind)] = 1.0
-        cov = np.asarray(np.linalg.inv(precision), dtype=np.float64)
+        precision[_E[~known], _E[~known]] = 1e-30
+        return precision, g
+
+    def _solve(
+        self, inflate: NDArray[np.float64] | None = None
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """The fit's parameters and covariance, each axis's noise the known floor (times
+        ``inflate``, per axis, where its residuals scatter more)."""
+        precision = self._P0 + self._H
+        g = self._g0 + self._G
+        if inflate is not None:
+            for i in np.flatnonzero(inflate > 1.0):  # take back part of that axis's weight
+                w = (1 - 1 / inflate[i]) / self.floor[i] ** 2
+                precision -= w * self._A[i]
+                g -= w * self._c[i]
+        # Cholesky: the precision is symmetric positive definite (every prior is proper).
+        c, info = _potrf(precision, lower=False, clean=False)
+        if info != 0:
+            raise np.linalg.LinAlgError(f"moving estimate's precision not positive ({info})")
+        inv, _ = _potri(c, lower=False)
+        cov = np.triu(inv) + np.triu(inv, 1).T
         theta: NDArray[np.float64] = cov @ g
         return theta, cov
 
     def value(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """The final error per axis and its variance (inf where nothing is known)."""
         var = self.floor**2
-        theta, cov = self._solve(var)
+        theta, cov = self._solve()
         # Where an axis's residuals scatter more than the tracker's known noise, trust them.
         rss = self._yy - 2 * self._c @ theta + np.einsum("j,ijk,k->i", theta, self._A, theta)
         # Degrees of freedom left on each axis: its frames less what the fit spent on them
@@ -239,7 +266,7 @@ class MovingEstimate:
         dof = np.maximum(self._n - spent, 1.0)
         excess = np.where(self._n > SCATTER_FRAMES, np.maximum(rss, 0.0) / dof / var, 1.0)
         if np.any(excess > 1.0):
-            theta, cov = self._solve(var * np.maximum(excess, 1.0))
+            theta, cov = self._solve(excess)
         # What a counted frame's model may leave out (below ``still``) may lean the same way
         # on every frame: it does not average out.
         out_var = np.array(np.diag(cov)[:6], dtype=np.float64) + self.still**2
