@@ -289,11 +289,13 @@ def _presets(root: Table) -> dict[str, DpcPreset]:
             pr_settle=t.number("pr_settle_s", lo=0, hi=10),
         )
         if out[name].filter == "stepwise":
-            sigma_pos = t.number("frame_sigma_mm", lo=0, lo_open=True, hi=1) * MM
-            sigma_rot = t.number("frame_sigma_deg", lo=0, lo_open=True, hi=1) * DEG
+            # Per axis of the user frame (x, y, z; w, p, r): the tracker's noise is not
+            # isotropic.
+            sigma_pos = t.vector("frame_sigma_mm", 3, lo=1e-6, hi=1) * MM
+            sigma_rot = t.vector("frame_sigma_deg", 3, lo=1e-6, hi=1) * DEG
             out[name] = replace(
                 out[name],
-                frame_sigma=np.array([sigma_pos] * 3 + [sigma_rot] * 3),
+                frame_sigma=np.concatenate([sigma_pos, sigma_rot]),
                 lever=t.number("lever_mm", lo=0, lo_open=True, hi=5000) * MM,
             )
     return out

@@ -62,10 +62,11 @@ def workpiece_centroid(cell: SimCell) -> NDArray[np.float64]:
 
 
 def frame_noise(robot: str | CellSpec, frames: int = 300, seed: int = 0) -> NDArray[np.float64]:
-    """One frame's scatter of a cycle's error at rest where the pose was taught, the worst
-    position and the worst rotation axis (x, y, z [m], w, p, r [rad]): the workpiece as the
-    stepwise cycle estimates it, so the tool's noise (and the workpiece's position at its
-    centroid) is what is left. The cell files' ``frame_sigma`` floors come from this."""
+    """One frame's scatter of a cycle's error at rest where the pose was taught, per axis
+    (x, y, z [m], w, p, r [rad]): the workpiece as the stepwise cycle estimates it, so the
+    tool's noise (and the workpiece's position at its centroid) is what is left. The cell
+    files' ``frame_sigma`` floors come from this (the tracker's noise is not isotropic: its
+    depth axis is the noisiest, and the user frame's axes see it in different shares)."""
     cell = SimCell(robot, seed=seed)
     stream = SimTrackerStream(cell)
     taught = teach(stream, workpiece_centroid=workpiece_centroid(cell))
@@ -78,8 +79,8 @@ def frame_noise(robot: str | CellSpec, frames: int = 300, seed: int = 0) -> NDAr
         T_C_T, T_C_W = frame.pose("tool"), frame.pose("workpiece")
         if T_C_T is not None and T_C_W is not None:
             errors.append(cycle_error(T_C_T, workpiece.update(T_C_W), taught, R_C_U))
-    sd = np.array(errors).std(axis=0, ddof=1)
-    return np.repeat([sd[:3].max(), sd[3:].max()], 3)
+    sd: NDArray[np.float64] = np.array(errors).std(axis=0, ddof=1)
+    return sd
 
 
 def displaced(T_U_des: NDArray[np.float64], error: NDArray[np.float64]) -> NDArray[np.float64]:
