@@ -29,8 +29,6 @@ from __future__ import annotations
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.linalg.lapack import dpotrf as _potrf
-from scipy.linalg.lapack import dpotri as _potri
 
 from engine.dpc.rest_estimate import EXECUTION, ROTATION_LEVER
 from engine.geometry import matrix_to_wpr, wpr_to_matrix
@@ -245,12 +243,9 @@ class MovingEstimate:
                 w = (1 - 1 / inflate[i]) / self.floor[i] ** 2
                 precision -= w * self._A[i]
                 g -= w * self._c[i]
-        # Cholesky: the precision is symmetric positive definite (every prior is proper).
-        c, info = _potrf(precision, lower=False, clean=False)
-        if info != 0:
-            raise np.linalg.LinAlgError(f"moving estimate's precision not positive ({info})")
-        inv, _ = _potri(c, lower=False)
-        cov = np.triu(inv) + np.triu(inv, 1).T
+        # numpy's inverse, not scipy's LAPACK: the latter's own BLAS threads spin beside
+        # another process's (the benchmark's two workers took 2.3 times as long).
+        cov = np.asarray(np.linalg.inv(precision), dtype=np.float64)
         theta: NDArray[np.float64] = cov @ g
         return theta, cov
 
