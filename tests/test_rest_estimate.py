@@ -14,6 +14,8 @@ from engine.sim.cell import SimCell
 from engine.sim.experiment import workpiece_centroid
 from engine.sim.links import SimTrackerStream
 
+DEG = np.pi / 180
+
 
 def test_frames_alone_give_their_mean_and_standard_error() -> None:
     rng = np.random.default_rng(0)
@@ -97,3 +99,61 @@ def test_on_the_same_frames_it_beats_equation_5() -> None:
     assert len(e_paper) == 40
     assert rms_best.max() < 0.5 * rms_paper.max(), (rms_best, rms_paper)
     assert np.linalg.norm(rms_best) < 0.6 * np.linalg.norm(rms_paper)
+
+
+def test_frames_to_confirm_each_is_frames_to_confirm_row_by_row() -> None:
+    from engine.dpc.rest_estimate import frames_to_confirm, frames_to_confirm_each
+
+    rng = np.random.default_rng(3)
+    tol = np.array([50e-6] * 3 + [0.05 * DEG] * 3)
+    sigma = np.array([45e-6, 32e-6, 35e-6, 0.01 * DEG, 0.014 * DEG, 0.009 * DEG])
+    fixed = np.full(6, 2e-6)
+    var = (sigma / 3) ** 2
+    errors = rng.normal(0.0, 1.0, (50, 6)) * tol / 2
+    each = frames_to_confirm_each(errors, var, sigma, fixed, tol)
+    one = [frames_to_confirm(e, var, sigma, fixed, tol) for e in errors]
+    np.testing.assert_array_equal(np.isinf(each), np.isinf(one))
+    np.testing.assert_allclose(each[np.isfinite(each)], np.array(one)[np.isfinite(one)])
+
+
+def test_another_stop_is_worth_it_for_a_bad_landing_not_for_a_good_one() -> None:
+    # The M-20iA without DPM: a stop scatters 0.022 mm per axis, a frame 0.032-0.045 mm. A
+    # landing measured at 0.005 mm is kept; one at 0.045 mm (a few hundred frames to confirm
+    # at 3σ) is left for a new stop; and the dearer a stop, the worse a landing it keeps.
+    from engine.dpc.rest_estimate import another_stop_sooner
+
+    tol = np.array([50e-6] * 3 + [0.05 * DEG] * 3)
+    sigma = np.array([45e-6, 32e-6, 35e-6, 0.01 * DEG, 0.014 * DEG, 0.009 * DEG])
+    fixed = np.full(6, 3e-6)
+    var = (sigma / np.sqrt(8)) ** 2  # eight frames at rest
+    landing = var + np.array([22e-6] * 3 + [0.0] * 3) ** 2 + (1e-7) ** 2
+
+    def reroll(x: float, cost: float = 7.0) -> bool:
+        mean = np.array([x, 0.0, 0.0, 0.0, 0.0, 0.0])
+        return another_stop_sooner(mean, var, landing, cost, sigma, fixed, tol)
+
+    assert not reroll(5e-6) and reroll(45e-6)
+    middling = [x * 1e-6 for x in range(5, 150)]
+    cheap = next(x for x in middling if reroll(x, 3.0))
+    dear = next(x for x in middling if reroll(x, 30.0))
+    assert cheap < dear
+    # After a large move the next landing carries that move's execution error (0.3 mm): no
+    # landing would confirm as it is, so this is not a choice between stops.
+    big = landing + np.array([0.3e-3] * 3 + [0.0] * 3) ** 2
+    assert another_stop_sooner(np.zeros(6), var, big, 7.0, sigma, fixed, tol) is None
+
+
+def test_the_bail_out_fixed_point_is_the_iterations_limit() -> None:
+    # V = mean(min(F, K + V)) solved exactly, against iterating it from below to its limit.
+    from engine.dpc.rest_estimate import _bail_out_fixed_point
+
+    rng = np.random.default_rng(1)
+    for _ in range(5):
+        frames = rng.exponential(40, 256)
+        frames[rng.random(256) < 0.3] = np.inf  # landings no number of frames confirms
+        bail = float(rng.uniform(5, 30))
+        v = 0.0
+        for _ in range(5000):
+            v = float(np.mean(np.minimum(frames, bail + v)))
+        assert _bail_out_fixed_point(frames, bail) == pytest.approx(v, rel=1e-9)
+    assert _bail_out_fixed_point(np.full(8, np.inf), 10.0) == float("inf")

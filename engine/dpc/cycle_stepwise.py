@@ -45,7 +45,12 @@ from engine.dpc.loop import (
     timed_frames,
 )
 from engine.dpc.moving_estimate import MovingEstimate
-from engine.dpc.rest_estimate import CONFIDENCE, RestEstimate, frames_to_confirm
+from engine.dpc.rest_estimate import (
+    CONFIDENCE,
+    RestEstimate,
+    another_stop_sooner,
+    frames_to_confirm,
+)
 from engine.dpc.result import CycleResult
 from engine.dpc.settings import DpcSettings
 from engine.errors import ControllerAlarm, InputError
@@ -196,12 +201,28 @@ def run_stepwise_cycle(
     def should_correct(
         mean: NDArray[np.float64], sem: NDArray[np.float64], fixed: NDArray[np.float64], n: int
     ) -> bool:
-        """Correct now: it is expected to confirm convergence sooner than more frames; or
-        neither can confirm (the workpiece not yet known well enough) and the error is
-        surely there; or the cap of frames is reached (correct what is left)."""
+        """Correct now: it is expected to confirm convergence sooner than more frames (without
+        DPM, averaged over where the FINE stops may land: `another_stop_sooner`); or neither
+        can confirm (the workpiece not yet known well enough) and the error is surely there;
+        or the cap of frames is reached (correct what is left)."""
+        if n >= settings.filter_length:
+            return True
         wait = frames_to_confirm(mean, sem**2, sigma_frame, fixed, tol)
         cost = cost_of_correcting(mean, sem, fixed)
-        if cost < wait or n >= settings.filter_length:
+        if not dpm and np.isfinite(cost):
+            # A FINE stop lands anywhere in the arm's scatter: weigh where this one and the
+            # next may truly be, not one sigma of each.
+            u = np.clip(mean, -u_max, u_max)
+            stop_cost = (move_time(u) + fine_overhead + settle_time(u) + latency) / frame_period
+            after = RestEstimate(sigma_frame)
+            after.prior, after.prior_var = mean, sem**2
+            after.corrected(u, stop_sigma)
+            choice = another_stop_sooner(
+                mean, sem**2, after.prior_var, stop_cost, sigma_frame, fixed, tol
+            )
+            if choice is not None:
+                return choice
+        if cost < wait:
             return True
         return bool(np.isinf(cost) and np.any(np.abs(mean) > CONFIDENCE * sem))
 

@@ -40,6 +40,79 @@ def frames_to_confirm(
     return float(np.max(np.maximum(sigma_frame**2 * (1 / room - 1 / var), 0.0)))
 
 
+def frames_to_confirm_each(
+    errors: NDArray[np.float64],
+    var: NDArray[np.float64],
+    sigma_frame: NDArray[np.float64],
+    sigma_fixed: NDArray[np.float64],
+    tol: NDArray[np.float64],
+) -> NDArray[np.float64]:
+    """`frames_to_confirm` for each row of ``errors`` (k × 6) at once."""
+    margin = (tol - np.abs(errors)) / CONFIDENCE
+    room = margin**2 - sigma_fixed**2
+    ok = np.all((margin > 0) & (room > 0), axis=1)
+    safe = np.where(room > 0, room, 1.0)
+    need = np.max(np.maximum(sigma_frame**2 * (1 / safe - 1 / var), 0.0), axis=1)
+    return np.where(ok, need, np.inf)
+
+
+# Where a FINE stop may land, per axis, in units of its scatter: a fixed quadrature of the
+# normal distribution (seeded: every run decides the same way on the same frames).
+LANDINGS = np.random.default_rng(0).standard_normal((256, 6))
+
+
+def _bail_out_fixed_point(frames: NDArray[np.float64], bail: float) -> float:
+    """V with V = mean(min(frames, bail + V)), exactly: with the k smallest below the cap
+    bail + V, V = (their sum + (N − k)·bail) / k; the k whose cap falls between its k-th and
+    (k+1)-th smallest is the one (inf when no landing is ever confirmed)."""
+    f = np.sort(frames)
+    n = len(f)
+    k = np.arange(1, n + 1)
+    finite = np.isfinite(f)
+    below = np.cumsum(np.where(finite, f, 0.0))
+    v = (below + (n - k) * bail) / k
+    cap = bail + v
+    upper = np.append(f[1:], np.inf)
+    fits = finite & (f < cap) & (cap <= upper)
+    return float(v[np.argmax(fits)]) if fits.any() else float("inf")
+
+
+def another_stop_sooner(
+    mean: NDArray[np.float64],
+    var: NDArray[np.float64],
+    landing_var: NDArray[np.float64],
+    stop_cost: float,
+    sigma_frame: NDArray[np.float64],
+    sigma_fixed: NDArray[np.float64],
+    tol: NDArray[np.float64],
+) -> bool | None:
+    """Without DPM, whether correcting now (a new FINE stop) is expected to confirm
+    convergence in fewer frames than staying with where the arm stands; None when a new
+    stop's landings would not confirm as they are (a large correction, whose execution error
+    needs a further one: not a choice between stops).
+
+    Every stop lands somewhere in the arm's scatter, so both sides are averages over where
+    the error truly is: here, over the estimate's posterior N(``mean``, ``var``); after a new
+    stop, over N(0, ``landing_var``) (the estimate's error and the stop's scatter). Either way
+    a landing that turns out bad is corrected again once its frames have told it (the frames
+    that know it to half its scatter), at ``stop_cost`` frames and the expected frames of a
+    fresh landing, V, the fixed point of V = E[min(frames to confirm a landing, judge + cost +
+    V)]."""
+    land = np.sqrt(landing_var)
+    judge = float(np.max(3 * sigma_frame[:3] ** 2 / landing_var[:3]))
+    fresh = np.maximum(
+        frames_to_confirm_each(land * LANDINGS, landing_var, sigma_frame, sigma_fixed, tol), 2.0
+    )
+    v = _bail_out_fixed_point(fresh, judge + stop_cost)
+    if not np.isfinite(v):
+        return None  # no landing of such a stop confirms as is: not a choice between stops
+    here = frames_to_confirm_each(
+        mean + np.sqrt(var) * LANDINGS, var, sigma_frame, sigma_fixed, tol
+    )
+    stay = float(np.mean(np.minimum(here, judge + stop_cost + v)))
+    return stop_cost + v < stay
+
+
 class RestEstimate:
     """Per-axis estimate of the error while the robot is at rest, carried over corrections.
 
