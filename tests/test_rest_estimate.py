@@ -118,21 +118,22 @@ def test_frames_to_confirm_each_is_frames_to_confirm_row_by_row() -> None:
 
 def test_another_stop_is_worth_it_for_a_bad_landing_not_for_a_good_one() -> None:
     # The M-20iA without DPM: a stop scatters 0.022 mm per axis, a frame 0.032-0.045 mm. A
-    # landing measured at 0.005 mm is kept; one at 0.045 mm (a few hundred frames to confirm
-    # at 3σ) is left for a new stop; and the dearer a stop, the worse a landing it keeps.
+    # landing measured at 0.005 mm is kept; one at 0.06 mm (outside: no number of frames
+    # confirms it) is left for a new stop; and the dearer a stop, the worse a landing it
+    # keeps.
     from engine.dpc.rest_estimate import another_stop_sooner
 
     tol = np.array([50e-6] * 3 + [0.05 * DEG] * 3)
     sigma = np.array([45e-6, 32e-6, 35e-6, 0.01 * DEG, 0.014 * DEG, 0.009 * DEG])
     fixed = np.full(6, 3e-6)
-    var = (sigma / np.sqrt(8)) ** 2  # eight frames at rest
+    var = (sigma / np.sqrt(30)) ** 2  # thirty frames at rest: the aim is good
     landing = var + np.array([22e-6] * 3 + [0.0] * 3) ** 2 + (1e-7) ** 2
 
     def reroll(x: float, cost: float = 7.0) -> bool:
         mean = np.array([x, 0.0, 0.0, 0.0, 0.0, 0.0])
         return another_stop_sooner(mean, var, landing, cost, sigma, fixed, tol)
 
-    assert not reroll(5e-6) and reroll(45e-6)
+    assert not reroll(5e-6) and reroll(60e-6)
     middling = [x * 1e-6 for x in range(5, 150)]
     cheap = next(x for x in middling if reroll(x, 3.0))
     dear = next(x for x in middling if reroll(x, 30.0))
@@ -157,3 +158,22 @@ def test_the_bail_out_fixed_point_is_the_iterations_limit() -> None:
             v = float(np.mean(np.minimum(frames, bail + v)))
         assert _bail_out_fixed_point(frames, bail) == pytest.approx(v, rel=1e-9)
     assert _bail_out_fixed_point(np.full(8, np.inf), 10.0) == float("inf")
+
+
+def test_a_new_stop_waits_for_the_frames_that_aim_it() -> None:
+    # After two frames a landing estimated 0.12 mm out is known to 0.03 mm: a stop aimed with
+    # that lands with 0.039 mm scatter, one aimed after eight more frames with 0.027; so the
+    # rule waits for them. With sixteen frames it stops again at once.
+    from engine.dpc.rest_estimate import another_stop_sooner
+
+    tol = np.array([50e-6] * 3 + [0.05 * DEG] * 3)
+    sigma = np.array([45e-6, 32e-6, 35e-6, 0.01 * DEG, 0.014 * DEG, 0.009 * DEG])
+    fixed = np.full(6, 3e-6)
+    mean = np.array([120e-6, 0.0, 0.0, 0.0, 0.0, 0.0])
+
+    def reroll(frames: int) -> bool | None:
+        var = sigma**2 / frames
+        landing = var + np.array([22e-6] * 3 + [0.0] * 3) ** 2
+        return another_stop_sooner(mean, var, landing, 7.0, sigma, fixed, tol)
+
+    assert reroll(2) is False and reroll(16) is True

@@ -59,6 +59,9 @@ def frames_to_confirm_each(
 # Where a FINE stop may land, per axis, in units of its scatter: a fixed quadrature of the
 # normal distribution (seeded: every run decides the same way on the same frames).
 LANDINGS = np.random.default_rng(0).standard_normal((256, 6))
+# Before a new stop, whether waiting this many more frames first would aim it better (a
+# doubling ladder: the estimate's error halves every fourfold).
+LOOK_AHEAD = (2, 4, 8)
 
 
 def _bail_out_fixed_point(frames: NDArray[np.float64], bail: float) -> float:
@@ -97,20 +100,42 @@ def another_stop_sooner(
     a landing that turns out bad is corrected again once its frames have told it (the frames
     that know it to half its scatter), at ``stop_cost`` frames and the expected frames of a
     fresh landing, V, the fixed point of V = E[min(frames to confirm a landing, judge + cost +
-    V)]."""
-    land = np.sqrt(landing_var)
-    judge = float(np.max(3 * sigma_frame[:3] ** 2 / landing_var[:3]))
-    fresh = np.maximum(
-        frames_to_confirm_each(land * LANDINGS, landing_var, sigma_frame, sigma_fixed, tol), 2.0
-    )
-    v = _bail_out_fixed_point(fresh, judge + stop_cost)
+    V)]. A new stop is put off while a few more frames first would aim it better."""
+    v, judge = _fresh_landing(landing_var, stop_cost, sigma_frame, sigma_fixed, tol)
     if not np.isfinite(v):
         return None  # no landing of such a stop confirms as is: not a choice between stops
     here = frames_to_confirm_each(
         mean + np.sqrt(var) * LANDINGS, var, sigma_frame, sigma_fixed, tol
     )
     stay = float(np.mean(np.minimum(here, judge + stop_cost + v)))
-    return stop_cost + v < stay
+    if stop_cost + v >= stay:
+        return False
+    # A new stop, but perhaps after a few more frames: they aim it better (the estimate's own
+    # error is part of where it lands), at the price of waiting for them.
+    for k in LOOK_AHEAD:
+        var_k = 1 / (1 / var + k / sigma_frame**2)
+        v_k, _ = _fresh_landing(landing_var - var + var_k, stop_cost, sigma_frame, sigma_fixed, tol)
+        if k + v_k < v:
+            return False
+    return True
+
+
+def _fresh_landing(
+    landing_var: NDArray[np.float64],
+    stop_cost: float,
+    sigma_frame: NDArray[np.float64],
+    sigma_fixed: NDArray[np.float64],
+    tol: NDArray[np.float64],
+) -> tuple[float, float]:
+    """The expected frames to confirm from a new stop landing with ``landing_var``, a bad
+    landing corrected again (V), and the frames that tell a landing (that know it to half
+    its scatter)."""
+    judge = float(np.max(3 * sigma_frame[:3] ** 2 / landing_var[:3]))
+    land = np.sqrt(landing_var)
+    fresh = np.maximum(
+        frames_to_confirm_each(land * LANDINGS, landing_var, sigma_frame, sigma_fixed, tol), 2.0
+    )
+    return _bail_out_fixed_point(fresh, judge + stop_cost), judge
 
 
 class RestEstimate:
