@@ -248,3 +248,55 @@ def test_the_model_of_the_motion_is_the_simulated_controllers(robot: str) -> Non
             mean, _ = est.value()
         assert est.n_known >= 2
         assert np.all(np.abs(mean) <= 2 * STILL), mean / STILL
+
+
+def test_a_servo_tail_gives_where_the_decay_ends_within_its_standard_error() -> None:
+    from engine.dpc.moving_estimate import TAIL_SHARE, ServoTail
+
+    z = []
+    for seed in range(40):
+        rng = np.random.default_rng(seed)
+        a = rng.normal(0.0, 0.1e-3, 6) * np.array([1] * 3 + [0.3] * 3)
+        c = rng.normal(0.0, 2e-3, 6) * np.array([1] * 3 + [0.1] * 3)
+        tail = ServoTail(0.0, TAU, FLOOR)
+        times = np.arange(-0.2, 0.3, 1 / 29) + rng.uniform(0, 1 / 29)
+        for t in times:
+            e = a + c * np.exp(-t / TAU) * (t > 0) + rng.normal(0.0, FLOOR)
+            tail.add(t, e)
+        # Only the frames once the end's lag is down to TAIL_SHARE count.
+        assert tail.frames == np.sum((times > 0) & (np.exp(-times / TAU) <= TAIL_SHARE))
+        value = tail.value()
+        assert value is not None
+        mean, var = value
+        z.append((mean - a) / np.sqrt(var))
+    z = np.array(z)
+    assert np.all(np.abs(z) < 4.0) and 0.7 < np.sqrt(np.mean(z**2)) < 1.3
+    assert ServoTail(0.0, TAU, FLOOR).value() is None
+
+
+def test_the_servo_tail_of_a_simulated_linear_move_ends_where_the_move_does() -> None:
+    # The controller's own pose (encoders: no tracker noise, no FINE stop, which the encoders
+    # do not see) through a 36 mm, 8° move on the M-20iA: the fit ends at the target, to
+    # what its first-order model leaves out.
+    from engine.dpc.moving_estimate import ServoTail
+    from engine.geometry import apply_pose_error, pose_error
+    from engine.robot.motion import Trapezoid
+
+    cell = SimCell("m20ia", seed=0)
+    link, ctl = SimRobotLink(cell), cell.spec.controller
+    u = np.array([7e-3, -20e-3, 25e-3, 6 * DEG, -8 * DEG, 2 * DEG])
+    target = apply_pose_error(link.read_pose(), u, np.eye(3))
+    t0 = cell.now
+    link.write_pr(1, target)
+    link.move_pr(1, 0.1)
+    lin = Trapezoid.plan(float(np.linalg.norm(u[:3])), 0.1, ctl.linear_accel)
+    rot = Trapezoid.plan(float(np.linalg.norm(u[3:])), ctl.rotation_speed, ctl.rotation_accel)
+    tail = ServoTail(t0 + max(lin.duration, rot.duration) + 2 * ctl.itp, ctl.servo_tau, FLOOR)
+    t = t0 + 0.01
+    while cell.controller.moving:
+        cell.advance_to(t)
+        tail.add(t, pose_error(cell.controller.current_pose(), target, np.eye(3)))
+        t += 1 / 29
+    value = tail.value()
+    assert value is not None and tail.frames >= 3
+    assert np.all(np.abs(value[0]) <= STILL), value[0] / STILL

@@ -44,9 +44,10 @@ from engine.dpc.loop import (
     refuse_unreachable,
     timed_frames,
 )
-from engine.dpc.moving_estimate import MovingEstimate
+from engine.dpc.moving_estimate import MovingEstimate, ServoTail
 from engine.dpc.rest_estimate import (
     CONFIDENCE,
+    EXECUTION,
     RestEstimate,
     another_stop_sooner,
     frames_to_confirm,
@@ -251,6 +252,8 @@ def run_stepwise_cycle(
         # rest after it, estimate the error it leaves (PR moves: frames at rest only).
         moving: MovingEstimate | None = None
         t_sent = -np.inf  # when the last correction was decided
+        tail: ServoTail | None = None  # a large PR move's servo decay, fitted from its frames
+        decide_now = False  # decide on the fit's value at the move's end
         # What a FINE move takes beside its motion (the calls, the in-position wait, the
         # controller's settling, the poll that sees it done): the cell's figure until one
         # move has measured it.
@@ -267,6 +270,7 @@ def run_stepwise_cycle(
                     estimate, epoch = RestEstimate(sigma_frame), workpiece.epoch
                     if moving is not None:
                         moving.clear(forget_prior=True)
+                    tail = None
                 if sent is not None:
                     # Executing: poll once a frame; once done, wait out the settling, unless
                     # the model of the motion takes the frames.
@@ -280,14 +284,31 @@ def run_stepwise_cycle(
                     if not done:
                         if moving is not None and e is not None:
                             moving.add(frame.t_exposure, e)
+                        if tail is not None and e is not None:
+                            tail.add(frame.t_exposure, e)
                         continue
                     t_ready = frame.t_delivery + settle_time(sent)
                     if not dpm:  # what the move took beside its motion: calls, FINE, polling
                         fine_overhead = max(frame.t_delivery - t_sent - move_time(sent), 0.0)
                     sent = None
+                    if tail is not None:
+                        # Where the move ended but for the FINE stop's scatter, which the
+                        # frames at rest will measure: what they start from, and enough to
+                        # decide on now when another move is sure anyway.
+                        fitted = tail.value()
+                        tail = None
+                        if fitted is not None:
+                            estimate = RestEstimate(sigma_frame)
+                            estimate.prior = fitted[0]
+                            estimate.prior_var = fitted[1] + np.repeat([stop_sigma**2, 0.0], 3)
+                            decide_now = True
                 if e is None:
                     continue  # no decision on a frame without both models
-                if moving is not None:
+                if decide_now:
+                    decide_now = False
+                    mean, sem = estimate.value()
+                    var, n = sem**2, 0
+                elif moving is not None:
                     moving.add(frame.t_exposure, e)
                     if moving.n_known < MIN_FRAMES:
                         continue  # part of the arm's remaining motion still unmodelled
@@ -340,6 +361,13 @@ def run_stepwise_cycle(
                         t_begin = frame.t_delivery + itp / 4
                         prior = (estimate.prior, estimate.prior_var)
                         moving = begin(u, t_begin, prior, applied)
+                    elif EXECUTION * np.linalg.norm(u[:3]) >= stop_sigma:
+                        # A move large enough that its execution error, not the FINE stop's
+                        # scatter, is what it leaves: its servo tail tells where it ends.
+                        # The profile ends its planned duration after the calls that start
+                        # it and the next period (two periods, late rather than early).
+                        t_end = frame.t_delivery + move_time(u) + 2 * itp
+                        tail = ServoTail(t_end, servo_tau, sigma_frame)
                     continue
                 log.estimate(t, mean, u)
                 if reason != "timeout":

@@ -268,3 +268,55 @@ class MovingEstimate:
         unknown = (self._n == 0) & ~np.isfinite(self.prior[1])
         out_var[unknown] = np.inf
         return theta[:6], out_var
+
+
+# The servo tail's frames count once this share of the lag at the profile's end is left (1.2
+# servo time constants): the path's chord, second order in the lag, is then under a tenth of
+# its size at the end (a few µm at most: 2.6 µm for the M-20iA's 0.2°, measured).
+TAIL_SHARE = 0.3
+TAIL_FRAMES = 3  # a line through fewer is no fit
+
+
+class ServoTail:
+    """Where a linear move (L PR[i] FINE) ends, from the frames of its servo tail.
+
+    When the controller's profile has ended, every joint's command stands still and its lag
+    decays with the servo's time constant: to first order in the lag the TCP's remaining
+    motion does too, the same exponential on every axis, whatever the path and the joints'
+    share of it. So per axis the error is a + c·exp(−(t − t_end)/τ), a linear fit in (a, c)
+    with no model of the path, the profile's shape or the start's timing (a later end only
+    scales c). What the fit cannot know is the FINE stop's landing, drawn when the move is
+    done: a is where the move ended before it.
+
+    Args:
+        t_end: When the profile ends [s, the frames' clock]; frames before it are not used.
+        servo_tau: The arm's servo time constant [s].
+        floor: One frame's noise of the error, per axis.
+    """
+
+    def __init__(self, t_end: float, servo_tau: float, floor: NDArray[np.float64]) -> None:
+        self.t_end, self.tau, self.floor = t_end, servo_tau, floor
+        self._x: list[float] = []
+        self._y: list[NDArray[np.float64]] = []
+
+    def add(self, t: float, e: NDArray[np.float64]) -> None:
+        """A frame exposed at ``t`` with the measured error ``e``."""
+        x = float(np.exp(-(t - self.t_end) / self.tau))
+        if t > self.t_end and x <= TAIL_SHARE:
+            self._x.append(x)
+            self._y.append(np.array(e, dtype=np.float64))
+
+    @property
+    def frames(self) -> int:
+        return len(self._x)
+
+    def value(self) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
+        """The error where the move ends (before its FINE stop) and its variance per axis,
+        or None with too few frames."""
+        if len(self._x) < TAIL_FRAMES:
+            return None
+        X = np.column_stack([np.ones(len(self._x)), self._x])
+        XtX_inv = np.linalg.inv(X.T @ X)
+        coef = XtX_inv @ X.T @ np.array(self._y)
+        a: NDArray[np.float64] = coef[0]
+        return a, XtX_inv[0, 0] * self.floor**2
