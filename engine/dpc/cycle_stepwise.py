@@ -20,8 +20,11 @@ the first block inside the tolerance. This cycle instead, with the robot at rest
    the modelled motion still to come (`MovingEstimate`: the start's timing, the tool's lever
    and the path's chord fitted as bounded unknowns). The cycle decides again as soon as the
    model knows every axis's remaining motion, a few servo time constants before the arm is at
-   rest, with the frames of the move's tail already counted. After a PR move it waits for
-   the FINE stop and the settling.
+   rest, with the frames of the move's tail already counted. After a large PR move the
+   frames of its servo tail say where it ended (`ServoTail`), so the next move is decided as
+   it is done; after a small one the cycle waits for the FINE stop and the settling, and
+   weighs another stop against staying over where the stops may land
+   (`another_stop_sooner`).
 
 So the time goes into moving and into the few frames the statistics need, not into fixed
 blocks; and "converged" means the true error is inside the tolerance with high probability.
