@@ -177,3 +177,22 @@ def test_a_new_stop_waits_for_the_frames_that_aim_it() -> None:
         return another_stop_sooner(mean, var, landing, 7.0, sigma, fixed, tol)
 
     assert reroll(2) is False and reroll(16) is True
+
+
+def test_the_frames_own_mean_leaves_the_prior_out() -> None:
+    # What a landing's frames alone say (the cycle separates the commanded pose's error from
+    # the FINE stop's with it): their mean and, over three frames, their scatter's standard
+    # error, never below the floor's; nothing before any frame.
+    floor = np.full(6, 0.03e-3)
+    est = RestEstimate(floor)
+    est.prior, est.prior_var = np.full(6, 1e-3), np.full(6, (1e-6) ** 2)  # a strong prior
+    mean, var = est.frames_only()
+    assert np.all(np.isinf(var))
+    rng = np.random.default_rng(5)
+    frames = rng.normal(0.02e-3, 0.05e-3, (12, 6))
+    for f in frames:
+        est.add(f)
+    mean, var = est.frames_only()
+    np.testing.assert_allclose(mean, frames.mean(axis=0))
+    sd = np.maximum(frames.std(axis=0, ddof=1), floor)
+    np.testing.assert_allclose(var, sd**2 / 12)

@@ -215,11 +215,12 @@ def run_stepwise_cycle(
         cost = cost_of_correcting(mean, sem, fixed)
         if not dpm and np.isfinite(cost):
             # A FINE stop lands anywhere in the arm's scatter: weigh where this one and the
-            # next may truly be, not one sigma of each.
-            u = np.clip(mean, -u_max, u_max)
+            # next may truly be, not one sigma of each. The next is aimed at the commanded
+            # pose's error (this stop's own error goes with it).
+            u = np.clip(aim_mean, -u_max, u_max)
             stop_cost = (move_time(u) + fine_overhead + settle_time(u) + latency) / frame_period
             after = RestEstimate(sigma_frame)
-            after.prior, after.prior_var = mean, sem**2
+            after.prior, after.prior_var = aim_mean, aim_var
             after.corrected(u, stop_sigma)
             choice = another_stop_sooner(
                 mean, sem**2, after.prior_var, stop_cost, sigma_frame, fixed, tol
@@ -257,6 +258,13 @@ def run_stepwise_cycle(
         t_sent = -np.inf  # when the last correction was decided
         tail: ServoTail | None = None  # a large PR move's servo decay, fitted from its frames
         decide_now = False  # decide on the fit's value at the move's end
+        # Without DPM: the error of the commanded pose, as distinct from the arm's. A FINE
+        # stop's error is the arm's and the next move replaces it, so a correction aims at the
+        # commanded pose, estimated over every landing so far (each one the commanded error
+        # plus its stop's scatter) and moved exactly by each correction.
+        stop_var = np.repeat([stop_sigma**2, 0.0], 3)
+        aim: tuple[NDArray[np.float64], NDArray[np.float64]] = (np.zeros(6), np.full(6, np.inf))
+        aim_mean, aim_var = aim
         # What a FINE move takes beside its motion (the calls, the in-position wait, the
         # controller's settling, the poll that sees it done): the cell's figure until one
         # move has measured it.
@@ -274,6 +282,7 @@ def run_stepwise_cycle(
                     if moving is not None:
                         moving.clear(forget_prior=True)
                     tail = None
+                    aim = (np.zeros(6), np.full(6, np.inf))
                 if sent is not None:
                     # Executing: poll once a frame; once done, wait out the settling, unless
                     # the model of the motion takes the frames.
@@ -301,9 +310,9 @@ def run_stepwise_cycle(
                         fitted = tail.value()
                         tail = None
                         if fitted is not None:
+                            aim = fitted  # the commanded pose's error: where the move ended
                             estimate = RestEstimate(sigma_frame)
-                            estimate.prior = fitted[0]
-                            estimate.prior_var = fitted[1] + np.repeat([stop_sigma**2, 0.0], 3)
+                            estimate.prior, estimate.prior_var = fitted[0], fitted[1] + stop_var
                             decide_now = True
                 if e is None:
                     continue  # no decision on a frame without both models
@@ -329,6 +338,14 @@ def run_stepwise_cycle(
                 # lever to the TCP, does not average out over the samples.
                 w_sem = workpiece.rotation_sem()
                 sem = np.sqrt(var + np.repeat([lever_w * w_sem, w_sem], 3) ** 2)
+                aim_mean, aim_var = mean, var
+                if not dpm:  # the commanded pose's error: this landing's frames, less its stop
+                    m_f, v_f = estimate.frames_only()
+                    w_a = np.where(np.isfinite(aim[1]), 1 / aim[1], 0.0)
+                    w_f = np.where(np.isfinite(v_f), 1 / (v_f + stop_var), 0.0)
+                    if np.all(w_a + w_f > 0):
+                        aim_var = 1 / (w_a + w_f)
+                        aim_mean = (np.where(w_a > 0, aim[0], 0.0) * w_a + m_f * w_f) * aim_var
                 u = np.zeros(6)
                 # Where the tool truly is against where it was taught: the measured error and
                 # the taught relation's own error, which no frame of the cycle can see.
@@ -344,7 +361,7 @@ def run_stepwise_cycle(
                     reason = f"diverged: error grew to {scaled:.1f} tolerances"
                 elif should_correct(mean, sem, sigma_taught, n):
                     refuse_unreachable(link, log, mean)
-                    u = np.clip(mean, -u_max, u_max)
+                    u = np.clip(mean if dpm else aim_mean, -u_max, u_max)
                     applied = total.copy()  # the offsets on this path before this one
                     if dpm:  # within what DPM still allows on this path
                         u = np.clip(u, -u_max - total, u_max - total)
@@ -354,8 +371,10 @@ def run_stepwise_cycle(
                     # What is known now, moved by the correction and made uncertain by its
                     # execution, is what the frames after it start from.
                     estimate = RestEstimate(sigma_frame)
-                    estimate.prior, estimate.prior_var = mean, var
+                    estimate.prior, estimate.prior_var = (mean, var) if dpm else (aim_mean, aim_var)
                     estimate.corrected(u, 0.0 if dpm else stop_sigma)
+                    if not dpm:  # the commanded pose moved by the correction, to its execution
+                        aim = (estimate.prior, estimate.prior_var - stop_var)
                     sent, moving, t_sent = u, None, frame.t_delivery
                     if dpm:
                         # Applied from the next interpolation period: a quarter period after

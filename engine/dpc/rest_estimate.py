@@ -186,6 +186,17 @@ class RestEstimate:
         mean = ((self._first + d_mean) * w + self.prior * w_p) / (w + w_p)
         return mean, 1 / np.sqrt(w + w_p)
 
+    def frames_only(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """The frames' own mean and its variance per axis, without the prior (inf with none)."""
+        n = self._n
+        if n == 0:
+            return np.zeros(6), np.full(6, np.inf)
+        d_mean = self._sum / n
+        sd = self.floor
+        if n > 2:
+            sd = np.sqrt(np.maximum(self._sum_sq - n * d_mean**2, 0.0) / (n - 1))
+        return self._first + d_mean, np.maximum(sd, self.floor) ** 2 / n
+
     def corrected(self, u: NDArray[np.float64], stop_sigma: float = 0.0) -> None:
         """A correction ``u`` was executed: what was known moves by it, made uncertain by its
         execution and by ``stop_sigma``, the position scatter of a FINE stop [m] (a move
