@@ -222,8 +222,14 @@ def run_stepwise_cycle(
             after = RestEstimate(sigma_frame)
             after.prior, after.prior_var = aim_mean, aim_var
             after.corrected(u, stop_sigma)
+            beside = after.prior_var - aim_var  # the move's execution and its stop's scatter
+
+            def landing_after(k: int) -> NDArray[np.float64]:
+                """The next landing's variance if k more frames first refine the aim."""
+                return aim_after(k) + beside
+
             choice = another_stop_sooner(
-                mean, sem**2, after.prior_var, stop_cost, sigma_frame, fixed, tol
+                mean, sem**2, after.prior_var, stop_cost, sigma_frame, fixed, tol, landing_after
             )
             if choice is not None:
                 return choice
@@ -346,6 +352,14 @@ def run_stepwise_cycle(
                     if np.all(w_a + w_f > 0):
                         aim_var = 1 / (w_a + w_f)
                         aim_mean = (np.where(w_a > 0, aim[0], 0.0) * w_a + m_f * w_f) * aim_var
+
+                    def aim_after(
+                        k: int, w_a: NDArray[np.float64] = w_a, v_f: NDArray[np.float64] = v_f
+                    ) -> NDArray[np.float64]:
+                        """The aim's variance once k more frames of this landing are in."""
+                        info = np.where(np.isfinite(v_f), 1 / v_f, 0.0) + k / sigma_frame**2
+                        return np.asarray(1 / (w_a + 1 / (1 / info + stop_var)))
+
                 u = np.zeros(6)
                 # Where the tool truly is against where it was taught: the measured error and
                 # the taught relation's own error, which no frame of the cycle can see.

@@ -10,6 +10,8 @@ margin.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -88,6 +90,7 @@ def another_stop_sooner(
     sigma_frame: NDArray[np.float64],
     sigma_fixed: NDArray[np.float64],
     tol: NDArray[np.float64],
+    landing_after: Callable[[int], NDArray[np.float64]] | None = None,
 ) -> bool | None:
     """Without DPM, whether correcting now (a new FINE stop) is expected to confirm
     convergence in fewer frames than staying with where the arm stands; None when a new
@@ -100,7 +103,9 @@ def another_stop_sooner(
     a landing that turns out bad is corrected again once its frames have told it (the frames
     that know it to half its scatter), at ``stop_cost`` frames and the expected frames of a
     fresh landing, V, the fixed point of V = E[min(frames to confirm a landing, judge + cost +
-    V)]. A new stop is put off while a few more frames first would aim it better."""
+    V)]. A new stop is put off while a few more frames first would aim it better:
+    ``landing_after(k)`` is the landing's variance with k more frames (by default ``var``
+    is the part of ``landing_var`` they shrink)."""
     v, judge = _fresh_landing(landing_var, stop_cost, sigma_frame, sigma_fixed, tol)
     if not np.isfinite(v):
         return None  # no landing of such a stop confirms as is: not a choice between stops
@@ -113,8 +118,11 @@ def another_stop_sooner(
     # A new stop, but perhaps after a few more frames: they aim it better (the estimate's own
     # error is part of where it lands), at the price of waiting for them.
     for k in LOOK_AHEAD:
-        var_k = 1 / (1 / var + k / sigma_frame**2)
-        v_k, _ = _fresh_landing(landing_var - var + var_k, stop_cost, sigma_frame, sigma_fixed, tol)
+        if landing_after is None:  # the estimate's own error is the part frames shrink
+            later = landing_var - var + 1 / (1 / var + k / sigma_frame**2)
+        else:
+            later = landing_after(k)
+        v_k, _ = _fresh_landing(later, stop_cost, sigma_frame, sigma_fixed, tol)
         if k + v_k < v:
             return False
     return True
