@@ -196,3 +196,33 @@ def test_the_frames_own_mean_leaves_the_prior_out() -> None:
     np.testing.assert_allclose(mean, frames.mean(axis=0))
     sd = np.maximum(frames.std(axis=0, ddof=1), floor)
     np.testing.assert_allclose(var, sd**2 / 12)
+
+
+def test_the_look_ahead_takes_the_landings_variance_from_its_own_terms() -> None:
+    # The aim (the commanded pose's error) can be known better than this landing is, after
+    # several landings: more frames of this one then shrink the next landing's variance only
+    # through the aim. Subtracting this landing's variance from the next one's went negative
+    # (NaN, a blind rule); with the aim's own terms it is a variance and the rule decides.
+    import warnings
+
+    from engine.dpc.rest_estimate import another_stop_sooner
+
+    tol = np.array([50e-6] * 3 + [0.05 * DEG] * 3)
+    sigma = np.array([45e-6, 32e-6, 35e-6, 0.01 * DEG, 0.014 * DEG, 0.009 * DEG])
+    fixed = np.full(6, 3e-6)
+    stop = np.array([22e-6] * 3 + [0.0] * 3) ** 2
+    var = sigma**2 / 2  # this landing: two frames
+    aim_prior = np.full(6, (8e-6) ** 2)  # the commanded error, from earlier landings
+    aim = 1 / (1 / aim_prior + 1 / (var + stop))
+    landing = aim + stop  # smaller than var on the position axes
+
+    def landing_after(k: int) -> np.ndarray:
+        info = 1 / var + k / sigma**2
+        return 1 / (1 / aim_prior + 1 / (1 / info + stop)) + stop
+
+    mean = np.array([60e-6, 0.0, 0.0, 0.0, 0.0, 0.0])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        choice = another_stop_sooner(mean, var, landing, 7.0, sigma, fixed, tol, landing_after)
+    assert choice is True  # outside, the aim already good: stop again now
+    assert np.all(landing_after(8) <= landing_after(0)) and np.all(landing_after(8) > stop)
