@@ -467,3 +467,34 @@ def test_a_cycle_whose_corrections_make_it_worse_aborts(algorithm: str) -> None:
     result = run_cycle(link, stream, taught, wrong, settings, CellFacts.of(cell.spec, algorithm))
     assert result.reason.startswith("diverged"), result.reason
     assert not cell.controller.dpm.enabled
+
+
+@pytest.mark.parametrize(
+    ("mode", "algorithm"), [("dpm", "paper"), ("pr", "paper"), ("dpm", "best"), ("pr", "best")]
+)
+def test_the_operators_stop_ends_a_cycle_at_the_next_frame(mode: str, algorithm: str) -> None:
+    # Stop is set at the cycle's first estimate: it ends at once with that reason, DPM
+    # tracking ended (the TP program back to waiting), the robot at rest and no alarm.
+    import threading
+
+    from engine.dpc.cycles import CellFacts, run_cycle
+    from engine.sim.experiment import preset
+
+    cell, link, stream, taught, R_C_U = _away_from_taught(3, e0_mmdeg=(2, 3, -1, 0.3, 0, 0))
+    stop = threading.Event()
+    settings = preset(cell.spec, algorithm, mode)
+    result = run_cycle(
+        link,
+        stream,
+        taught,
+        R_C_U,
+        settings,
+        CellFacts.of(cell.spec, algorithm),
+        observer=lambda: (stop.set(), {})[1],
+        stop=stop,
+    )
+    assert result.reason == "stopped by the operator" and not result.converged
+    assert result.corrections <= 1
+    assert not cell.controller.dpm.enabled and cell.controller.alarm is None
+    while not link.motion_done():  # a move already sent completes
+        stream.next_frame()

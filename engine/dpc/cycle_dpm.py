@@ -18,9 +18,11 @@ from engine.control import Pid
 from engine.dpc.error import TaughtPose, catch_up
 from engine.dpc.loop import (
     CycleLog,
+    CycleStopped,
     Judge,
     Observer,
     PairEstimate,
+    StopRequest,
     dpm_tracking,
     judged,
     refuse_unreachable,
@@ -43,6 +45,7 @@ def run_dpm_cycle(
     u_max: NDArray[np.float64],
     *,
     observer: Observer | None = None,
+    stop: StopRequest | None = None,
 ) -> CycleResult:
     """Run one correction cycle with DPM.
 
@@ -58,7 +61,7 @@ def run_dpm_cycle(
     settings.check_loop(u_max, stream.rate)  # before anything moves
     pid = Pid(settings.gains, u_max)
     estimate, judge = PairEstimate(settings, taught, R_C_U), Judge(settings)
-    log = CycleLog(observer)
+    log = CycleLog(observer, stop)
     t_prev: float | None = None
     e = np.full(6, np.nan)
     reason = "timeout"
@@ -94,4 +97,6 @@ def run_dpm_cycle(
                     break
         except ControllerAlarm as alarm:
             reason = f"alarm {alarm.code}: {alarm.message}"
+        except CycleStopped as stopped:
+            reason = str(stopped)
     return log.result(reason, judge.t_in_tol, e)

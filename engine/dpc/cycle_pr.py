@@ -15,9 +15,11 @@ from engine.control import Pid
 from engine.dpc.error import TaughtPose, catch_up
 from engine.dpc.loop import (
     CycleLog,
+    CycleStopped,
     Judge,
     Observer,
     PairEstimate,
+    StopRequest,
     judged,
     move_pr_and_wait,
     pause,
@@ -42,12 +44,13 @@ def run_pr_cycle(
     u_max: NDArray[np.float64],
     *,
     observer: Observer | None = None,
+    stop: StopRequest | None = None,
 ) -> CycleResult:
     """Run one correction cycle by position register (same arguments as `run_dpm_cycle`)."""
     settings.check_loop(u_max, stream.rate)  # before anything moves
     pid = Pid(settings.gains, u_max)
     estimate, judge = PairEstimate(settings, taught, R_C_U), Judge(settings)
-    log = CycleLog(observer)
+    log = CycleLog(observer, stop)
     catch_up(stream)
     t_start = stream.next_frame().t_delivery
     t_prev: float | None = None
@@ -79,4 +82,6 @@ def run_pr_cycle(
                 break
     except ControllerAlarm as alarm:
         reason = f"alarm {alarm.code}: {alarm.message}"
+    except CycleStopped as stopped:
+        reason = str(stopped)
     return log.result(reason, judge.t_in_tol, e)

@@ -42,7 +42,9 @@ from engine.dpc.cycle_pr import PR_INDEX
 from engine.dpc.error import TaughtPose, cycle_error
 from engine.dpc.loop import (
     CycleLog,
+    CycleStopped,
     Observer,
+    StopRequest,
     dpm_tracking,
     refuse_unreachable,
     timed_frames,
@@ -90,6 +92,7 @@ def run_stepwise_cycle(
     move_limits: tuple[float, float, float] | None = None,
     fine_settle: float = 0.0,
     observer: Observer | None = None,
+    stop: StopRequest | None = None,
 ) -> CycleResult:
     """Run the stepwise cycle in ``settings.mode`` (``dpm`` or ``pr``).
 
@@ -123,7 +126,7 @@ def run_stepwise_cycle(
         )
 
     tol = settings.tolerance
-    log = CycleLog(observer)
+    log = CycleLog(observer, stop)
     dpm = settings.mode == "dpm"
     lever_w = taught.lever()
     t_in_tol: float | None = None
@@ -410,4 +413,6 @@ def run_stepwise_cycle(
                     break
         except ControllerAlarm as alarm:
             reason = f"alarm {alarm.code}: {alarm.message}"
+        except CycleStopped as stopped:
+            reason = str(stopped)
     return log.result(reason, t_in_tol, mean)

@@ -19,7 +19,7 @@ from engine.dpc.cycle_dpm import run_dpm_cycle
 from engine.dpc.cycle_pr import run_pr_cycle
 from engine.dpc.cycle_stepwise import run_stepwise_cycle
 from engine.dpc.error import TaughtPose
-from engine.dpc.loop import Observer
+from engine.dpc.loop import Observer, StopRequest
 from engine.dpc.result import CycleResult
 from engine.dpc.settings import DpcSettings
 from engine.errors import InputError
@@ -114,8 +114,10 @@ def run_cycle(
     facts: CellFacts,
     *,
     observer: Observer | None = None,
+    stop: StopRequest | None = None,
 ) -> CycleResult:
-    """Run the cycle ``settings`` name (the paper's with or without DPM, or the stepwise)."""
+    """Run the cycle ``settings`` name (the paper's with or without DPM, or the stepwise);
+    ``stop``, once set, ends it at the next frame ("stopped by the operator")."""
     facts.check(settings)
     limit = facts.correction_limit(settings)
     if settings.filter == "stepwise":
@@ -138,9 +140,10 @@ def run_cycle(
             move_limits=facts.move_limits,
             fine_settle=facts.fine_settle,
             observer=observer,
+            stop=stop,
         )
     if settings.mode == "dpm":
         return run_dpm_cycle(
-            link, stream, taught, R_C_U, settings, facts.io, limit, observer=observer
+            link, stream, taught, R_C_U, settings, facts.io, limit, observer=observer, stop=stop
         )
-    return run_pr_cycle(link, stream, taught, R_C_U, settings, limit, observer=observer)
+    return run_pr_cycle(link, stream, taught, R_C_U, settings, limit, observer=observer, stop=stop)

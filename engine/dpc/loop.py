@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
+from typing import Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -25,6 +26,18 @@ HANDSHAKE_TIMEOUT = 2.0
 # Called at every estimate; returns named quantities to record beside the measurement (the
 # simulation's ground truth: the true error and the true tool pose).
 Observer = Callable[[], dict[str, NDArray[np.float64]]]
+
+
+class StopRequest(Protocol):
+    """The operator's Stop (a `threading.Event` is one): a cycle ends at the next frame after
+    it is set, DPM tracking ended as at any end; a move already sent completes (E-STOP, the
+    controller's SRVO-001, is what halts motion at once)."""
+
+    def is_set(self) -> bool: ...
+
+
+class CycleStopped(DpcError):
+    """A cycle ended at the operator's Stop."""
 
 
 def wait_signal(
@@ -66,9 +79,10 @@ def dpm_tracking(link: RobotLink, stream: TrackerStream, io: IoMap) -> Iterator[
 class CycleLog:
     """The bookkeeping of one cycle."""
 
-    def __init__(self, observer: Observer | None) -> None:
+    def __init__(self, observer: Observer | None, stop: StopRequest | None = None) -> None:
         self.record = CycleRecord()
         self.observer = observer
+        self.stop = stop  # the operator's Stop: the cycle ends at the next frame
         self.corrections = 0
         self.max_offset = np.zeros(6)
         self.lost: str | None = None  # why the last frame had a model lost, if it had
@@ -123,6 +137,8 @@ def timed_frames(
         if t > timeout:
             return
         if log is not None:
+            if log.stop is not None and log.stop.is_set():
+                raise CycleStopped("stopped by the operator")
             log.seen(frame)
         yield t, frame, frame.pose("tool"), frame.pose("workpiece")
 
