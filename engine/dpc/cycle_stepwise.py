@@ -49,7 +49,7 @@ from engine.dpc.loop import (
     refuse_unreachable,
     timed_frames,
 )
-from engine.dpc.moving_estimate import MovingEstimate, ServoTail
+from engine.dpc.moving_estimate import MovingEstimate, ServoTail, known_after
 from engine.dpc.rest_estimate import (
     CONFIDENCE,
     EXECUTION,
@@ -189,11 +189,6 @@ def run_stepwise_cycle(
         the estimate's precision with the execution's added (a large correction's residual is
         measured afresh; one more small correction, if it needs it, is not counted)."""
         u = np.clip(mean, -u_max, u_max)
-        if dpm:  # until the frames know the motion to its end (see MovingEstimate)
-            busy = begin(u).known_after()
-        else:  # the move, what a FINE move takes beside it (as last measured, the poll that
-            # sees it done included), the settling
-            busy = move_time(u) + fine_overhead + settle_time(u)
         after = RestEstimate(sigma_frame)
         after.prior, after.prior_var = mean, sem**2
         after.corrected(u, 0.0 if dpm else stop_sigma)
@@ -201,9 +196,19 @@ def run_stepwise_cycle(
         left[:3] = np.hypot(left[:3], 0.0 if dpm else stop_sigma)
         # Frames lost beside: the tracker's latency before the first frame exposed then
         # arrives; then the frames that confirm, never fewer than a decision needs.
-        lost = (busy + latency) / frame_period
         confirm = frames_to_confirm(left, after.prior_var, sigma_frame, fixed, tol)
-        return lost + max(confirm, MIN_FRAMES)
+        return frames_busy(u) + max(confirm, MIN_FRAMES)
+
+    def frames_busy(u: NDArray[np.float64]) -> float:
+        """Frames a correction ``u`` costs before the frames that see its end arrive: with
+        DPM until they know the motion to its end (see `known_after`); without, the move,
+        what a FINE move takes beside it (as last measured, the poll that sees it done
+        included) and the settling; then the tracker's latency."""
+        if dpm:
+            busy = known_after(u, rate, servo_tau, itp, still)
+        else:
+            busy = move_time(u) + fine_overhead + settle_time(u)
+        return (busy + latency) / frame_period
 
     def should_correct(
         mean: NDArray[np.float64], sem: NDArray[np.float64], fixed: NDArray[np.float64], n: int
@@ -221,7 +226,7 @@ def run_stepwise_cycle(
             # next may truly be, not one sigma of each. The next is aimed at the commanded
             # pose's error (this stop's own error goes with it).
             u = np.clip(aim_mean, -u_max, u_max)
-            stop_cost = (move_time(u) + fine_overhead + settle_time(u) + latency) / frame_period
+            stop_cost = frames_busy(u)
             after = RestEstimate(sigma_frame)
             after.prior, after.prior_var = aim_mean, aim_var
             after.corrected(u, stop_sigma)

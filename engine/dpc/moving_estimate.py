@@ -60,6 +60,31 @@ def _lagged(
     return np.asarray(np.sign(u) * np.where(s > 0, y, 0.0))
 
 
+def known_after(
+    u: NDArray[np.float64],
+    rate: NDArray[np.float64],
+    tau: float,
+    timing: float,
+    still: NDArray[np.float64],
+) -> float:
+    """How long after its modelled start a DPM correction ``u`` is known on every axis [s]:
+    each channel's ramp and the timing (the ramp's end out of the shift's range), then the
+    decay of its lag until what the model leaves out is below ``still``: for a decaying lag L
+    the linear model in the shift misses L·(e^{T/τ} − 1 − T/τ) over a timing T; the execution
+    misses `EXECUTION` of the whole group's lag (position, orientation), as in
+    `MovingEstimate.add`. No estimate needs building for it (the cycle's cost model asks it
+    every frame)."""
+    size = np.abs(u)
+    T = size / rate
+    lag = rate * tau * (1 - np.exp(-T / tau))
+    k = timing / tau
+    group = np.repeat([np.linalg.norm(lag[:3]), np.linalg.norm(lag[3:])], 3)
+    missed = lag * (np.expm1(k) - k) + EXECUTION * group
+    with np.errstate(divide="ignore"):
+        decay = tau * np.log(np.maximum(missed / still, 1.0))
+    return float(np.max(np.where(size > 0, T + timing + decay, 0.0)))
+
+
 class MovingEstimate:
     """The error left by one DPM correction ``u``, from the frames taken while it executes
     and after.
@@ -132,20 +157,8 @@ class MovingEstimate:
         return (t >= end - slack) if done else (t <= end + slack)
 
     def known_after(self) -> float:
-        """How long after the modelled start every axis counts [s]: each channel's ramp and
-        the timing (the ramp's end out of the shift's range), then the decay of its lag
-        until what the model leaves out is below ``still``: for a decaying lag L the linear
-        model in the shift misses L·(e^{T/τ} − 1 − T/τ) over a timing T; the execution
-        misses `EXECUTION` of the whole group's lag (position, orientation), as in `add`."""
-        size = np.abs(self.u)
-        T = size / self.rate
-        lag = self.rate * self.tau * (1 - np.exp(-T / self.tau))
-        k = self.timing / self.tau
-        group = np.repeat([np.linalg.norm(lag[:3]), np.linalg.norm(lag[3:])], 3)
-        missed = lag * (np.expm1(k) - k) + EXECUTION * group
-        with np.errstate(divide="ignore"):
-            decay = self.tau * np.log(np.maximum(missed / self.still, 1.0))
-        return float(np.max(np.where(size > 0, T + self.timing + decay, 0.0)))
+        """How long after the modelled start every axis counts [s] (`known_after`)."""
+        return known_after(self.u, self.rate, self.tau, self.timing, self.still)
 
     def remaining(self, t: float, shift: float = 0.0) -> NDArray[np.float64]:
         """The motion still to come at ``t`` [m, rad], with the start moved by ``shift``."""

@@ -35,11 +35,7 @@ def frames_to_confirm(
     """How many more frames an estimate ``error`` of variance ``var`` needs before every axis
     is confirmed inside: |error| + k·sqrt(var' + sigma_fixed²) <= tol, each frame adding
     1/sigma_frame² to the inverse variance (inf where no number of frames can do)."""
-    margin = (tol - np.abs(error)) / CONFIDENCE
-    room = margin**2 - sigma_fixed**2
-    if np.any(margin <= 0) or np.any(room <= 0):
-        return float("inf")
-    return float(np.max(np.maximum(sigma_frame**2 * (1 / room - 1 / var), 0.0)))
+    return float(frames_to_confirm_each(error[None, :], var, sigma_frame, sigma_fixed, tol)[0])
 
 
 def frames_to_confirm_each(
@@ -181,17 +177,12 @@ class RestEstimate:
 
     def value(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """The error and its standard error per axis (the prior alone before any frame)."""
-        n = self._n
-        if n == 0:
+        if self._n == 0:
             return self.prior.copy(), np.sqrt(self.prior_var)
-        d_mean = self._sum / n
-        if n > 2:
-            sd = np.sqrt(np.maximum(self._sum_sq - n * d_mean**2, 0.0) / (n - 1))
-        else:
-            sd = self.floor
-        w = n / np.maximum(sd, self.floor) ** 2
+        m_f, v_f = self.frames_only()
+        w = 1 / v_f
         w_p = np.where(np.isfinite(self.prior_var), 1 / self.prior_var, 0.0)
-        mean = ((self._first + d_mean) * w + self.prior * w_p) / (w + w_p)
+        mean = (m_f * w + self.prior * w_p) / (w + w_p)
         return mean, 1 / np.sqrt(w + w_p)
 
     def frames_only(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
