@@ -33,6 +33,7 @@ blocks; and "converged" means the true error is inside the tolerance with high p
 from __future__ import annotations
 
 import contextlib
+from collections.abc import Callable
 
 import numpy as np
 from numpy.typing import NDArray
@@ -210,6 +211,29 @@ def run_stepwise_cycle(
             busy = move_time(u) + fine_overhead + settle_time(u)
         return (busy + latency) / frame_period
 
+    def commanded(
+        aim: tuple[NDArray[np.float64], NDArray[np.float64]],
+        estimate: RestEstimate,
+        mean: NDArray[np.float64],
+        var: NDArray[np.float64],
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], Callable[[int], NDArray[np.float64]]]:
+        """Without DPM, the commanded pose's error: what was known of it (``aim``) and this
+        landing's frames, less their stop's scatter; its mean, its variance, and its
+        variance once k more frames of this landing are in (``mean``, ``var``: the landing's
+        own estimate, where nothing is known of the commanded pose)."""
+        m_f, v_f = estimate.frames_only()
+        w_a = np.where(np.isfinite(aim[1]), 1 / aim[1], 0.0)
+        w_f = np.where(np.isfinite(v_f), 1 / (v_f + stop_var), 0.0)
+        if np.all(w_a + w_f > 0):
+            var = 1 / (w_a + w_f)
+            mean = (np.where(w_a > 0, aim[0], 0.0) * w_a + m_f * w_f) * var
+
+        def after(k: int) -> NDArray[np.float64]:
+            info = np.where(np.isfinite(v_f), 1 / v_f, 0.0) + k / sigma_frame**2
+            return np.asarray(1 / (w_a + 1 / (1 / info + stop_var)))
+
+        return mean, var, after
+
     def should_correct(
         mean: NDArray[np.float64], sem: NDArray[np.float64], fixed: NDArray[np.float64], n: int
     ) -> bool:
@@ -231,9 +255,11 @@ def run_stepwise_cycle(
             after.prior, after.prior_var = aim_mean, aim_var
             after.corrected(u, stop_sigma)
             beside = after.prior_var - aim_var  # the move's execution and its stop's scatter
+            assert aim_after is not None  # set with the aim, without DPM
 
             def landing_after(k: int) -> NDArray[np.float64]:
                 """The next landing's variance if k more frames first refine the aim."""
+                assert aim_after is not None
                 return aim_after(k) + beside
 
             choice = another_stop_sooner(
@@ -279,6 +305,7 @@ def run_stepwise_cycle(
         stop_var = np.repeat([stop_sigma**2, 0.0], 3)
         aim: tuple[NDArray[np.float64], NDArray[np.float64]] = (np.zeros(6), np.full(6, np.inf))
         aim_mean, aim_var = aim
+        aim_after: Callable[[int], NDArray[np.float64]] | None = None
         # What a FINE move takes beside its motion (the calls, the in-position wait, the
         # controller's settling, the poll that sees it done): the cell's figure until one
         # move has measured it.
@@ -352,22 +379,9 @@ def run_stepwise_cycle(
                 # lever to the TCP, does not average out over the samples.
                 w_sem = workpiece.rotation_sem()
                 sem = np.sqrt(var + np.repeat([lever_w * w_sem, w_sem], 3) ** 2)
-                aim_mean, aim_var = mean, var
-                if not dpm:  # the commanded pose's error: this landing's frames, less its stop
-                    m_f, v_f = estimate.frames_only()
-                    w_a = np.where(np.isfinite(aim[1]), 1 / aim[1], 0.0)
-                    w_f = np.where(np.isfinite(v_f), 1 / (v_f + stop_var), 0.0)
-                    if np.all(w_a + w_f > 0):
-                        aim_var = 1 / (w_a + w_f)
-                        aim_mean = (np.where(w_a > 0, aim[0], 0.0) * w_a + m_f * w_f) * aim_var
-
-                    def aim_after(
-                        k: int, w_a: NDArray[np.float64] = w_a, v_f: NDArray[np.float64] = v_f
-                    ) -> NDArray[np.float64]:
-                        """The aim's variance once k more frames of this landing are in."""
-                        info = np.where(np.isfinite(v_f), 1 / v_f, 0.0) + k / sigma_frame**2
-                        return np.asarray(1 / (w_a + 1 / (1 / info + stop_var)))
-
+                aim_mean, aim_var, aim_after = mean, var, None
+                if not dpm:
+                    aim_mean, aim_var, aim_after = commanded(aim, estimate, mean, var)
                 u = np.zeros(6)
                 # Where the tool truly is against where it was taught: the measured error and
                 # the taught relation's own error, which no frame of the cycle can see.
