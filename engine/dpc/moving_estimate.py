@@ -41,7 +41,7 @@ SCATTER_FRAMES = 2
 PERIOD_SLACK = 1.0
 N_PARAMS = 19  # e (6), delta, M (9), b (3)
 _E, _M, _B = np.arange(6), np.arange(7, 16), np.arange(16, 19)  # their indices
-_H = 1e-5  # [s] step of the numerical derivative in time
+_STEP = 1e-5  # [s] step of the numerical derivative in time
 
 
 def _lagged(
@@ -170,10 +170,10 @@ class MovingEstimate:
         counted."""
         # The motion to come as modelled, and with the start shifted by ±h (its derivative
         # in the shift) and by ±timing (how far the linear model in the shift is right).
-        shifts = np.array([0.0, _H, -_H, self.timing, -self.timing])
+        shifts = np.array([0.0, _STEP, -_STEP, self.timing, -self.timing])
         rest = self.u - _lagged(t - self.t_begin - shifts[:, None], self.u, self.rate, self.tau)
         mid = rest[0]
-        v = (rest[1] - rest[2]) / (2 * _H)  # d remaining / d delta
+        v = (rest[1] - rest[2]) / (2 * _STEP)  # d remaining / d delta
         curve = np.maximum(
             np.abs(rest[3] - mid - self.timing * v), np.abs(rest[4] - mid + self.timing * v)
         )
@@ -198,7 +198,7 @@ class MovingEstimate:
         R_e = wpr_to_matrix(*e[3:])
         y[3:] = self._orientation_left(R_e, mid)
         ahead, behind = self._orientation_left(R_e, rest[1]), self._orientation_left(R_e, rest[2])
-        v[3:] = -(ahead - behind) / (2 * _H)
+        v[3:] = -(ahead - behind) / (2 * _STEP)
         # Each axis's equation: its own final error, the shift, and for a position axis its
         # row of M and its chord coefficient.
         X = np.zeros((6, N_PARAMS))
