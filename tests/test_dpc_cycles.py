@@ -490,7 +490,7 @@ def test_the_operators_stop_ends_a_cycle_at_the_next_frame(mode: str, algorithm:
         R_C_U,
         settings,
         CellFacts.of(cell.spec, algorithm),
-        observer=lambda: (stop.set(), {})[1],
+        observer=lambda *_: (stop.set(), {})[1],
         stop=stop,
     )
     assert result.reason == "stopped by the operator" and not result.converged

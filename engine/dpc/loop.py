@@ -23,9 +23,13 @@ from engine.tracker.frame import TrackerFrame
 # beyond that and still short enough for an operator waiting on it.
 HANDSHAKE_TIMEOUT = 2.0
 
-# Called at every estimate; returns named quantities to record beside the measurement (the
-# simulation's ground truth: the true error and the true tool pose).
-Observer = Callable[[], dict[str, NDArray[np.float64]]]
+# Called at every estimate with its time [s since the cycle's start], the measured error and
+# the correction it led to (x, y, z [m], w, p, r [rad]); returns named quantities to record
+# beside them (the simulation's ground truth: the true error and the true tool pose). A live
+# display takes its rows from here.
+Observer = Callable[
+    [float, NDArray[np.float64], NDArray[np.float64]], dict[str, NDArray[np.float64]]
+]
 
 
 class StopRequest(Protocol):
@@ -107,7 +111,7 @@ class CycleLog:
         self.record.error.append(np.array(error, dtype=np.float64))
         self.record.offset.append(np.array(u, dtype=np.float64))
         if self.observer is not None:
-            self.record.observe(self.observer())
+            self.record.observe(self.observer(t, self.record.error[-1], self.record.offset[-1]))
 
     def result(
         self, reason: str, t_in_tol: float | None, error: NDArray[np.float64]

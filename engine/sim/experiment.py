@@ -16,7 +16,8 @@ from numpy.typing import ArrayLike, NDArray
 from engine.cell.description import CellSpec
 from engine.control import PidGains
 from engine.dpc.cycles import CellFacts, run_cycle
-from engine.dpc.error import cycle_error, teach
+from engine.dpc.error import TaughtPose, cycle_error, teach
+from engine.dpc.loop import Observer, StopRequest
 from engine.dpc.program import run_program
 from engine.dpc.records import TO_MM_DEG
 from engine.dpc.result import CycleResult
@@ -96,16 +97,189 @@ def per_correction_limit(cell: SimCell, settings: DpcSettings) -> NDArray[np.flo
     return CellFacts.of(cell.spec).per_correction_limit(settings)
 
 
+class Experiment:
+    """A simulated cell made ready for correction cycles, with the ground truth the real cell
+    lacks: one set-up path for ``dpc run``, scripts and the HMI's session, so that the same
+    seed and settings give the same result whichever starts the run.
+
+    Args:
+        robot: Cell name, file path or description.
+        seed: Seeds the run (`SimCell`).
+        robot_seed: Seeds the robot's errors (default: the cell file's).
+        realtime: Pace the simulation to the wall clock.
+    """
+
+    def __init__(
+        self,
+        robot: str | CellSpec,
+        *,
+        seed: int = 0,
+        robot_seed: int | None = None,
+        realtime: bool = False,
+    ) -> None:
+        self.cell = cell = SimCell(robot, seed=seed, robot_seed=robot_seed, realtime=realtime)
+        self.seed, self.robot_seed = seed, robot_seed
+        self.link, self.stream = SimRobotLink(cell), SimTrackerStream(cell)
+        self.T_C_U = cell.tracker.T_C_B @ cell.T_B_U_true  # the user frame as probed in C
+        self.taught: TaughtPose | None = None
+        self.T_W_T_true: NDArray[np.float64] | None = None  # the true tool where taught
+
+    def teach(self, *, with_robot: bool = False) -> TaughtPose:
+        """Teach where the tool stands (with ``with_robot``, the robot's position too, for
+        programs), remember where it truly is, zero the TriCal there."""
+        cell = self.cell
+        self.taught = teach(
+            self.stream,
+            link=self.link if with_robot else None,
+            workpiece_centroid=workpiece_centroid(cell),
+        )
+        self.T_W_T_true = invert_transform(cell.T_B_W) @ cell.true_tool_pose()
+        cell.trical_zero()
+        return self.taught
+
+    def true_error(self) -> NDArray[np.float64]:
+        """The true tool's error to where it truly was when taught, on the workpiece as it
+        now is (x, y, z [m], w, p, r [rad] in the true user frame)."""
+        if self.T_W_T_true is None:
+            raise InputError("no pose taught yet: teach before asking for the true error")
+        cell = self.cell
+        return pose_error(
+            cell.true_tool_pose(), cell.T_B_W @ self.T_W_T_true, cell.T_B_U_true[:3, :3]
+        )
+
+    def observe(self, *_: object) -> dict[str, NDArray[np.float64]]:
+        """What a cycle records beside its estimates (an `Observer`)."""
+        return {"truth": self.true_error(), "pose": xyzwpr_from_pose(self.cell.true_tool_pose())}
+
+    def move_away(self, error_mmdeg: NDArray[np.float64], speed: float = 0.1) -> None:
+        """Move the robot (PR[1], ``speed`` [m/s]) to where its error is ``error_mmdeg``."""
+        link = self.link
+        start = displaced(link.read_pose(), error_mmdeg * np.array([MM] * 3 + [DEG] * 3))
+        link.write_pr(1, start)
+        link.move_pr(1, speed)
+        while not link.motion_done():
+            pass
+
+    def correct(
+        self,
+        settings: DpcSettings,
+        facts: CellFacts,
+        *,
+        R_C_U: NDArray[np.float64] | None = None,
+        observer: Observer | None = None,
+        stop: StopRequest | None = None,
+    ) -> CycleResult:
+        """Run a cycle onto the taught pose (in the user frame ``R_C_U``, by default the true
+        one); ``observer`` is called after `observe` at every estimate."""
+        if self.taught is None:
+            raise InputError("no pose taught yet: teach before starting a cycle")
+
+        def observe(
+            t: float, e: NDArray[np.float64], u: NDArray[np.float64]
+        ) -> dict[str, NDArray[np.float64]]:
+            values = self.observe()
+            if observer is not None:
+                values |= observer(t, e, u)
+            return values
+
+        R = self.T_C_U[:3, :3] if R_C_U is None else R_C_U
+        return run_cycle(
+            self.link, self.stream, self.taught, R, settings, facts, observer=observe, stop=stop
+        )
+
+    def report(
+        self,
+        result: CycleResult,
+        settings: DpcSettings,
+        *,
+        algorithm: str,
+        initial_error_mmdeg: NDArray[np.float64] | None = None,
+        insert: bool = False,
+    ) -> dict:
+        """The run's report (``dpc run``'s fields); with ``insert`` and a converged cycle,
+        the pin is inserted into the hole and extracted first."""
+        cell = self.cell
+        try:
+            trical = (cell.trical_read() * 1e3).round(3).tolist()
+        except RobotError:  # beyond the indicators' travel: no reading
+            trical = None
+        final_true = self.true_error()
+        insertion = None
+        if insert and result.converged:
+            fit = insert_and_extract(cell, self.link)
+            insertion = {
+                "fits": fit.fits,
+                "max_offset_mm": round(fit.max_offset * 1e3, 4),
+                "clearance_mm": round(fit.clearance * 1e3, 4),
+                "tilt_deg": round(float(np.degrees(fit.tilt)), 4),
+            }
+        assert self.taught is not None  # correct() ran
+        return {
+            "robot": cell.spec.path.stem,
+            "mode": settings.mode,
+            "algorithm": algorithm,
+            "seed": self.seed,
+            "converged": result.converged,
+            "reason": result.reason,
+            "time_to_tolerance_s": result.time_to_tolerance,
+            "corrections": result.corrections,
+            "initial_error": None if initial_error_mmdeg is None else initial_error_mmdeg.tolist(),
+            "final_error_measured": (result.final_error * TO_MM_DEG).round(4).tolist(),
+            "final_error_true": (final_true * TO_MM_DEG).round(4).tolist(),
+            "trical_mm": trical,
+            "max_offset": (result.max_offset * TO_MM_DEG).round(4).tolist(),
+            "insertion": insertion,
+            "robot_seed": self.robot_seed,
+            "teach_frames": self.taught.frames,
+            "settings": settings.as_record(),
+            "record": result.record,
+        }
+
+
+def check_initial_error(spec: CellSpec, initial_error_mmdeg: ArrayLike) -> NDArray[np.float64]:
+    """The initial error (x, y, z [mm], w, p, r [deg]) checked: six finite numbers within
+    what one DPM path may correct."""
+    e0 = np.asarray(initial_error_mmdeg, dtype=np.float64)
+    if e0.shape != (6,) or not np.isfinite(e0).all():
+        raise InputError(f"initial error must be 6 finite numbers (mm, deg), got {e0.tolist()}")
+    path_limit = spec.controller.dpm.per_path * TO_MM_DEG
+    if np.any(np.abs(e0) > path_limit):
+        raise InputError(
+            f"initial error {e0.tolist()} (mm, deg) beyond what one DPM path may "
+            f"correct: allowed |x, y, z| <= {path_limit[0]:g} mm, |w, p, r| <= "
+            f"{path_limit[3]:g} deg (the cell's max offset per path)"
+        )
+    return e0
+
+
+def resolved_settings(
+    spec: CellSpec, mode: str, algorithm: str, settings: DpcSettings | None
+) -> tuple[DpcSettings, CellFacts]:
+    """The settings of a run (``settings``, or the algorithm's preset, in ``mode``) and the
+    cell's facts, checked before anything moves."""
+    if mode not in MODES:
+        raise InputError(f"mode {mode!r} invalid; allowed: {', '.join(MODES)}")
+    mode_ = cast(Mode, mode)
+    settings = replace(settings or preset(spec, algorithm, mode_), mode=mode_)
+    facts = CellFacts.of(spec, algorithm)
+    facts.check(settings)
+    return settings, facts
+
+
+TABLE1_INITIAL_ERROR = (10.5, 17.5, -5.5, -0.9, -0.6, -2.0)  # [mm, deg] the paper's Table 1
+
+
 def run_experiment(
     robot: str | CellSpec,
     *,
     mode: str = "dpm",
     algorithm: str = "paper",
-    initial_error_mmdeg: ArrayLike = (10.5, 17.5, -5.5, -0.9, -0.6, -2.0),
+    initial_error_mmdeg: ArrayLike = TABLE1_INITIAL_ERROR,
     seed: int = 0,
     robot_seed: int | None = None,
     settings: DpcSettings | None = None,
     insert: bool = False,
+    stop: StopRequest | None = None,
 ) -> dict:
     """Teach at the start pose, move away by the initial error, correct; report.
 
@@ -115,76 +289,15 @@ def run_experiment(
     """
     if mode not in MODES:
         raise InputError(f"mode {mode!r} invalid; allowed: {', '.join(MODES)}")
-    mode_ = cast(Mode, mode)
-    e0 = np.asarray(initial_error_mmdeg, dtype=np.float64)
-    if e0.shape != (6,) or not np.isfinite(e0).all():
-        raise InputError(f"initial error must be 6 finite numbers (mm, deg), got {e0.tolist()}")
-    cell = SimCell(robot, seed=seed, robot_seed=robot_seed)
-    dpm = cell.spec.controller.dpm
-    path_limit = dpm.per_path * TO_MM_DEG
-    if np.any(np.abs(e0) > path_limit):
-        raise InputError(
-            f"initial error {e0.tolist()} (mm, deg) beyond what one DPM path may "
-            f"correct: allowed |x, y, z| <= {path_limit[0]:g} mm, |w, p, r| <= "
-            f"{path_limit[3]:g} deg (the cell's max offset per path)"
-        )
-    settings = replace(settings or preset(cell.spec, algorithm, mode_), mode=mode_)
-    facts = CellFacts.of(cell.spec, algorithm)
-    facts.check(settings)  # before anything moves
-    link, stream = SimRobotLink(cell), SimTrackerStream(cell)
-    T_C_U = cell.tracker.T_C_B @ cell.T_B_U_true  # the user frame as probed in C
+    exp = Experiment(robot, seed=seed, robot_seed=robot_seed)
+    e0 = check_initial_error(exp.cell.spec, initial_error_mmdeg)
+    settings, facts = resolved_settings(exp.cell.spec, mode, algorithm, settings)
     if insert:
-        jog_to_hole(cell, link)
-    taught = teach(stream, workpiece_centroid=workpiece_centroid(cell))
-    T_W_T_true = invert_transform(cell.T_B_W) @ cell.true_tool_pose()
-    cell.trical_zero()
-
-    def true_error() -> NDArray[np.float64]:
-        return pose_error(cell.true_tool_pose(), cell.T_B_W @ T_W_T_true, cell.T_B_U_true[:3, :3])
-
-    def observe() -> dict[str, NDArray[np.float64]]:
-        return {"truth": true_error(), "pose": xyzwpr_from_pose(cell.true_tool_pose())}
-
-    start = displaced(link.read_pose(), e0 * np.array([MM] * 3 + [DEG] * 3))
-    link.write_pr(1, start)
-    link.move_pr(1, 0.1)
-    while not link.motion_done():
-        pass
-    result = run_cycle(link, stream, taught, T_C_U[:3, :3], settings, facts, observer=observe)
-    try:
-        trical = (cell.trical_read() * 1e3).round(3).tolist()
-    except RobotError:  # beyond the indicators' travel: no reading
-        trical = None
-    final_true = true_error()
-    insertion = None
-    if insert and result.converged:
-        fit = insert_and_extract(cell, link)
-        insertion = {
-            "fits": fit.fits,
-            "max_offset_mm": round(fit.max_offset * 1e3, 4),
-            "clearance_mm": round(fit.clearance * 1e3, 4),
-            "tilt_deg": round(float(np.degrees(fit.tilt)), 4),
-        }
-    return {
-        "robot": cell.spec.path.stem,
-        "mode": mode,
-        "algorithm": algorithm,
-        "seed": seed,
-        "converged": result.converged,
-        "reason": result.reason,
-        "time_to_tolerance_s": result.time_to_tolerance,
-        "corrections": result.corrections,
-        "initial_error": e0.tolist(),
-        "final_error_measured": (result.final_error * TO_MM_DEG).round(4).tolist(),
-        "final_error_true": (final_true * TO_MM_DEG).round(4).tolist(),
-        "trical_mm": trical,
-        "max_offset": (result.max_offset * TO_MM_DEG).round(4).tolist(),
-        "insertion": insertion,
-        "robot_seed": robot_seed,
-        "teach_frames": taught.frames,
-        "settings": settings.as_record(),
-        "record": result.record,
-    }
+        jog_to_hole(exp.cell, exp.link)
+    exp.teach()
+    exp.move_away(e0)
+    result = exp.correct(settings, facts, stop=stop)
+    return exp.report(result, settings, algorithm=algorithm, initial_error_mmdeg=e0, insert=insert)
 
 
 def run_cube_test(
