@@ -14,6 +14,7 @@ Layout of ``<root>/<YYYYmmdd-HHMMSS>-<robot>-<mode>-<algorithm>-s<seed>/``:
 from __future__ import annotations
 
 import csv
+import io
 import json
 import os
 import shutil
@@ -44,6 +45,17 @@ def _columns(series: dict[str, NDArray[np.float64]]) -> tuple[list[str], NDArray
     return names, np.hstack(cols)
 
 
+def run_files(run: dict, series: dict[str, NDArray[np.float64]]) -> dict[str, str]:
+    """A run's files by name: ``run.json`` (``run``) and ``series.csv`` (``series`` in mm and
+    degrees, one column per axis) — what `write_run` writes and an HMI offers to download."""
+    names, table = _columns(series)
+    out = io.StringIO(newline="")
+    writer = csv.writer(out, lineterminator="\n")
+    writer.writerow(names)
+    writer.writerows(np.round(table, 6).tolist())
+    return {"run.json": json.dumps(run, indent=2) + "\n", "series.csv": out.getvalue()}
+
+
 def write_run(root: str | Path, run: dict, series: dict[str, NDArray[np.float64]]) -> Path:
     """Write one run's folder atomically; returns its path.
 
@@ -55,16 +67,13 @@ def write_run(root: str | Path, run: dict, series: dict[str, NDArray[np.float64]
     """
     root = Path(root)
     root.mkdir(parents=True, exist_ok=True)
-    names, table = _columns(series)
+    files = run_files(run, series)
     stamp = time.strftime("%Y%m%d-%H%M%S")
     name = f"{stamp}-{run.get('robot')}-{run.get('mode')}-{run.get('algorithm')}-s{run.get('seed')}"
     tmp = Path(tempfile.mkdtemp(dir=root, prefix=".writing-"))
     try:
-        (tmp / "run.json").write_text(json.dumps(run, indent=2) + "\n")
-        with (tmp / "series.csv").open("w", newline="") as f:
-            writer = csv.writer(f)
-            writer.writerow(names)
-            writer.writerows(np.round(table, 6).tolist())
+        for file, text in files.items():
+            (tmp / file).write_text(text)
         final, k = root / name, 1
         while final.exists():
             k += 1

@@ -31,6 +31,9 @@ class SimClock:
         self._sleep = sleep
         self._wall0 = wall()
         self._sim0 = 0.0
+        # Called with the new time at every advance (a live session publishes its state and
+        # takes the operator's E-STOP here, on the simulation's own thread).
+        self.on_advance: Callable[[float], None] | None = None
 
     def set_realtime(self, realtime: bool, speed: float = 1.0) -> None:
         """Switch pacing; the current instant becomes the new reference."""
@@ -54,3 +57,5 @@ class SimClock:
             return
         self.pace(t)
         self.now = t
+        if self.on_advance is not None:
+            self.on_advance(t)

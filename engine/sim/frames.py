@@ -1,0 +1,166 @@
+"""Defining the cell's frames on the simulated cell, as an operator does with the tracker: the
+user frame and the workpiece frame by probing three points, the TCP by pivoting the tool.
+
+The probe's tip is put where the operator would put it (the marks of the user frame on the
+table, the cube's corner and edges: the simulation's truth); what the tracker measures there,
+and the frames computed from it, carry the instrument's errors.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from engine.dpc.loop import pause
+from engine.errors import TrackerError
+from engine.filters.average import average_poses
+from engine.geometry import (
+    frame_from_three_points,
+    invert_transform,
+    make_transform,
+    rot_x,
+    rot_y,
+    tcp_from_pivot,
+    xyzwpr_from_pose,
+)
+from engine.interfaces import RobotLink, TrackerStream
+from engine.sim.cell import SimCell
+from engine.sim.probe import SimProbe
+
+USER_FRAME_ARM = 0.2  # [m] from the origin mark to the x and y marks of the user frame
+EDGE_FRACTION = 0.8  # the probed points on the cube's edges, this far along them
+PIVOT_ANGLE = np.radians(8.0)  # [rad] each pivot pose tilts the tool this far (±x, ±y)
+PIVOT_FRAMES = 10  # tool frames averaged at each pivot pose
+PIVOT_SPEED = 0.05  # [m/s] of the pivoting moves
+PIVOT_SETTLE = 0.3  # [s] after each pivoting move, before measuring
+
+
+@dataclass(frozen=True)
+class ProbedFrame:
+    """A frame defined by three probed points (origin, on +x, in the xy plane).
+
+    Attributes:
+        name: ``user`` or ``workpiece``.
+        T_C_X: The frame as probed, in C.
+        points_C: (3, 3) the probed points, in C [m].
+        squareness: How far the probed x and y directions are from 90° [rad].
+        deviation: The probed frame against ``reference`` (x, y, z [m], w, p, r [rad]).
+        reference: What ``deviation`` is measured against.
+    """
+
+    name: str
+    T_C_X: NDArray[np.float64]
+    points_C: NDArray[np.float64]
+    squareness: float
+    deviation: NDArray[np.float64]
+    reference: str
+
+
+def _three_points(
+    probe: SimProbe, T_B_X: NDArray[np.float64], arm: float, name: str
+) -> tuple[NDArray[np.float64], NDArray[np.float64], float]:
+    marks = [T_B_X[:3, 3], T_B_X[:3, 3] + arm * T_B_X[:3, 0], T_B_X[:3, 3] + arm * T_B_X[:3, 1]]
+    pts = np.array(
+        [
+            probe.measure(p, f"{name} frame's {what}")
+            for p, what in zip(marks, ("origin", "x point", "y point"), strict=True)
+        ]
+    )
+    x, y = pts[1] - pts[0], pts[2] - pts[0]
+    cos = float(x @ y / (np.linalg.norm(x) * np.linalg.norm(y)))
+    return frame_from_three_points(*pts), pts, abs(np.pi / 2 - float(np.arccos(cos)))
+
+
+def probe_user_frame(cell: SimCell, probe: SimProbe) -> ProbedFrame:
+    """The user frame U from its three marks on the table; its deviation is against the
+    simulation's truth (what the real cell cannot know)."""
+    T_C_U, pts, squareness = _three_points(probe, cell.T_B_U_true, USER_FRAME_ARM, "user")
+    T_C_U_true = cell.tracker.T_C_B @ cell.T_B_U_true
+    deviation = xyzwpr_from_pose(invert_transform(T_C_U_true) @ T_C_U)
+    return ProbedFrame("user", T_C_U, pts, squareness, deviation, "the true user frame")
+
+
+def probe_workpiece_frame(cell: SimCell, probe: SimProbe, stream: TrackerStream) -> ProbedFrame:
+    """The workpiece frame W from the cube's corner and two edges; its deviation is against
+    the pose of the workpiece's targets measured meanwhile (the target model is defined in
+    W, so the two agree to the probing's and the registration's errors)."""
+    size = cell.spec.workpiece.size
+    T_C_W, pts, squareness = _three_points(probe, cell.T_B_W, EDGE_FRACTION * size, "workpiece")
+    T_C_W_targets = average_tracked(stream, "workpiece", PIVOT_FRAMES)
+    deviation = xyzwpr_from_pose(invert_transform(T_C_W_targets) @ T_C_W)
+    return ProbedFrame(
+        "workpiece", T_C_W, pts, squareness, deviation, "the workpiece's targets as measured"
+    )
+
+
+def average_tracked(stream: TrackerStream, model: str, frames: int) -> NDArray[np.float64]:
+    """The average pose in C of ``model`` over the next ``frames`` frames that track it.
+
+    Raises:
+        TrackerError: The model is lost in more than half of twice that many frames.
+    """
+    poses: list[NDArray[np.float64]] = []
+    reason = None
+    for _ in range(2 * frames):
+        frame = stream.next_frame()
+        T = frame.pose(model)
+        if T is None:
+            reason = frame.models[model].lost_reason
+        else:
+            poses.append(T)
+            if len(poses) == frames:
+                return average_poses(np.array(poses))
+    raise TrackerError(f"the {model} model is lost ({reason}): it cannot be measured here")
+
+
+@dataclass(frozen=True)
+class PivotTcp:
+    """The TCP found by pivoting the tool about the controller's TCP.
+
+    Attributes:
+        tcp_T: The point that stayed fixed (the controller's TCP) in the tool's target frame
+            T [m]: the controller's tool frame error as the tracker sees it.
+        rms_residual: RMS distance of each pose's point from the pivot point [m].
+        max_rotation: Largest relative rotation between two poses [rad].
+        poses: How many poses were measured.
+    """
+
+    tcp_T: NDArray[np.float64]
+    rms_residual: float
+    max_rotation: float
+    poses: int
+
+
+def pivot_tcp(link: RobotLink, stream: TrackerStream, *, register: int = 9) -> PivotTcp:
+    """Tilt the tool about its TCP (±x, ±y of the tool by `PIVOT_ANGLE`), measure the tool's
+    targets at rest at each pose, and find the point that stayed fixed; the robot returns to
+    where it started.
+
+    Raises:
+        TrackerError: The tool's targets are lost at a pose.
+        GeometryError: The poses do not determine the point (`tcp_from_pivot`).
+    """
+    T0 = link.read_pose()
+    tilts = [np.eye(3), rot_x(PIVOT_ANGLE), rot_x(-PIVOT_ANGLE), rot_y(PIVOT_ANGLE)]
+    tilts.append(rot_y(-PIVOT_ANGLE))
+    measured = []
+    try:
+        for R in tilts:
+            link.write_pr(register, T0 @ make_transform(R, np.zeros(3)))
+            link.move_pr(register, PIVOT_SPEED)
+            while not link.motion_done():
+                pass
+            pause(stream, PIVOT_SETTLE)
+            measured.append(average_tracked(stream, "tool", PIVOT_FRAMES))
+    finally:
+        if link.alarm() is None:
+            link.write_pr(register, T0)
+            link.move_pr(register, PIVOT_SPEED)
+            while not link.motion_done():
+                pass
+    fit = tcp_from_pivot(measured)
+    return PivotTcp(
+        fit.t_flange_tip, fit.rms_residual, float(np.radians(fit.max_rotation_deg)), len(tilts)
+    )
