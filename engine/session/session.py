@@ -49,6 +49,7 @@ from engine.sim.frames import ProbedFrame, pivot_tcp, probe_user_frame, probe_wo
 from engine.sim.options import SimOptions
 from engine.sim.probe import SimProbe
 from engine.sim.task import jog_to_hole
+from engine.tracker.frame import TrackerFrame
 
 PUBLISH_PERIOD = 1 / 30  # [s] of wall time between snapshots while the cell works
 EVENTS_KEPT = 50
@@ -191,7 +192,7 @@ class Session:
         self._user_frame = "the cell file's, exact"
         self._frames_report = {}
         self._live = LiveTrace(exp.cell.spec.tracker.rate)
-        self._frame = None
+        self._frame: TrackerFrame | None = None
         self._error: NDArray[np.float64] | None = None
         self._seen = exp.cell.n_delivered - 1
         self._take_frames()  # the error as the robot was left: shown before anything runs
