@@ -1,7 +1,8 @@
-"""``dpc hmi``: serve the live cell in the browser while the engine runs in real time.
+"""``dpc hmi``: the operator's HMI in the browser, over a live engine `Session`.
 
-The engine advances on its own thread, paced to the wall clock; the scene is refreshed at
-about 20 Hz from the engine's state and never holds the engine up.
+The session runs the cell on its own thread; this module only presents its snapshots (the
+scene at about 25 Hz, the plots at about 12 Hz, the panels at about 6 Hz) and turns widgets
+into session commands. One browser at a time holds control; E-STOP works from every one.
 """
 
 from __future__ import annotations
@@ -9,13 +10,264 @@ from __future__ import annotations
 import signal
 import threading
 import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
 
+import numpy as np
 import viser
 
-from engine import SimCell, SimTrackerStream
-from hmi.scene import CellScene
+from engine.errors import InputError
+from engine.geometry import invert_transform, make_transform, xyzwpr_mmdeg_from_pose
+from engine.session import Session, Snapshot
+from engine.tracker.visibility import TargetState
+from hmi.control_token import ControlToken
+from hmi.panels import CellPanel, ControlPanel, FramesPanel, ResultPanel, TeachPanel
+from hmi.plots import LivePlots
+from hmi.scene import CellScene, wxyz
 
-SCENE_PERIOD = 0.05  # [s], 20 Hz
+PERIOD = 0.04  # [s] the presentation loop: the scene at 25 Hz
+PLOT_EVERY = 2  # loop ticks per plot update (12.5 Hz)
+PANEL_EVERY = 4  # loop ticks per panel refresh (6.25 Hz)
+NOTIFY_SECONDS = 8.0
+LEVEL_COLOURS = {"info": "blue", "done": "green", "warning": "yellow", "error": "red"}
+
+
+class Hmi:
+    """The HMI of one session on one viser server (every browser sees the same state)."""
+
+    def __init__(self, server: viser.ViserServer, session: Session) -> None:
+        self.server, self.session = server, session
+        self.token = ControlToken()
+        self._values: dict[int, Any] = {}  # accepted widget values, to revert refused edits
+        self._client_md: dict[int, Any] = {}
+        snap = session.snapshot()
+        gui = server.gui
+        gui.configure_theme(titlebar_content=None, show_share_button=False, control_width="large")
+        self._robot = ""
+        self.scene: CellScene | None = None
+        self._build_scene(snap)
+        self.status = gui.add_markdown("", order=0)
+        self.take = gui.add_button("Take control", order=1)
+        self.take.on_click(self._take)
+        self.estop = gui.add_button("E-STOP", color="red", order=2, hint="Stops motion at once")
+        self.estop.on_click(lambda _e: session.estop())  # from every browser
+        self.alarm_reset = gui.add_button("Reset alarm", order=3, visible=False)
+        self.alarm_reset.on_click(self.on(session.reset_alarm))
+        tabs = gui.add_tab_group(order=4)
+        with tabs.add_tab("Cell"):
+            self.cell = CellPanel(self)
+        with tabs.add_tab("Frames"):
+            self.frames = FramesPanel(self)
+        with tabs.add_tab("Teach"):
+            self.teach = TeachPanel(self)
+        with tabs.add_tab("Control"):
+            self.control = ControlPanel(self)
+        with tabs.add_tab("Result"):
+            self.result = ResultPanel(self)
+        with gui.add_folder("Live plots", order=5):
+            self.plots = LivePlots(server)
+        self.gizmo = server.scene.add_transform_controls(
+            "/gizmo", scale=0.15, disable_sliders=True, visible=False
+        )
+        self.gizmo.on_update(self._gizmo_moved)
+        self._events_seen = snap.events[-1].number if snap.events else 0
+        self._shown = self._plotted = -1  # the snapshots the scene and the plots show
+        self._ticks = 0
+        server.on_client_connect(self._connect)
+        server.on_client_disconnect(self._disconnect)
+
+    # -- commands and their guards ------------------------------------------------------
+
+    def notify(self, client: Any, title: str, body: str, color: str = "blue") -> None:
+        client.add_notification(
+            title, body, auto_close_seconds=NOTIFY_SECONDS, color=color, with_close_button=True
+        )
+
+    def _refuse_watcher(self, client: Any) -> None:
+        holder = self.token.holder
+        who = "no one" if holder is None else f"browser {holder}"
+        self.notify(
+            client, "Watching only", f"{who} has control; press Take control to command", "yellow"
+        )
+
+    def command(self, event: Any, fn: Callable[[], Any]) -> bool:
+        """Run ``fn`` for the browser of ``event`` if it holds control; a refusal of the engine
+        (bad input, busy cell) is shown to that browser. True if the engine took it."""
+        client = event.client
+        if client is None:
+            return False
+        if not self.token.holds(event.client_id):
+            self._refuse_watcher(client)
+            return False
+        try:
+            fn()
+        except InputError as e:
+            self.notify(client, "Refused", str(e), "red")
+            return False
+        return True
+
+    def on(self, fn: Callable[[], Any]) -> Callable[[Any], None]:
+        """A button's callback: `command` ``fn``."""
+
+        def callback(event: Any) -> None:
+            self.command(event, fn)
+
+        return callback
+
+    def editable(self, handle: Any, apply: Callable[[], None]) -> None:
+        """Route every update of ``handle`` through `edit`."""
+        self._values[id(handle)] = handle.value
+        handle.on_update(lambda e: self.edit(e, handle, apply))
+
+    def watch_only(self, handle: Any, *, allow_all: bool = False) -> None:
+        """An input that commands nothing by itself: only the holder may change it (a
+        watcher's edit is reverted), unless ``allow_all``."""
+        self._values[id(handle)] = handle.value
+
+        def changed(event: Any) -> None:
+            if event.client is None or allow_all or self.token.holds(event.client_id):
+                self._values[id(handle)] = handle.value
+                return
+            self._refuse_watcher(event.client)
+            handle.value = self._values[id(handle)]
+
+        handle.on_update(changed)
+
+    def edit(self, event: Any, handle: Any, apply: Callable[[], None]) -> None:
+        """An input that commands the engine: ``apply`` for the holder; reverted otherwise, or
+        when the engine (or the input checks before it) refuses."""
+        if event.client is None:  # the HMI's own write
+            self._values[id(handle)] = handle.value
+            return
+        previous = self._values.get(id(handle), handle.value)
+        if self.command(event, apply):
+            self._values[id(handle)] = handle.value
+            return
+        handle.value = previous
+        self.control.refresh(self.session.snapshot(), force=True)
+
+    def _take(self, event: Any) -> None:
+        if event.client is None:
+            return
+        previous = self.token.take(event.client_id)
+        self.notify(
+            event.client,
+            "You have control",
+            "Commands from this browser now reach the cell",
+            "green",
+        )
+        if previous is not None and previous != event.client_id:
+            old = self.server.get_clients().get(previous)
+            if old is not None:
+                self.notify(
+                    old, "Control taken", f"browser {event.client_id} took control", "yellow"
+                )
+        self._show_clients()
+
+    def _connect(self, client: Any) -> None:
+        self._client_md[client.client_id] = client.gui.add_markdown("", order=0.5)
+        self._show_clients()
+
+    def _disconnect(self, client: Any) -> None:
+        self._client_md.pop(client.client_id, None)
+        if self.token.release(client.client_id):
+            self._show_clients()
+
+    def _show_clients(self) -> None:
+        holder = self.token.holder
+        for cid, md in list(self._client_md.items()):
+            md.content = (
+                f"**Browser {cid}: IN CONTROL**"
+                if cid == holder
+                else f"Browser {cid}: watching"
+                + ("" if holder is None else f" (browser {holder} in control)")
+            )
+
+    def show_gizmo(self, on: bool) -> None:
+        if on:
+            T = self.session.snapshot().T_B_W
+            self.gizmo.position, self.gizmo.wxyz = T[:3, 3], wxyz(T[:3, :3])
+        self.gizmo.visible = on
+
+    def _gizmo_moved(self, event: Any) -> None:
+        if event.phase != "end":
+            return
+        T_B_W0 = self.session.exp.cell.spec.workpiece.T_B_W
+        g = self.gizmo
+        R = viser.transforms.SO3(np.asarray(g.wxyz)).as_matrix()
+        move = xyzwpr_mmdeg_from_pose(invert_transform(T_B_W0) @ make_transform(R, g.position))
+        if not self.command(event, lambda: self.session.move_workpiece(move)):
+            self.show_gizmo(True)  # back where the cube is
+
+    # -- presentation -------------------------------------------------------------------
+
+    def _build_scene(self, snap: Snapshot) -> None:
+        if self.scene is not None:
+            self.scene.remove()
+        cell = self.session.exp.cell
+        names = [str(n) for n in cell.nominal.model.names[1:]]
+        self.scene = CellScene(
+            self.server, cell.spec, names, np.asarray(cell.nominal.T_B_root, dtype=np.float64)
+        )
+        self._robot = snap.robot
+        c = snap.T_B_W[:3, 3]  # between the robot's base and the cube, seen from the front
+        self.server.initial_camera.look_at = (0.6 * c[0], 0.6 * c[1], 0.5 * c[2])
+        self.server.initial_camera.position = (c[0] + 0.9, c[1] - 0.9, 0.5)
+
+    def _status(self, snap: Snapshot) -> str:
+        state = f"**Busy:** {snap.busy}" if snap.busy else "**Ready**"
+        if snap.alarm:
+            state = f"**ALARM {snap.alarm}**"
+        lost = [f"**{m.name} LOST** ({m.lost})" for m in snap.models if m.lost]
+        seen = sum(int((m.states == TargetState.VISIBLE).sum()) for m in snap.models)
+        total = sum(len(m.states) for m in snap.models)
+        if snap.error is None:
+            err = "error: –"
+        else:
+            e = snap.error * np.array([1e3] * 3 + [180 / np.pi] * 3)
+            err = (
+                f"error X {e[0]:+.3f} Y {e[1]:+.3f} Z {e[2]:+.3f} mm · "
+                f"W {e[3]:+.3f} P {e[4]:+.3f} R {e[5]:+.3f}°"
+            )
+        return (
+            f"**{snap.robot_model}** · seed {snap.seed} · t {snap.t:.2f} s · {state}\n\n"
+            f"{err}\n\ntargets seen {seen}/{total}" + ("" if not lost else " · " + " · ".join(lost))
+        )
+
+    def refresh(self) -> None:
+        """One tick of the presentation loop."""
+        snap = self.session.snapshot()
+        self._ticks += 1
+        if snap.robot != self._robot:
+            self._build_scene(snap)
+        if snap.number != self._shown and self.scene is not None:
+            self.scene.update(snap)
+        self._shown = snap.number
+        if self._ticks % PLOT_EVERY == 0 and snap.number != self._plotted:
+            self.plots.update(snap)
+            self._plotted = snap.number
+        if self._ticks % PANEL_EVERY == 0:
+            self.status.content = self._status(snap)
+            self.alarm_reset.visible = snap.alarm is not None
+            self.frames.refresh(snap)
+            self.teach.refresh(snap)
+            self.control.refresh(snap)
+            self.result.refresh(snap)
+        new = [e for e in snap.events if e.number > self._events_seen]
+        if new:
+            self._events_seen = new[-1].number
+            for client in self.server.get_clients().values():
+                for e in new:
+                    self.notify(client, e.title, e.text, LEVEL_COLOURS.get(e.level, "blue"))
+
+    def run(self, stop: threading.Event, duration: float | None = None) -> None:
+        """The presentation loop, until ``stop`` is set (or for ``duration`` seconds)."""
+        t_end = None if duration is None else time.monotonic() + duration
+        while not stop.is_set() and (t_end is None or time.monotonic() < t_end):
+            t0 = time.monotonic()
+            self.refresh()
+            stop.wait(max(0.0, PERIOD - (time.monotonic() - t0)))
 
 
 def serve(
@@ -25,43 +277,23 @@ def serve(
     *,
     seed: int = 0,
     duration: float | None = None,
+    record_dir: str | Path | None = "runs",
 ) -> None:
-    """Start the server and run until interrupted (or for ``duration`` seconds)."""
-    cell = SimCell(robot, seed=seed, realtime=True)
-    stream = SimTrackerStream(cell)
+    """Start the session and the server; run until interrupted (or for ``duration`` s)."""
+    session = Session(robot, seed=seed, record_dir=record_dir)
     server = viser.ViserServer(host=host, port=port, verbose=False)
-    server.gui.configure_theme(titlebar_content=None, show_share_button=False)
-    server.initial_camera.position = (1.3, -1.1, 0.7)
-    server.initial_camera.look_at = (0.4, 0.0, -0.05)
-    scene = CellScene(server, cell)
-    server.gui.add_markdown(
-        f"**{cell.spec.robot_model}** — simulated cell, tracker at {cell.spec.tracker.rate:g} Hz"
-    )
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
-    lock = threading.Lock()
-
-    def engine_loop() -> None:
-        # One interpolation period at a time: wait for the wall clock outside the lock, then
-        # compute the period (already due, so it does not sleep) holding the lock briefly.
-        while not stop.is_set():
-            t_next = cell.now + cell.spec.controller.itp
-            cell.clock.pace(t_next)
-            with lock:
-                cell.advance_to(t_next)
-
-    engine = threading.Thread(target=engine_loop, name="engine", daemon=True)
-    engine.start()
-    print(f"dpc hmi: http://{host}:{server.get_port()}  (Ctrl-C to stop)", flush=True)
-    t_end = None if duration is None else time.monotonic() + duration
     try:
-        while not stop.is_set() and (t_end is None or time.monotonic() < t_end):
-            with lock:
-                scene.update(stream.latest())
-            time.sleep(SCENE_PERIOD)
+        hmi = Hmi(server, session)
+        actual = server.get_port()
+        if actual != port:
+            print(f"dpc hmi: port {port} is taken; serving on {actual}", flush=True)
+        print(f"dpc hmi: http://{host}:{actual}  (Ctrl-C to stop)", flush=True)
+        hmi.run(stop, duration)
     except KeyboardInterrupt:
         pass
     finally:
         stop.set()
-        engine.join(timeout=2.0)
+        session.close()
         server.stop()

@@ -1,7 +1,8 @@
-"""The 3-D scene of the cell: robot, tool targets, workpiece, tracker, frames.
+"""The 3-D scene of the cell: robot, tool and its targets, workpiece, tracker and its field of
+view, the frames C, U, W, the actual and the desired tool, the TCP's trail.
 
-Presentation only: every value shown comes from the engine (`engine.SimCell` and the frames
-of its tracker); nothing here computes physics.
+Presentation only: every value shown comes from an engine `Snapshot`; nothing here computes
+physics. World B (robot World) is the scene's root frame ``/cell``.
 """
 
 from __future__ import annotations
@@ -13,7 +14,8 @@ from numpy.typing import NDArray
 from viser.extras import ViserUrdf
 from viser.transforms import SO3
 
-from engine import SimCell, TrackerFrame
+from engine.cell.description import CellSpec
+from engine.session import Snapshot
 from engine.tracker.visibility import TargetState
 
 STATE_COLOURS = {  # RGB per target state
@@ -22,6 +24,9 @@ STATE_COLOURS = {  # RGB per target state
     TargetState.BAD_INCIDENCE: (240, 160, 0),
     TargetState.OCCLUDED: (220, 30, 30),
 }
+_COLOURS = np.array([STATE_COLOURS[TargetState(k)] for k in range(4)], dtype=np.uint8)
+TRAIL_COLOUR = (250, 120, 20)
+LOST_COLOUR = (230, 20, 20)
 
 
 def wxyz(R: NDArray[np.floating]) -> NDArray[np.float64]:
@@ -29,21 +34,49 @@ def wxyz(R: NDArray[np.floating]) -> NDArray[np.float64]:
     return np.asarray(SO3.from_matrix(R).wxyz, dtype=np.float64)
 
 
-class CellScene:
-    """Scene nodes of one cell, updated from the cell's ground truth and tracker frames.
+def _place(handle: viser.SceneNodeHandle, T: NDArray[np.float64]) -> None:
+    handle.position = T[:3, 3]
+    handle.wxyz = wxyz(T[:3, :3])
 
-    World B (robot World) is the scene's root frame ``/cell``.
+
+def frustum_segments(spec: CellSpec) -> NDArray[np.float64]:
+    """(N, 2, 3) edges of the tracker's measuring volume in C [m]: the rays from C to the far
+    corners and the rectangles at the near and far range."""
+    t = spec.tracker
+    tx, ty = np.tan(t.half_angle_x), np.tan(t.half_angle_y)
+    signs = [(-1, -1), (1, -1), (1, 1), (-1, 1)]
+
+    def corners(z: float) -> NDArray[np.float64]:
+        return np.array([[sx * tx * z, sy * ty * z, z] for sx, sy in signs])
+
+    near, far = corners(t.range_min), corners(t.range_max)
+    segs = [(np.zeros(3), c) for c in far]
+    for rect in (near, far):
+        segs += [(rect[i], rect[(i + 1) % 4]) for i in range(4)]
+    return np.array(segs)
+
+
+class CellScene:
+    """Scene nodes of one cell, updated from the session's snapshots.
+
+    Args:
+        server: The viser server (or a client, for a scene of its own).
+        spec: The cell description (its URDF, tool, workpiece, tracker).
+        joint_names: The URDF joints in the order of the snapshot's ``q``.
+        T_B_root: The URDF root link's pose in World B.
     """
 
-    def __init__(self, server: viser.ViserServer, cell: SimCell) -> None:
+    def __init__(
+        self,
+        server: viser.ViserServer,
+        spec: CellSpec,
+        joint_names: list[str],
+        T_B_root: NDArray[np.float64],
+    ) -> None:
         self.server = server
-        self.cell = cell
-        spec = cell.spec
         scene = server.scene
-        # The URDF root is base_link, below World B by the J2 height.
-        T_B_root = cell.nominal.T_B_root
-        scene.add_frame("/cell", show_axes=False)
-        self.root = scene.add_frame(
+        self.root_frame = scene.add_frame("/cell", show_axes=False)
+        self.robot_root = scene.add_frame(
             "/cell/robot", show_axes=False, position=T_B_root[:3, 3], wxyz=wxyz(T_B_root[:3, :3])
         )
         self.urdf = ViserUrdf(
@@ -51,18 +84,18 @@ class CellScene:
             yourdfpy.URDF.load(str(spec.urdf), load_meshes=False),
             root_node_name="/cell/robot",
         )
-        self._joint_order = [
-            cell.nominal.model.getJointId(n) - 1 for n in self.urdf.get_actuated_joint_names()
-        ]
-        scene.add_grid(
+        self._joint_order = [joint_names.index(n) for n in self.urdf.get_actuated_joint_names()]
+        self.floor = scene.add_grid(
             "/cell/floor",
             width=4.0,
             height=4.0,
             cell_size=0.25,
             position=(0.0, 0.0, T_B_root[2, 3]),
         )  # the floor: base_link's plane
+        scene.add_label("/cell/B", "B (World)", position=(0.0, 0.0, 0.02))
         wp = spec.workpiece
         self.workpiece = scene.add_frame("/cell/workpiece", axes_length=0.05, axes_radius=0.002)
+        scene.add_label("/cell/workpiece/label", "W", position=(0.0, 0.0, 0.01))
         scene.add_box(
             "/cell/workpiece/cube",
             dimensions=(wp.size,) * 3,
@@ -76,7 +109,10 @@ class CellScene:
             color=(20, 20, 20),
             position=wp.hole_W - (0, 0, wp.hole_depth / 2 - 0.0005),
         )
+        self.user_frame = scene.add_frame("/cell/user", axes_length=0.08, axes_radius=0.002)
+        scene.add_label("/cell/user/label", "U", position=(0.0, 0.0, 0.01))
         self.tool = scene.add_frame("/cell/tool", axes_length=0.04, axes_radius=0.0015)
+        scene.add_label("/cell/tool/label", "T actual", position=(0.0, 0.0, 0.03))
         scene.add_cylinder(
             "/cell/tool/pin",
             radius=spec.tool.pin_diameter / 2,
@@ -84,8 +120,14 @@ class CellScene:
             color=(180, 180, 190),
             position=(0.0, 0.0, -spec.tool.pin_length / 2),
         )
+        self.desired = scene.add_frame(
+            "/cell/desired", axes_length=0.03, axes_radius=0.0025, origin_color=(255, 0, 255)
+        )
+        self.desired_label = scene.add_label(
+            "/cell/desired/label", "T desired", position=(0.0, 0.0, -0.03)
+        )
         T_B_C = spec.tracker.T_B_C
-        scene.add_frame(
+        self.tracker = scene.add_frame(
             "/cell/tracker",
             axes_length=0.15,
             axes_radius=0.005,
@@ -97,33 +139,69 @@ class CellScene:
             dimensions=(spec.tracker.baseline + 0.1, 0.08, 0.08),
             color=(40, 40, 40),
         )
-        scene.add_label("/cell/tracker/label", "C-Track (C)")
+        scene.add_label("/cell/tracker/label", "C (C-Track)", position=(0.0, -0.08, 0.0))
+        self.fov = scene.add_line_segments(
+            "/cell/tracker/fov",
+            frustum_segments(spec),
+            colors=(150, 185, 235),
+            thickness=1.0,
+            thickness_units="screen",
+        )
+        n = sum(len(m.points) for m in spec.models)
         self.targets = scene.add_point_cloud(
             "/cell/targets",
-            np.zeros((1, 3)),
-            np.zeros((1, 3), dtype=np.uint8),
+            np.zeros((n, 3), dtype=np.float32),
+            np.zeros((n, 3), dtype=np.uint8),
             point_size=0.008,
             point_shape="circle",
-            precision="float32",
+            precision="float32",  # float16 is ~1-2 mm off at 1-2 m: not enough for targets
         )
+        self.lost = {
+            m.name: scene.add_label(
+                f"/cell/lost_{m.name}", f"{m.name.upper()} LOST", visible=False, anchor="top-center"
+            )
+            for m in spec.models
+        }
+        self.trail = scene.add_line_segments(
+            "/cell/trail",
+            np.zeros((1, 2, 3), dtype=np.float32),
+            colors=TRAIL_COLOUR,
+            thickness=2.0,
+            thickness_units="screen",
+        )
+        self.updates = 0  # snapshots shown
 
-    def update(self, frame: TrackerFrame | None) -> None:
-        """Move the robot and the bodies to the truth, colour the targets from ``frame``."""
-        cell = self.cell
-        q = cell.true_joint_values()
-        T_B_T = cell.true_tool_pose()
+    def remove(self) -> None:
+        """Take every node of this cell out of the scene (before another cell's)."""
+        self.urdf.remove()
+        self.root_frame.remove()
+
+    def update(self, snap: Snapshot) -> None:
+        """Show ``snap``: the robot and bodies where they truly are, the targets where they
+        were measured (where they truly are if not seen), coloured by state."""
+        pts, states, lost = [], [], []
+        for m in snap.models:
+            seen = m.states == TargetState.VISIBLE
+            pts.append(np.where(seen[:, None], m.measured_B, m.points_B))
+            states.append(m.states)
+            lost.append((m, m.lost))
+        trail = snap.trail
         with self.server.atomic():
-            self.urdf.update_cfg(q[self._joint_order])
-            self.tool.position, self.tool.wxyz = T_B_T[:3, 3], wxyz(T_B_T[:3, :3])
-            self.workpiece.position = cell.T_B_W[:3, 3]
-            self.workpiece.wxyz = wxyz(cell.T_B_W[:3, :3])
-            if frame is not None:
-                pts, cols = [], []
-                poses = cell.true_model_poses(T_B_T)
-                for model in cell.spec.models:
-                    T = poses[model.name]
-                    pts.append(model.points @ T[:3, :3].T + T[:3, 3])
-                    states = frame.models[model.name].states
-                    cols.append(np.array([STATE_COLOURS[TargetState(s)] for s in states]))
-                self.targets.points = np.vstack(pts).astype(np.float32)
-                self.targets.colors = np.vstack(cols).astype(np.uint8)
+            self.urdf.update_cfg(snap.q[self._joint_order])
+            _place(self.tool, snap.T_B_T)
+            _place(self.workpiece, snap.T_B_W)
+            _place(self.user_frame, snap.T_B_U)
+            if snap.T_B_T_desired is not None:
+                _place(self.desired, snap.T_B_T_desired)
+            self.desired.visible = snap.T_B_T_desired is not None
+            self.targets.points = np.vstack(pts).astype(np.float32)
+            self.targets.colors = _COLOURS[np.concatenate(states)]
+            for m, why in lost:
+                label = self.lost[m.name]
+                if why is not None:
+                    label.position = m.points_B.mean(axis=0) + np.array([0.0, 0.0, 0.06])
+                    label.text = f"{m.name.upper()} LOST: {why}"
+                label.visible = why is not None
+            if len(trail) >= 2:
+                self.trail.points = np.stack([trail[:-1], trail[1:]], axis=1).astype(np.float32)
+        self.updates += 1

@@ -1,0 +1,115 @@
+"""End to end: ``dpc hmi`` in a real headless Chromium (Debian's ``chromium`` package, driven
+by Playwright through ``executable_path``; no browser is downloaded). The operator's first
+session: open the page, take control, teach, jog away, Start DPC, wait for Converged.
+
+Skipped where Chromium or Playwright is missing, unless ``DPC_REQUIRE_BROWSER=1`` (set by
+``.ci/run``, which installs both), where their absence fails the test.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+ARTIFACTS = Path(__file__).resolve().parents[2] / "build" / "e2e"
+CHROMIUM_ARGS = [
+    "--no-sandbox",
+    "--disable-gpu",
+    "--enable-unsafe-swiftshader",  # WebGL in software, without the deprecated fallback
+    "--disable-background-networking",  # the machine's network is closed
+    "--disable-component-update",
+    "--no-first-run",
+    "--disable-sync",
+]
+
+try:
+    from playwright.sync_api import Page, sync_playwright
+except ImportError:  # pragma: no cover - depends on the machine
+    sync_playwright = None
+
+if os.environ.get("DPC_REQUIRE_BROWSER") == "1":
+    assert CHROMIUM is not None, "DPC_REQUIRE_BROWSER=1 but no chromium on PATH"
+    assert sync_playwright is not None, "DPC_REQUIRE_BROWSER=1 but playwright is not installed"
+pytestmark = pytest.mark.skipif(
+    CHROMIUM is None or sync_playwright is None, reason="needs Debian's chromium and playwright"
+)
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+@pytest.fixture
+def hmi_url() -> Iterator[str]:
+    port = _free_port()
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "engine.cli.main", "hmi", "--port", str(port), "--no-record"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+    url = f"http://127.0.0.1:{port}"
+    try:
+        assert proc.stdout is not None
+        for line in proc.stdout:  # the server says where it listens once it does
+            if line.startswith("dpc hmi: http://"):
+                assert url in line, line
+                break
+        else:
+            pytest.fail("dpc hmi exited before serving")
+        yield url
+    finally:
+        proc.terminate()  # SIGTERM: the HMI stops its session and its server
+        try:
+            assert proc.wait(timeout=15) == 0
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+
+
+def _click(page: Page, name: str) -> None:
+    page.get_by_role("button", name=name, exact=True).first.click()
+
+
+def test_operator_teaches_and_corrects(hmi_url: str) -> None:
+    """Take control, teach, jog away, Start DPC: the Result tab reads Converged."""
+    ARTIFACTS.mkdir(parents=True, exist_ok=True)
+    assert sync_playwright is not None
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=CHROMIUM, headless=True, args=CHROMIUM_ARGS)
+        page = browser.new_page(viewport={"width": 1500, "height": 950})
+        try:
+            page.goto(hmi_url)
+            page.wait_for_function(
+                "() => !document.body.innerText.includes('Connecting')", timeout=60_000
+            )
+            page.get_by_text("Ready", exact=False).first.wait_for(timeout=30_000)
+            _click(page, "Take control")
+            page.get_by_text("IN CONTROL").wait_for(timeout=10_000)
+            page.get_by_role("tab", name="Teach").click()
+            _click(page, "Teach desired pose")  # 300 frames: about 10 s
+            page.get_by_text("P2 taught").first.wait_for(timeout=60_000)
+            page.get_by_role("button", name="X").first.click()  # Jog + X, 1 mm
+            page.get_by_text("Ready", exact=False).first.wait_for(timeout=30_000)
+            page.get_by_role("tab", name="Control").click()
+            _click(page, "Start DPC")
+            page.get_by_role("tab", name="Result").click()
+            page.get_by_role("heading", name="Converged").wait_for(timeout=60_000)
+            time.sleep(1.0)  # the scene and the plots catch up with the end of the cycle
+            text = page.inner_text("body")
+            assert "PASS" in text or "FAIL" in text
+            assert "Run 1" in text and "pose P2" in text
+        finally:
+            page.screenshot(path=str(ARTIFACTS / "hmi.png"))
+            browser.close()
