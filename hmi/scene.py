@@ -56,6 +56,40 @@ def frustum_segments(spec: CellSpec) -> NDArray[np.float64]:
     return np.array(segs)
 
 
+class _JointFrames:
+    """Poses the URDF's joint frames from joint values, as `ViserUrdf.update_cfg` does, without
+    its scene-graph query per joint (2 ms a call, most of the scene's update): each frame is
+    the joint's origin times its rotation about its axis. Revolute and fixed joints only (the
+    arms' URDFs are checked to have no others, `engine.robot.urdf_check`). Reads ViserUrdf's
+    joint frames (viser 1.1.1, pinned); `tests/test_hmi_scene.py` checks both agree."""
+
+    def __init__(self, urdf: ViserUrdf, joint_names: list[str]) -> None:
+        joints = urdf._joint_map_values[: len(urdf._joint_frames)]
+        self.frames = urdf._joint_frames
+        self.origins = [np.asarray(j.origin, dtype=np.float64) for j in joints]
+        self.axes = [
+            None if j.type == "fixed" else np.asarray(j.axis, dtype=np.float64) for j in joints
+        ]
+        self.index = [joint_names.index(j.name) if j.type != "fixed" else -1 for j in joints]
+        self._q: NDArray[np.float64] | None = None
+
+    def update(self, q: NDArray[np.float64]) -> None:
+        """Pose every joint frame for ``q`` (the snapshot's order); nothing if unchanged."""
+        if self._q is not None and np.array_equal(q, self._q):
+            return
+        self._q = q.copy()
+        for frame, T0, axis, k in zip(
+            self.frames, self.origins, self.axes, self.index, strict=True
+        ):
+            if axis is None:
+                T = T0
+            else:
+                T = T0.copy()
+                T[:3, :3] = T0[:3, :3] @ SO3.exp(axis * q[k]).as_matrix()
+            frame.wxyz = wxyz(T[:3, :3])
+            frame.position = T[:3, 3]
+
+
 class CellScene:
     """Scene nodes of one cell, updated from the session's snapshots.
 
@@ -85,6 +119,7 @@ class CellScene:
             root_node_name="/cell/robot",
         )
         self._joint_order = [joint_names.index(n) for n in self.urdf.get_actuated_joint_names()]
+        self._joints = _JointFrames(self.urdf, joint_names)
         self.floor = scene.add_grid(
             "/cell/floor",
             width=4.0,
@@ -187,7 +222,7 @@ class CellScene:
             lost.append((m, m.lost))
         trail = snap.trail
         with self.server.atomic():
-            self.urdf.update_cfg(snap.q[self._joint_order])
+            self._joints.update(snap.q)
             _place(self.tool, snap.T_B_T)
             _place(self.workpiece, snap.T_B_W)
             _place(self.user_frame, snap.T_B_U)

@@ -1,5 +1,5 @@
 """The HMI wired to a live session, in process on a server at a free port, driven through the
-wire as a browser drives it (no browser: `tests.viser_wire`)."""
+wire as a browser drives it (no browser: `hmi.wire_client`)."""
 
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ from engine.session import Session
 from engine.sim.experiment import run_experiment
 from hmi.app import Hmi
 from hmi.inputs import ControlForm, axes, settings_from_form
-from tests.viser_wire import WireClient
+from hmi.wire_client import WireClient
 
 COMPARED = (
     "converged",

@@ -104,3 +104,19 @@ def test_field_of_view_edges(session: Session) -> None:
     z = rects[:, :, 2].ravel()
     assert np.all(np.isclose(z, t.range_min) | np.isclose(z, t.range_max))
     assert np.isclose(z, t.range_min).sum() == np.isclose(z, t.range_max).sum() == 8
+
+
+def test_joint_frames_match_viser_urdf(server: viser.ViserServer, session: Session) -> None:
+    """The scene's own posing of the joint frames equals ViserUrdf.update_cfg's, for random
+    joint values (seeded)."""
+    scene = _scene(server, session)
+    rng = np.random.default_rng(4)
+    q = session.snapshot().q
+    for _ in range(5):
+        qk = q + rng.uniform(-1.0, 1.0, q.shape)
+        scene.urdf.update_cfg(qk[scene._joint_order])
+        expected = [(f.position.copy(), f.wxyz.copy()) for f in scene._joints.frames]
+        scene._joints.update(qk + 0.0)
+        for f, (p, w) in zip(scene._joints.frames, expected, strict=True):
+            np.testing.assert_allclose(f.position, p, atol=1e-12)
+            assert np.allclose(f.wxyz, w, atol=1e-9) or np.allclose(f.wxyz, -w, atol=1e-9)

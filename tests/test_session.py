@@ -82,11 +82,12 @@ def _state(s: Session) -> tuple:
     )
 
 
-def _run(s: Session, command: Callable[[], object]) -> Snapshot:
-    """Submit ``command`` and wait until it has ended and its last snapshot is published
-    (`wait_idle` alone returns before that: see test_wait_idle_returns_after_the_final_snapshot)."""
+def _run(s: Session, command: Callable[..., object], *args: object, **kwargs: object) -> Snapshot:
+    """Submit ``command(*args, **kwargs)`` and wait until it has ended and its last snapshot
+    is published (`wait_idle` alone may return before that: see
+    test_wait_idle_returns_after_the_final_snapshot)."""
     n0 = s.snapshot().number
-    command()
+    command(*args, **kwargs)
     return _settled(s, n0)
 
 
@@ -134,7 +135,7 @@ def test_fresh_session_cycle_equals_run_experiment(seed: int, mode: str, algorit
 def test_reset_gives_a_fresh_cell_and_keeps_the_history(ran: Session) -> None:
     """After reset(seed=s) a cycle equals run_experiment(seed=s); the earlier run is kept."""
     first = ran.history.get(1).report
-    _run(ran, lambda: ran.reset(seed=4))
+    _run(ran, ran.reset, seed=4)
     assert ran.snapshot().seed == 4
     assert [t.name for t in ran.snapshot().taught] == ["P1"]
     _run(ran, ran.start_cycle)
@@ -150,7 +151,7 @@ def test_same_seed_and_commands_give_the_same_session() -> None:
     for _ in range(2):
         s = Session(seed=6, realtime=False)
         try:
-            _run(s, lambda: s.jog("user", "X", 3.0))
+            _run(s, s.jog, "user", "X", 3.0)
             _run(s, s.teach)
             s.select(0)
             _run(s, s.start_cycle)
@@ -243,11 +244,6 @@ def test_configure_takes_valid_settings(session: Session) -> None:
     assert loaded.filter == "stepwise" and session.snapshot().algorithm == "best"
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="Session._work clears _busy before it publishes the command's last snapshot, so "
-    "wait_idle() can return while snapshot() still shows the state before the command ended",
-)
 def test_wait_idle_returns_after_the_final_snapshot() -> None:
     """Once wait_idle() returns, snapshot() shows what the command did (here: the pose taught)."""
     s = Session(seed=0, realtime=False)
@@ -338,12 +334,6 @@ def test_estop_during_a_cycle_ends_it_in_alarm() -> None:
         s.close()
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="an E-STOP during the DPM handshake is not seen: dpm_tracking's wait_signal "
-    "(engine/dpc/loop.py) polls DO[ready] until its 2 s timeout and raises a RobotError "
-    "outside cycle_dpm's alarm handling, so the run fails and is never recorded",
-)
 def test_estop_right_after_start_is_recorded() -> None:
     """E-STOP pressed as the cycle starts still ends it as a recorded, E-STOP run."""
     s = Session(seed=2, realtime=True, speed=1.0)
@@ -392,7 +382,7 @@ def test_estop_on_an_idle_session(ran: Session) -> None:
 def test_user_frame_jog_moves_the_pendant_along_the_axis(session: Session) -> None:
     """A user-frame jog X +5 mm moves the pendant's X by 5 mm; Y, Z, W, P, R stay."""
     before = session.snapshot().pendant_mmdeg
-    _run(session, lambda: session.jog("user", "X", 5.0))
+    _run(session, session.jog, "user", "X", 5.0)
     after = session.snapshot().pendant_mmdeg
     expected = before + np.array([5.0, 0, 0, 0, 0, 0])
     np.testing.assert_allclose(after[:3], expected[:3], atol=REPEATABILITY_MM)
@@ -402,7 +392,7 @@ def test_user_frame_jog_moves_the_pendant_along_the_axis(session: Session) -> No
 def test_user_frame_rotation_jog_turns_about_the_tcp(session: Session) -> None:
     """A user-frame jog W +1° turns the tool by Rx(1°) in the user frame, the TCP staying."""
     before = session.snapshot().pendant_mmdeg
-    _run(session, lambda: session.jog("user", "W", 1.0))
+    _run(session, session.jog, "user", "W", 1.0)
     after = session.snapshot().pendant_mmdeg
     np.testing.assert_allclose(after[:3], before[:3], atol=REPEATABILITY_MM)
     R_expected = rot_x(math.radians(1.0)) @ pose_from_xyzwpr_mmdeg(before)[:3, :3]
@@ -415,7 +405,7 @@ def test_tool_frame_jog_moves_along_the_tool_axis(session: Session) -> None:
     orientation unchanged."""
     before = session.snapshot().pendant_mmdeg
     z_tool = pose_from_xyzwpr_mmdeg(before)[:3, 2]
-    _run(session, lambda: session.jog("tool", "Z", 5.0))
+    _run(session, session.jog, "tool", "Z", 5.0)
     after = session.snapshot().pendant_mmdeg
     np.testing.assert_allclose(after[:3], before[:3] + 5.0 * z_tool, atol=REPEATABILITY_MM)
     np.testing.assert_allclose(after[3:], before[3:], atol=1e-4)
@@ -435,7 +425,7 @@ def test_teach_adds_a_selected_pose_and_move_to_taught_returns() -> None:
         truth = xyzwpr_mmdeg_from_pose(invert_transform(snap.T_B_W) @ snap.T_B_T)
         np.testing.assert_allclose(p2.xyzwpr_W, truth, atol=1e-3)  # listed to 0.001
         at_teach = snap.pendant_mmdeg
-        _run(s, lambda: s.jog("user", "Y", -10.0))
+        _run(s, s.jog, "user", "Y", -10.0)
         assert abs(s.snapshot().pendant_mmdeg[1] - at_teach[1] + 10.0) < REPEATABILITY_MM
         _run(s, s.move_to_taught)
         np.testing.assert_allclose(
@@ -450,7 +440,7 @@ def test_teach_adds_a_selected_pose_and_move_to_taught_returns() -> None:
 
 def test_teach_names_are_stripped_and_numbered(session: Session) -> None:
     """A named pose is stripped of blanks; unnamed poses take the next free P-number."""
-    _run(session, lambda: session.teach("  pick "))
+    _run(session, session.teach, "  pick ")
     _run(session, session.teach)
     assert [t.name for t in session.snapshot().taught] == ["P1", "pick", "P3"]
     with pytest.raises(InputError, match="already taught"):
@@ -462,23 +452,17 @@ def test_move_workpiece_puts_the_cube_relative_to_the_cell_file(session: Session
     file's pose (not cumulative)."""
     T_file = session.exp.cell.spec.workpiece.T_B_W
     for move in ([20, -10, 0, 0, 0, 5], [0, 5, 2, 1, 0, 0]):
-        _run(session, lambda: session.move_workpiece(move))
+        _run(session, session.move_workpiece, move)
         np.testing.assert_allclose(
             session.snapshot().T_B_W, T_file @ pose_from_xyzwpr_mmdeg(move), atol=1e-12
         )
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="Move workpiece's pause() reads stale queued frames without advancing the "
-    "simulation, so the tracker never sees the moved cube before the job ends "
-    "(engine/session/session.py, move_workpiece's job)",
-)
 def test_desired_pose_follows_the_moved_cube(session: Session) -> None:
     """After the cube is moved, the taught pose shown (T_B_T_desired) moves with it."""
     before = session.snapshot()
     assert before.T_B_T_desired is not None
-    _run(session, lambda: session.move_workpiece([20, -10, 0, 0, 0, 5]))
+    _run(session, session.move_workpiece, [20, -10, 0, 0, 0, 5])
     after = session.snapshot()
     assert after.T_B_T_desired is not None
     moved = after.T_B_W @ invert_transform(before.T_B_W) @ before.T_B_T_desired
@@ -489,7 +473,7 @@ def test_desired_pose_follows_the_moved_cube(session: Session) -> None:
 def test_cycle_after_moving_the_cube_corrects_onto_it(session: Session) -> None:
     """A cycle after the cube is moved ends truly in tolerance of the pose taught on the cube,
     where the cube now is."""
-    _run(session, lambda: session.move_workpiece([5, -5, 0, 0, 0, 2]))
+    _run(session, session.move_workpiece, [5, -5, 0, 0, 0, 2])
     _run(session, session.start_cycle)
     report = session.snapshot().last_run
     assert report is not None and report["converged"]
@@ -552,7 +536,7 @@ def test_snapshot_plots_match_the_run_record(ran: Session) -> None:
 def test_trail_grows_and_ends_at_the_tool(session: Session) -> None:
     """The trail grows while the robot moves and ends where the TCP truly stands."""
     n0 = len(session.snapshot().trail)
-    _run(session, lambda: session.jog("user", "Z", 10.0))
+    _run(session, session.jog, "user", "Z", 10.0)
     snap = session.snapshot()
     assert n0 < len(snap.trail) <= TRAIL_POINTS
     np.testing.assert_allclose(snap.trail[-1], snap.T_B_T[:3, 3], atol=REPEATABILITY_MM * 1e-3)
@@ -724,3 +708,25 @@ def test_live_trace_sizes_and_clear() -> None:
     assert trace.trail.arrays()[1][-1, 0] == 699
     trace.clear()
     assert all(len(r.arrays()[0]) == 0 for r in (trace.frames, trace.estimates, trace.trail))
+
+
+def test_probing_and_pivoting_from_the_session(session: Session) -> None:
+    """Probing the frames reports them (the user frame then used by the cycles), pivoting
+    reports the TCP and brings the robot back; a cycle with the probed user frame converges."""
+    start = session.snapshot().pendant_mmdeg
+    snap = _run(session, session.pivot_tcp)
+    tcp = snap.frames_report["tcp"]
+    assert tcp["poses"] == 5 and tcp["rms_residual_mm"] < 0.1
+    assert tcp["max_rotation_deg"] == pytest.approx(16.0, abs=0.1)
+    np.testing.assert_allclose(snap.pendant_mmdeg[:3], start[:3], atol=REPEATABILITY_MM)
+    snap = _run(session, session.probe_user_frame)
+    assert snap.user_frame == "probed"
+    user = snap.frames_report["user"]
+    assert user["against"] == "the true user frame"
+    assert np.all(np.abs(user["deviation_mmdeg"][:3]) < 0.12)
+    snap = _run(session, session.probe_workpiece_frame)
+    assert set(snap.frames_report) == {"tcp", "user", "workpiece"}
+    assert np.all(np.abs(snap.frames_report["workpiece"]["deviation_mmdeg"][:3]) < 0.15)
+    snap = _run(session, session.start_cycle)
+    assert snap.last_run is not None and snap.last_run["converged"]
+    assert snap.last_run["user_frame"] == "probed"

@@ -185,7 +185,10 @@ def build_parser(argv: Sequence[str] = ()) -> argparse.ArgumentParser:
     run.set_defaults(run=_run, show=_print_run)
 
     bench = sub.add_parser("bench", help="benchmarks (speed targets)")
-    bench.add_argument("item", choices=["sim", "dpc"], help="which benchmark")
+    # Other layers add benchmarks through the entry-point group "dpc.benchmarks" (the HMI's
+    # `dpc bench hmi`): a function of the parsed arguments that returns the figures.
+    plugins = {e.name: e for e in entry_points(group="dpc.benchmarks")}
+    bench.add_argument("item", choices=["sim", "dpc", *plugins], help="which benchmark")
     add_cell_arguments(bench)
     bench.add_argument(
         "--seconds",
@@ -201,7 +204,10 @@ def build_parser(argv: Sequence[str] = ()) -> argparse.ArgumentParser:
         help="Monte Carlo trials per row (dpc)",
     )
     bench.add_argument("--json", action="store_true", help="print one JSON object")
-    bench.set_defaults(run=_bench, show=lambda r: print(json.dumps(r, indent=2)))
+    bench.set_defaults(
+        run=lambda a: plugins[a.item].load()(a) if a.item in plugins else _bench(a),
+        show=lambda r: print(json.dumps(r, indent=2)),
+    )
 
     # Other layers add their subcommands (the HMI adds `dpc hmi`) through the entry-point group
     # "dpc.commands": each entry is a function that takes the subparsers object. A plugin is

@@ -65,38 +65,41 @@ def run_dpm_cycle(
     t_prev: float | None = None
     e = np.full(6, np.nan)
     reason = "timeout"
-    with dpm_tracking(link, stream, io):
-        catch_up(stream)
-        t_start = stream.next_frame().t_delivery
-        try:
-            for t, _frame, T_C_T, T_C_W in timed_frames(stream, t_start, settings.timeout, log):
-                step = judged(estimate, judge, t, T_C_T, T_C_W)  # lost: hold, send nothing
-                if step is None:
-                    continue
-                e, verdict, inside = step
-                u = np.zeros(6)
-                if verdict is not None:
-                    reason = verdict
-                elif link.dpm_consumed():
-                    dt = t - t_prev if t_prev is not None else 1.0 / stream.rate
-                    u = pid.update(e, max(dt, 1e-3))
-                    if inside:
-                        u = np.zeros(6)  # inside, not yet for the dwell: nothing is sent
-                    else:
-                        refuse_unreachable(link, log, e)
-                        link.dpm_write(u)
-                        log.correction(u)
-                        # The next block starts once the arm has executed this offset: frames
-                        # taken while it moves would blend the old error into the next estimate.
-                        wait_until(stream, link.dpm_consumed)
-                        stream.drain()
-                        estimate.reset()
-                    t_prev = t
-                log.estimate(t, e, u)
-                if reason != "timeout":
-                    break
-        except ControllerAlarm as alarm:
-            reason = f"alarm {alarm.code}: {alarm.message}"
-        except CycleStopped as stopped:
-            reason = str(stopped)
+    try:  # an alarm in the handshake (an E-STOP) ends the cycle as one within it
+        with dpm_tracking(link, stream, io):
+            catch_up(stream)
+            t_start = stream.next_frame().t_delivery
+            try:
+                for t, _frame, T_C_T, T_C_W in timed_frames(stream, t_start, settings.timeout, log):
+                    step = judged(estimate, judge, t, T_C_T, T_C_W)  # lost: hold, send nothing
+                    if step is None:
+                        continue
+                    e, verdict, inside = step
+                    u = np.zeros(6)
+                    if verdict is not None:
+                        reason = verdict
+                    elif link.dpm_consumed():
+                        dt = t - t_prev if t_prev is not None else 1.0 / stream.rate
+                        u = pid.update(e, max(dt, 1e-3))
+                        if inside:
+                            u = np.zeros(6)  # inside, not yet for the dwell: nothing is sent
+                        else:
+                            refuse_unreachable(link, log, e)
+                            link.dpm_write(u)
+                            log.correction(u)
+                            # The next block starts once the arm has executed this offset: frames
+                            # taken while it moves would blend the old error into the next estimate.
+                            wait_until(stream, link.dpm_consumed)
+                            stream.drain()
+                            estimate.reset()
+                        t_prev = t
+                    log.estimate(t, e, u)
+                    if reason != "timeout":
+                        break
+            except ControllerAlarm as alarm:
+                reason = f"alarm {alarm.code}: {alarm.message}"
+            except CycleStopped as stopped:
+                reason = str(stopped)
+    except ControllerAlarm as alarm:
+        reason = f"alarm {alarm.code}: {alarm.message}"
     return log.result(reason, judge.t_in_tol, e)

@@ -50,11 +50,15 @@ def wait_signal(
     """Poll DO[n] once per tracker frame until it reads ``value``.
 
     Raises:
+        ControllerAlarm: It did not, and the controller is in alarm (which stops its program).
         RobotError: It did not within ``timeout`` seconds.
     """
     t0 = stream.next_frame().t_delivery
     while link.get_do(n) != value:
         if stream.next_frame().t_delivery - t0 > timeout:
+            alarm = link.alarm()
+            if alarm is not None:  # an E-STOP, say: the TP program will never answer
+                raise alarm
             raise RobotError(f"DO[{n}] did not become {value} within {timeout} s")
 
 

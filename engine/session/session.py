@@ -132,6 +132,7 @@ class Session:
         self._submit_lock = threading.Lock()
         self._busy: str | None = None
         self._pending = 0
+        self._submitted = self._finished = 0  # commands accepted, and done and published
         self._stop = threading.Event()  # the operator's Stop, for the running cycle
         self._estop = threading.Event()  # E-STOP requested, applied at the next instant
         self._events: deque[Event] = deque(maxlen=EVENTS_KEPT)
@@ -210,8 +211,6 @@ class Session:
             with self._submit_lock:
                 self._pending -= 1
                 self._busy = name
-            self._stop.clear()
-            self._estopped = False
             cell = self.exp.cell
             cell.clock.set_realtime(self.realtime, self.speed)  # idle time does not count
             try:
@@ -226,6 +225,8 @@ class Session:
                 with self._submit_lock:
                     self._busy = None
                 self._publish()
+                with self._submit_lock:
+                    self._finished += 1  # after the snapshot that shows it done
 
     def _on_advance(self, _t: float) -> None:
         """At every instant of the simulation (on the cell's thread)."""
@@ -280,7 +281,11 @@ class Session:
                     f"{name} refused: the cell is busy ({self._busy or 'a command is queued'}); "
                     "wait for it to finish, or Stop it"
                 )
+            if not urgent:  # a Stop or E-STOP pressed before belongs to what came before
+                self._stop.clear()
+                self._estopped = False
             self._pending += 1
+            self._submitted += 1
             self._queue.put((name, fn))
 
     def _check_idle_alarm(self, what: str) -> None:
@@ -454,6 +459,7 @@ class Session:
 
         def job() -> str:
             self.exp.cell.move_workpiece(T)
+            self.exp.stream.drain()  # frames from before the move are no news
             pause(self.exp.stream, 0.1)  # the tracker sees it there
             return f"cube at {np.round(move, 2).tolist()} (mm, deg) from its place"
 
@@ -623,12 +629,18 @@ class Session:
     def busy(self) -> str | None:
         return self._busy
 
+    def cpu_time(self) -> float:
+        """CPU time [s] the cell's thread has used (the engine's share of its process)."""
+        ident = self._thread.ident
+        assert ident is not None
+        return time.clock_gettime(time.pthread_getcpuclockid(ident))
+
     def wait_idle(self, timeout: float = 60.0) -> bool:
         """Wait until no command runs or is queued; False on timeout."""
         t_end = time.monotonic() + timeout
         while time.monotonic() < t_end:
             with self._submit_lock:
-                if self._busy is None and not self._pending:
+                if self._finished == self._submitted:
                     return True
             time.sleep(0.005)
         return False

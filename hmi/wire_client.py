@@ -1,5 +1,5 @@
-"""A browser stand-in for tests and benchmarks: a websocket client that speaks viser 1.1.1's
-wire format (its private protocol: kept in this one module, and viser is pinned).
+"""A browser stand-in for tests and the HMI benchmark: a websocket client speaking viser
+1.1.1's wire format (its private protocol: kept in this one module, and viser is pinned).
 
 Server to client: ``u64 LE len(msgpack)``, ``u64 LE len(zstd)``, the zstd-compressed msgpack of
 ``{"messages": [...], "timestampSec", "binaryBufferLengths"}``, then 8-byte-aligned raw
@@ -18,6 +18,7 @@ from typing import Any
 import msgspec
 import zstandard
 from websockets.sync.client import connect
+from websockets.typing import Subprotocol
 
 SUBPROTOCOL = "viser-v1.1.1"
 
@@ -35,7 +36,10 @@ class WireClient:
 
     def __init__(self, port: int, host: str = "127.0.0.1") -> None:
         self.ws = connect(
-            f"ws://{host}:{port}", subprotocols=[SUBPROTOCOL], max_size=None, open_timeout=10
+            f"ws://{host}:{port}",
+            subprotocols=[Subprotocol(SUBPROTOCOL)],
+            max_size=None,
+            open_timeout=10,
         )
         self.received: list[tuple[float, dict]] = []
         self.lock = threading.Lock()
@@ -131,3 +135,37 @@ class WireClient:
             return ""
 
         return content(self.wait_for(lambda m: text in content(m), timeout))
+
+
+def probe(port: int, seconds: float) -> dict:
+    """Connect for ``seconds`` and report when scene updates and the position-error plot's
+    data arrived (monotonic seconds, the clock every process of the machine shares)."""
+    client = WireClient(port)
+    try:
+        plot = client.wait_for(
+            lambda m: (
+                m["type"] == "GuiUplotMessage" and m["props"].get("title") == "Position error [mm]"
+            )
+        )["uuid"]
+        time.sleep(seconds)
+        with client.lock:
+            received = list(client.received)
+    finally:
+        client.close()
+    # A scene update: a frame (one arrival instant) carrying changes of the cell's nodes (the
+    # robot, the tool, the targets measured in a new tracker frame, ...).
+    scene = sorted({t for t, m in received if str(m.get("name", "")).startswith("/cell/")})
+    data = [
+        t
+        for t, m in received
+        if m["type"] == "GuiUpdateMessage" and m["uuid"] == plot and "data" in m["updates"]
+    ]
+    n_bytes = sum(len(str(m)) for _, m in received)
+    return {"scene": scene, "plot": data, "messages": len(received), "approx_chars": n_bytes}
+
+
+if __name__ == "__main__":  # python -m hmi.wire_client PORT SECONDS: a probe for benchmarks
+    import json
+    import sys
+
+    print(json.dumps(probe(int(sys.argv[1]), float(sys.argv[2]))))
