@@ -1,5 +1,5 @@
 # Two entry points, both self-contained on a fresh clone (Python 3.11+, git, make):
-#   make run   — set up the virtual environment and run the main job
+#   make run   — set up the virtual environment and start the operator HMI (http://127.0.0.1:8080)
 #   make test  — set up the virtual environment and run the whole test suite
 PYTHON ?= python3
 VENV   ?= .venv
@@ -16,7 +16,7 @@ $(VENV)/.installed: pyproject.toml
 	touch $@
 
 run: setup
-	$(BIN)/dpc reproduce noise
+	$(BIN)/dpc hmi
 
 test: setup
 	$(BIN)/ruff check engine hmi tests examples

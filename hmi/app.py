@@ -211,9 +211,16 @@ class Hmi:
             self.server, cell.spec, names, np.asarray(cell.nominal.T_B_root, dtype=np.float64)
         )
         self._robot = snap.robot
-        c = snap.T_B_W[:3, 3]  # between the robot's base and the cube, seen from the front
-        self.server.initial_camera.look_at = (0.6 * c[0], 0.6 * c[1], 0.5 * c[2])
-        self.server.initial_camera.position = (c[0] + 0.9, c[1] - 0.9, 0.5)
+        # Seen from the front, between the robot's base and the cube, from a distance that
+        # grows with the cell (the M-20iA's is three times the LR Mate's).
+        c = snap.T_B_W[:3, 3]
+        look_at = 0.5 * c
+        direction = np.array([1.0, -1.0, 0.55]) / np.linalg.norm([1.0, -1.0, 0.55])
+        position = look_at + (2.2 * float(np.linalg.norm(c)) + 0.4) * direction
+        cam = self.server.initial_camera
+        cam.look_at, cam.position = tuple(look_at), tuple(position)
+        for client in self.server.get_clients().values():
+            client.camera.look_at, client.camera.position = tuple(look_at), tuple(position)
 
     def _status(self, snap: Snapshot) -> str:
         state = f"**Busy:** {snap.busy}" if snap.busy else "**Ready**"

@@ -207,8 +207,8 @@ class CellScene:
         self.updates = 0  # snapshots shown
 
     def remove(self) -> None:
-        """Take every node of this cell out of the scene (before another cell's)."""
-        self.urdf.remove()
+        """Take every node of this cell out of the scene (before another cell's): the robot's
+        with the rest, all under ``/cell``."""
         self.root_frame.remove()
 
     def update(self, snap: Snapshot) -> None:

@@ -37,3 +37,9 @@ def test_04_gain_sweep() -> None:
     rows = _load("04_gain_sweep").main(kps=(0.5, 1.0), runs=2, trials=2)["rows"]
     assert [r["kp"] for r in rows] == [0.5, 1.0]
     assert rows[1]["table_s"] <= rows[0]["table_s"]
+
+
+def test_05_session() -> None:
+    out = _load("05_session").main()
+    assert out["first"]["converged"] and out["second"]["converged"] and out["runs"] == 2
+    assert "allowed" in out["refused"]
