@@ -1,16 +1,18 @@
 """``dpc bench hmi``: the HMI's cost while the engine runs correction cycles in real time.
 
-One browser is connected: `hmi.wire_client`'s probe in a process of its own, which decodes every
-message as the browser does (rendering, the browser's own cost, is not the HMI process's). It
-reports when each scene update (the tool's pose) and each plot update (the position-error
-chart's data) arrived. The HMI process's CPU time beyond the engine is the process's CPU time
-less the cell thread's, over the cycles only.
+One browser is connected, in a process of its own: Debian's Chromium (`hmi.browser_probe`,
+rendering the page) where it is installed, else `hmi.wire_client`'s stand-in, which decodes
+every message as the browser does. Either reports when each scene update (a frame with changes
+of the cell's nodes) and each plot update (the position-error chart's data) arrived. The HMI
+process's CPU time beyond the engine is the process's CPU time less the cell thread's, over
+the cycles only.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import shutil
 import subprocess
 import sys
 import threading
@@ -51,14 +53,25 @@ def bench_hmi(args: argparse.Namespace) -> dict:
     presenter = threading.Thread(target=hmi.run, args=(stop,), daemon=True)
     presenter.start()
     expected = cycles * 4.0 + 12.0  # teach 10 s, then each jog and cycle a few seconds
+    browser = "chromium" if shutil.which("chromium") else "wire"
+    port = str(server.get_port())
+    target = (
+        ["hmi.browser_probe", f"http://127.0.0.1:{port}"]
+        if browser == "chromium"
+        else [
+            "hmi.wire_client",
+            port,
+        ]
+    )
     probe = subprocess.Popen(
-        [sys.executable, "-m", "hmi.wire_client", str(server.get_port()), str(expected)],
-        stdout=subprocess.PIPE,
-        text=True,
+        [sys.executable, "-m", *target, str(expected)], stdout=subprocess.PIPE, text=True
     )
     try:
         while not server.get_clients():  # the browser is connected
+            if probe.poll() is not None:
+                raise RuntimeError(f"the {browser} probe exited before connecting")
             time.sleep(0.01)
+        time.sleep(2.0)  # the page has loaded everything the server sent on connecting
         windows, cpu, engine = [], 0.0, 0.0
         session.teach("bench")  # where it stands: every cycle corrects back onto this
         session.wait_idle()
@@ -86,6 +99,7 @@ def bench_hmi(args: argparse.Namespace) -> dict:
     runs = [r.report for r in session.history.entries()]
     return {
         "robot": session.snapshot().robot,
+        "browser": browser,
         "cycles": cycles,
         "converged": sum(bool(r["converged"]) for r in runs),
         "cycle_wall_s": round(wall, 2),
