@@ -18,12 +18,12 @@ from engine.control import Pid
 from engine.dpc.error import TaughtPose, catch_up
 from engine.dpc.loop import (
     CycleLog,
-    CycleStopped,
     Judge,
     Observer,
     PairEstimate,
     StopRequest,
     dpm_tracking,
+    ended_by_alarm_or_stop,
     judged,
     refuse_unreachable,
     timed_frames,
@@ -31,7 +31,6 @@ from engine.dpc.loop import (
 )
 from engine.dpc.result import CycleResult
 from engine.dpc.settings import DpcSettings
-from engine.errors import ControllerAlarm
 from engine.interfaces import RobotLink, TrackerStream
 
 
@@ -65,41 +64,33 @@ def run_dpm_cycle(
     t_prev: float | None = None
     e = np.full(6, np.nan)
     reason = "timeout"
-    try:  # an alarm in the handshake (an E-STOP) ends the cycle as one within it
-        with dpm_tracking(link, stream, io):
-            catch_up(stream)
-            t_start = stream.next_frame().t_delivery
-            try:
-                for t, _frame, T_C_T, T_C_W in timed_frames(stream, t_start, settings.timeout, log):
-                    step = judged(estimate, judge, t, T_C_T, T_C_W)  # lost: hold, send nothing
-                    if step is None:
-                        continue
-                    e, verdict, inside = step
-                    u = np.zeros(6)
-                    if verdict is not None:
-                        reason = verdict
-                    elif link.dpm_consumed():
-                        dt = t - t_prev if t_prev is not None else 1.0 / stream.rate
-                        u = pid.update(e, max(dt, 1e-3))
-                        if inside:
-                            u = np.zeros(6)  # inside, not yet for the dwell: nothing is sent
-                        else:
-                            refuse_unreachable(link, log, e)
-                            link.dpm_write(u)
-                            log.correction(u)
-                            # The next block starts once the arm has executed this offset: frames
-                            # taken while it moves would blend the old error into the next estimate.
-                            wait_until(stream, link.dpm_consumed)
-                            stream.drain()
-                            estimate.reset()
-                        t_prev = t
-                    log.estimate(t, e, u)
-                    if reason != "timeout":
-                        break
-            except ControllerAlarm as alarm:
-                reason = f"alarm {alarm.code}: {alarm.message}"
-            except CycleStopped as stopped:
-                reason = str(stopped)
-    except ControllerAlarm as alarm:
-        reason = f"alarm {alarm.code}: {alarm.message}"
-    return log.result(reason, judge.t_in_tol, e)
+    with ended_by_alarm_or_stop() as end, dpm_tracking(link, stream, io):
+        catch_up(stream)
+        t_start = stream.next_frame().t_delivery
+        for t, _frame, T_C_T, T_C_W in timed_frames(stream, t_start, settings.timeout, log):
+            step = judged(estimate, judge, t, T_C_T, T_C_W)  # lost: hold, send nothing
+            if step is None:
+                continue
+            e, verdict, inside = step
+            u = np.zeros(6)
+            if verdict is not None:
+                reason = verdict
+            elif link.dpm_consumed():
+                dt = t - t_prev if t_prev is not None else 1.0 / stream.rate
+                u = pid.update(e, max(dt, 1e-3))
+                if inside:
+                    u = np.zeros(6)  # inside, not yet for the dwell: nothing is sent
+                else:
+                    refuse_unreachable(link, log, e)
+                    link.dpm_write(u)
+                    log.correction(u)
+                    # The next block starts once the arm has executed this offset: frames
+                    # taken while it moves would blend the old error into the next estimate.
+                    wait_until(stream, link.dpm_consumed)
+                    stream.drain()
+                    estimate.reset()
+                t_prev = t
+            log.estimate(t, e, u)
+            if reason != "timeout":
+                break
+    return log.result(end.reason or reason, judge.t_in_tol, e)

@@ -15,11 +15,11 @@ from engine.control import Pid
 from engine.dpc.error import TaughtPose, catch_up
 from engine.dpc.loop import (
     CycleLog,
-    CycleStopped,
     Judge,
     Observer,
     PairEstimate,
     StopRequest,
+    ended_by_alarm_or_stop,
     judged,
     move_pr_and_wait,
     pause,
@@ -28,7 +28,6 @@ from engine.dpc.loop import (
 )
 from engine.dpc.result import CycleResult
 from engine.dpc.settings import DpcSettings
-from engine.errors import ControllerAlarm
 from engine.geometry import apply_pose_error
 from engine.interfaces import RobotLink, TrackerStream
 
@@ -56,7 +55,7 @@ def run_pr_cycle(
     t_prev: float | None = None
     e = np.full(6, np.nan)
     reason = "timeout"
-    try:
+    with ended_by_alarm_or_stop() as end:
         for t, _frame, T_C_T, T_C_W in timed_frames(stream, t_start, settings.timeout, log):
             step = judged(estimate, judge, t, T_C_T, T_C_W)
             if step is None:
@@ -80,8 +79,4 @@ def run_pr_cycle(
             log.estimate(t, e, u)
             if reason != "timeout":
                 break
-    except ControllerAlarm as alarm:
-        reason = f"alarm {alarm.code}: {alarm.message}"
-    except CycleStopped as stopped:
-        reason = str(stopped)
-    return log.result(reason, judge.t_in_tol, e)
+    return log.result(end.reason or reason, judge.t_in_tol, e)

@@ -43,10 +43,10 @@ from engine.dpc.cycle_pr import PR_INDEX
 from engine.dpc.error import TaughtPose, cycle_error
 from engine.dpc.loop import (
     CycleLog,
-    CycleStopped,
     Observer,
     StopRequest,
     dpm_tracking,
+    ended_by_alarm_or_stop,
     refuse_unreachable,
     timed_frames,
 )
@@ -60,7 +60,7 @@ from engine.dpc.rest_estimate import (
 )
 from engine.dpc.result import CycleResult
 from engine.dpc.settings import DpcSettings
-from engine.errors import ControllerAlarm, InputError
+from engine.errors import InputError
 from engine.filters.static_model import StaticModelFilter
 from engine.geometry import apply_pose_error
 from engine.interfaces import RobotLink, TrackerStream
@@ -271,176 +271,163 @@ def run_stepwise_cycle(
             return True
         return bool(np.isinf(cost) and np.any(np.abs(mean) > CONFIDENCE * sem))
 
-    try:  # an alarm in the handshake (an E-STOP) ends the cycle as one within it
-        with dpm_tracking(link, stream, io) if dpm else contextlib.nullcontext():
-            # The workpiece as averaged while teaching, for as long as the frames agree with it;
-            # the frames queued since (the approach, the handshake) are read for it, not dropped.
-            centroid = (
-                np.zeros(3) if taught.workpiece_centroid is None else taught.workpiece_centroid
-            )
-            workpiece = StaticModelFilter(centroid, reference=taught.workpiece)
-            newest = stream.latest()
-            while True:
-                first = stream.next_frame()
-                if (W0 := first.pose("workpiece")) is not None:
-                    workpiece.update(W0)
-                if newest is None or first.index >= newest.index:
-                    break
-            t_start = first.t_delivery
-            frame_period = 1 / stream.rate
-            latency = first.t_delivery - first.t_exposure
-            estimate = RestEstimate(sigma_frame)
-            epoch = workpiece.epoch
-            sent: NDArray[np.float64] | None = None  # a correction being executed
-            e0: float | None = None  # the first estimate's size, in tolerances
-            total = np.zeros(6)  # the DPM offsets of this path so far (DPM cuts beyond per path)
-            t_ready = -np.inf  # frames exposed before this see the arm still moving
-            # A DPM correction's execution, modelled: the frames taken while it executes, and at
-            # rest after it, estimate the error it leaves (PR moves: frames at rest only).
-            moving: MovingEstimate | None = None
-            t_sent = -np.inf  # when the last correction was decided
-            tail: ServoTail | None = None  # a large PR move's servo decay, fitted from its frames
-            decide_now = False  # decide on the fit's value at the move's end
-            # Without DPM: the error of the commanded pose, as distinct from the arm's. A FINE
-            # stop's error is the arm's and the next move replaces it, so a correction aims at the
-            # commanded pose, estimated over every landing so far (each one the commanded error
-            # plus its stop's scatter) and moved exactly by each correction.
-            stop_var = np.repeat([stop_sigma**2, 0.0], 3)
-            aim: tuple[NDArray[np.float64], NDArray[np.float64]] = (np.zeros(6), np.full(6, np.inf))
-            aim_mean, aim_var = aim
-            aim_after: Callable[[int], NDArray[np.float64]] | None = None
-            # What a FINE move takes beside its motion (the calls, the in-position wait, the
-            # controller's settling, the poll that sees it done): the cell's figure until one
-            # move has measured it.
-            fine_overhead = fine_settle + frame_period
-            rate = ramp_lag / servo_tau  # DPM's rate limit per axis
-            still = SETTLED * np.repeat([float(tol[:3].min()), float(tol[3:].min())], 3)
-            try:
-                for t, frame, T_C_T, T_C_W in timed_frames(stream, t_start, settings.timeout, log):
-                    W = None if T_C_W is None else workpiece.update(T_C_W)  # at rest throughout
-                    e = None if T_C_T is None or W is None else cycle_error(T_C_T, W, taught, R_C_U)
-                    if workpiece.epoch != epoch:
-                        # The workpiece moved, or left the taught average: what was measured
-                        # against the old estimate of it no longer counts.
-                        estimate, epoch = RestEstimate(sigma_frame), workpiece.epoch
-                        if moving is not None:
-                            moving.clear(forget_prior=True)
-                        tail = None
-                        aim = (np.zeros(6), np.full(6, np.inf))
-                    if sent is not None:
-                        # Executing: poll once a frame; once done, wait out the settling, unless
-                        # the model of the motion takes the frames.
-                        done = link.dpm_consumed() if dpm else link.motion_done()
-                        if moving is not None and not moving.as_modelled(frame.t_delivery, done):
-                            # Not executed as modelled (a joint at its speed limit, say): what
-                            # was known before it still holds; wait the motion out.
-                            estimate = RestEstimate(sigma_frame)
-                            estimate.prior, estimate.prior_var = moving.prior
-                            moving = None
-                        if not done:
-                            if moving is not None and e is not None:
-                                moving.add(frame.t_exposure, e)
-                            if tail is not None and e is not None:
-                                tail.add(frame.t_exposure, e)
-                            continue
-                        t_ready = frame.t_delivery + settle_time(sent)
-                        if not dpm:  # what the move took beside its motion: calls, FINE, polling
-                            fine_overhead = max(frame.t_delivery - t_sent - move_time(sent), 0.0)
-                        sent = None
-                        if tail is not None:
-                            # Where the move ended but for the FINE stop's scatter, which the
-                            # frames at rest will measure: what they start from, and enough to
-                            # decide on now when another move is sure anyway.
-                            fitted = tail.value()
-                            tail = None
-                            if fitted is not None:
-                                aim = fitted  # the commanded pose's error: where the move ended
-                                estimate = RestEstimate(sigma_frame)
-                                estimate.prior, estimate.prior_var = fitted[0], fitted[1] + stop_var
-                                decide_now = True
-                    if e is None:
-                        continue  # no decision on a frame without both models
-                    if decide_now:
-                        decide_now = False
-                        mean, sem = estimate.value()
-                        var, n = sem**2, 0
-                    elif moving is not None:
+    tracking = dpm_tracking(link, stream, io) if dpm else contextlib.nullcontext()
+    with ended_by_alarm_or_stop() as end, tracking:
+        # The workpiece as averaged while teaching, for as long as the frames agree with it;
+        # the frames queued since (the approach, the handshake) are read for it, not dropped.
+        centroid = np.zeros(3) if taught.workpiece_centroid is None else taught.workpiece_centroid
+        workpiece = StaticModelFilter(centroid, reference=taught.workpiece)
+        newest = stream.latest()
+        while True:
+            first = stream.next_frame()
+            if (W0 := first.pose("workpiece")) is not None:
+                workpiece.update(W0)
+            if newest is None or first.index >= newest.index:
+                break
+        t_start = first.t_delivery
+        frame_period = 1 / stream.rate
+        latency = first.t_delivery - first.t_exposure
+        estimate = RestEstimate(sigma_frame)
+        epoch = workpiece.epoch
+        sent: NDArray[np.float64] | None = None  # a correction being executed
+        e0: float | None = None  # the first estimate's size, in tolerances
+        total = np.zeros(6)  # the DPM offsets of this path so far (DPM cuts beyond per path)
+        t_ready = -np.inf  # frames exposed before this see the arm still moving
+        # A DPM correction's execution, modelled: the frames taken while it executes, and at
+        # rest after it, estimate the error it leaves (PR moves: frames at rest only).
+        moving: MovingEstimate | None = None
+        t_sent = -np.inf  # when the last correction was decided
+        tail: ServoTail | None = None  # a large PR move's servo decay, fitted from its frames
+        decide_now = False  # decide on the fit's value at the move's end
+        # Without DPM: the error of the commanded pose, as distinct from the arm's. A FINE
+        # stop's error is the arm's and the next move replaces it, so a correction aims at the
+        # commanded pose, estimated over every landing so far (each one the commanded error
+        # plus its stop's scatter) and moved exactly by each correction.
+        stop_var = np.repeat([stop_sigma**2, 0.0], 3)
+        aim: tuple[NDArray[np.float64], NDArray[np.float64]] = (np.zeros(6), np.full(6, np.inf))
+        aim_mean, aim_var = aim
+        aim_after: Callable[[int], NDArray[np.float64]] | None = None
+        # What a FINE move takes beside its motion (the calls, the in-position wait, the
+        # controller's settling, the poll that sees it done): the cell's figure until one
+        # move has measured it.
+        fine_overhead = fine_settle + frame_period
+        rate = ramp_lag / servo_tau  # DPM's rate limit per axis
+        still = SETTLED * np.repeat([float(tol[:3].min()), float(tol[3:].min())], 3)
+        for t, frame, T_C_T, T_C_W in timed_frames(stream, t_start, settings.timeout, log):
+            W = None if T_C_W is None else workpiece.update(T_C_W)  # at rest throughout
+            e = None if T_C_T is None or W is None else cycle_error(T_C_T, W, taught, R_C_U)
+            if workpiece.epoch != epoch:
+                # The workpiece moved, or left the taught average: what was measured
+                # against the old estimate of it no longer counts.
+                estimate, epoch = RestEstimate(sigma_frame), workpiece.epoch
+                if moving is not None:
+                    moving.clear(forget_prior=True)
+                tail = None
+                aim = (np.zeros(6), np.full(6, np.inf))
+            if sent is not None:
+                # Executing: poll once a frame; once done, wait out the settling, unless
+                # the model of the motion takes the frames.
+                done = link.dpm_consumed() if dpm else link.motion_done()
+                if moving is not None and not moving.as_modelled(frame.t_delivery, done):
+                    # Not executed as modelled (a joint at its speed limit, say): what
+                    # was known before it still holds; wait the motion out.
+                    estimate = RestEstimate(sigma_frame)
+                    estimate.prior, estimate.prior_var = moving.prior
+                    moving = None
+                if not done:
+                    if moving is not None and e is not None:
                         moving.add(frame.t_exposure, e)
-                        if moving.n_known < MIN_FRAMES:
-                            continue  # part of the arm's remaining motion still unmodelled
-                        mean, var = moving.value()
-                        n = moving.n_known
-                    else:
-                        if frame.t_exposure < t_ready:
-                            continue  # no decision on a moving arm
-                        estimate.add(e)
-                        if estimate.frames < MIN_FRAMES:
-                            continue
-                        mean, sem = estimate.value()
-                        var, n = sem**2, estimate.frames
-                    # Every sample shares the workpiece's averaged rotation: its error, through the
-                    # lever to the TCP, does not average out over the samples.
-                    w_sem = workpiece.rotation_sem()
-                    sem = np.sqrt(var + np.repeat([lever_w * w_sem, w_sem], 3) ** 2)
-                    aim_mean, aim_var, aim_after = mean, var, None
-                    if not dpm:
-                        aim_mean, aim_var, aim_after = commanded(aim, estimate, mean, var)
-                    u = np.zeros(6)
-                    # Where the tool truly is against where it was taught: the measured error and
-                    # the taught relation's own error, which no frame of the cycle can see.
-                    sigma_taught = taught.sigma(workpiece.holds_reference)
-                    scaled = float((np.abs(mean) / tol).max())
-                    e0 = scaled if e0 is None else e0
-                    confirmed = np.all(
-                        np.abs(mean) + CONFIDENCE * np.hypot(sem, sigma_taught) <= tol
-                    )
-                    t_in_tol = (t if t_in_tol is None else t_in_tol) if confirmed else None
-                    if t_in_tol is not None:  # converged once confirmed inside for the dwell
-                        if t - t_in_tol >= settings.dwell - 1e-9:
-                            reason = "converged"
-                    elif scaled > settings.divergence * max(e0, 1.0):
-                        reason = f"diverged: error grew to {scaled:.1f} tolerances"
-                    elif should_correct(mean, sem, sigma_taught, n):
-                        refuse_unreachable(link, log, mean)
-                        u = np.clip(mean if dpm else aim_mean, -u_max, u_max)
-                        applied = total.copy()  # the offsets on this path before this one
-                        if dpm:  # within what DPM still allows on this path
-                            u = np.clip(u, -u_max - total, u_max - total)
-                            total += u
-                        log.estimate(t, mean, u)  # recorded as estimated, before the correction
-                        send(u)
-                        # What is known now, moved by the correction and made uncertain by its
-                        # execution, is what the frames after it start from.
+                    if tail is not None and e is not None:
+                        tail.add(frame.t_exposure, e)
+                    continue
+                t_ready = frame.t_delivery + settle_time(sent)
+                if not dpm:  # what the move took beside its motion: calls, FINE, polling
+                    fine_overhead = max(frame.t_delivery - t_sent - move_time(sent), 0.0)
+                sent = None
+                if tail is not None:
+                    # Where the move ended but for the FINE stop's scatter, which the
+                    # frames at rest will measure: what they start from, and enough to
+                    # decide on now when another move is sure anyway.
+                    fitted = tail.value()
+                    tail = None
+                    if fitted is not None:
+                        aim = fitted  # the commanded pose's error: where the move ended
                         estimate = RestEstimate(sigma_frame)
-                        estimate.prior, estimate.prior_var = (
-                            (mean, var) if dpm else (aim_mean, aim_var)
-                        )
-                        estimate.corrected(u, 0.0 if dpm else stop_sigma)
-                        if not dpm:  # the commanded pose moved by the correction, to its execution
-                            aim = (estimate.prior, estimate.prior_var - stop_var)
-                        sent, moving, t_sent = u, None, frame.t_delivery
-                        if dpm:
-                            # Applied from the next interpolation period: a quarter period after
-                            # sending, give or take one (the write's transit, the period's phase;
-                            # a servo updated once a period leads a continuous one by up to one).
-                            t_begin = frame.t_delivery + itp / 4
-                            prior = (estimate.prior, estimate.prior_var)
-                            moving = begin(u, t_begin, prior, applied)
-                        elif EXECUTION * np.linalg.norm(u[:3]) >= stop_sigma:
-                            # A move large enough that its execution error, not the FINE stop's
-                            # scatter, is what it leaves: its servo tail tells where it ends.
-                            # The profile ends its planned duration after the calls that start
-                            # it and the next period (two periods, late rather than early).
-                            t_end = frame.t_delivery + move_time(u) + 2 * itp
-                            tail = ServoTail(t_end, servo_tau, sigma_frame)
-                        continue
-                    log.estimate(t, mean, u)
-                    if reason != "timeout":
-                        break
-            except ControllerAlarm as alarm:
-                reason = f"alarm {alarm.code}: {alarm.message}"
-            except CycleStopped as stopped:
-                reason = str(stopped)
-    except ControllerAlarm as alarm:
-        reason = f"alarm {alarm.code}: {alarm.message}"
-    return log.result(reason, t_in_tol, mean)
+                        estimate.prior, estimate.prior_var = fitted[0], fitted[1] + stop_var
+                        decide_now = True
+            if e is None:
+                continue  # no decision on a frame without both models
+            if decide_now:
+                decide_now = False
+                mean, sem = estimate.value()
+                var, n = sem**2, 0
+            elif moving is not None:
+                moving.add(frame.t_exposure, e)
+                if moving.n_known < MIN_FRAMES:
+                    continue  # part of the arm's remaining motion still unmodelled
+                mean, var = moving.value()
+                n = moving.n_known
+            else:
+                if frame.t_exposure < t_ready:
+                    continue  # no decision on a moving arm
+                estimate.add(e)
+                if estimate.frames < MIN_FRAMES:
+                    continue
+                mean, sem = estimate.value()
+                var, n = sem**2, estimate.frames
+            # Every sample shares the workpiece's averaged rotation: its error, through the
+            # lever to the TCP, does not average out over the samples.
+            w_sem = workpiece.rotation_sem()
+            sem = np.sqrt(var + np.repeat([lever_w * w_sem, w_sem], 3) ** 2)
+            aim_mean, aim_var, aim_after = mean, var, None
+            if not dpm:
+                aim_mean, aim_var, aim_after = commanded(aim, estimate, mean, var)
+            u = np.zeros(6)
+            # Where the tool truly is against where it was taught: the measured error and
+            # the taught relation's own error, which no frame of the cycle can see.
+            sigma_taught = taught.sigma(workpiece.holds_reference)
+            scaled = float((np.abs(mean) / tol).max())
+            e0 = scaled if e0 is None else e0
+            confirmed = np.all(np.abs(mean) + CONFIDENCE * np.hypot(sem, sigma_taught) <= tol)
+            t_in_tol = (t if t_in_tol is None else t_in_tol) if confirmed else None
+            if t_in_tol is not None:  # converged once confirmed inside for the dwell
+                if t - t_in_tol >= settings.dwell - 1e-9:
+                    reason = "converged"
+            elif scaled > settings.divergence * max(e0, 1.0):
+                reason = f"diverged: error grew to {scaled:.1f} tolerances"
+            elif should_correct(mean, sem, sigma_taught, n):
+                refuse_unreachable(link, log, mean)
+                u = np.clip(mean if dpm else aim_mean, -u_max, u_max)
+                applied = total.copy()  # the offsets on this path before this one
+                if dpm:  # within what DPM still allows on this path
+                    u = np.clip(u, -u_max - total, u_max - total)
+                    total += u
+                log.estimate(t, mean, u)  # recorded as estimated, before the correction
+                send(u)
+                # What is known now, moved by the correction and made uncertain by its
+                # execution, is what the frames after it start from.
+                estimate = RestEstimate(sigma_frame)
+                estimate.prior, estimate.prior_var = (mean, var) if dpm else (aim_mean, aim_var)
+                estimate.corrected(u, 0.0 if dpm else stop_sigma)
+                if not dpm:  # the commanded pose moved by the correction, to its execution
+                    aim = (estimate.prior, estimate.prior_var - stop_var)
+                sent, moving, t_sent = u, None, frame.t_delivery
+                if dpm:
+                    # Applied from the next interpolation period: a quarter period after
+                    # sending, give or take one (the write's transit, the period's phase;
+                    # a servo updated once a period leads a continuous one by up to one).
+                    t_begin = frame.t_delivery + itp / 4
+                    prior = (estimate.prior, estimate.prior_var)
+                    moving = begin(u, t_begin, prior, applied)
+                elif EXECUTION * np.linalg.norm(u[:3]) >= stop_sigma:
+                    # A move large enough that its execution error, not the FINE stop's
+                    # scatter, is what it leaves: its servo tail tells where it ends.
+                    # The profile ends its planned duration after the calls that start
+                    # it and the next period (two periods, late rather than early).
+                    t_end = frame.t_delivery + move_time(u) + 2 * itp
+                    tail = ServoTail(t_end, servo_tau, sigma_frame)
+                continue
+            log.estimate(t, mean, u)
+            if reason != "timeout":
+                break
+    return log.result(end.reason or reason, t_in_tol, mean)

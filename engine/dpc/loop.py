@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
+from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
@@ -14,7 +15,7 @@ from engine.cell.description import IoMap
 from engine.dpc.error import TaughtPose, cycle_error
 from engine.dpc.result import CycleRecord, CycleResult
 from engine.dpc.settings import DpcSettings
-from engine.errors import DpcError, InputError, RobotError
+from engine.errors import ControllerAlarm, DpcError, InputError, RobotError
 from engine.geometry import apply_pose_error
 from engine.interfaces import RobotLink, TrackerStream
 from engine.tracker.frame import TrackerFrame
@@ -42,6 +43,26 @@ class StopRequest(Protocol):
 
 class CycleStopped(DpcError):
     """A cycle ended at the operator's Stop."""
+
+
+@dataclass
+class Ending:
+    """Why an exception ended a cycle (`ended_by_alarm_or_stop`); None if none did."""
+
+    reason: str | None = None
+
+
+@contextmanager
+def ended_by_alarm_or_stop() -> Iterator[Ending]:
+    """The block is a cycle's body: a controller alarm (an E-STOP among them, also in the
+    tracking handshake) or the operator's Stop ends it, and becomes its reason."""
+    end = Ending()
+    try:
+        yield end
+    except ControllerAlarm as alarm:
+        end.reason = f"alarm {alarm.code}: {alarm.message}"
+    except CycleStopped as stopped:
+        end.reason = str(stopped)
 
 
 def wait_signal(
