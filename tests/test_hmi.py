@@ -193,3 +193,46 @@ def test_form_parsing() -> None:
         assert s.tolerance_rot == pytest.approx(np.radians(0.02))
     finally:
         session.close()
+
+
+def _drag_gizmo(c: WireClient, position: np.ndarray, wxyz: tuple[float, ...]) -> None:
+    c.send("TransformControlsDragStartMessage", name="/gizmo")
+    c.send(
+        "TransformControlsUpdateMessage",
+        name="/gizmo",
+        wxyz=wxyz,
+        position=tuple(float(v) for v in position),
+    )
+    c.send("TransformControlsDragEndMessage", name="/gizmo")
+
+
+def test_the_gizmo_moves_the_cube_for_the_holder_only(hmi: Hmi) -> None:
+    """Dragging the workpiece gizmo puts the cube where it is released (the holder's drag);
+    a watcher's drag is refused and the cube stays."""
+    a, b = _client(hmi), _client(hmi)
+    try:
+        a.click("Take control")
+        _notified(a, "You have control")
+        a.set_value("Move with the gizmo", True)
+        for _ in range(500):
+            if hmi.gizmo.visible:
+                break
+            threading.Event().wait(0.01)
+        T0 = hmi.session.snapshot().T_B_W
+        q0 = tuple(float(v) for v in hmi.gizmo.wxyz)
+        _drag_gizmo(b, T0[:3, 3] + [0.05, 0.0, 0.0], q0)
+        _notified(b, "Watching only")
+        assert hmi.session.wait_idle()
+        np.testing.assert_allclose(hmi.session.snapshot().T_B_W, T0, atol=1e-12)
+        _drag_gizmo(a, T0[:3, 3] + [0.02, -0.01, 0.0], q0)
+        for _ in range(500):
+            if not np.allclose(hmi.session.snapshot().T_B_W, T0):
+                break
+            threading.Event().wait(0.01)
+        assert hmi.session.wait_idle()
+        T1 = hmi.session.snapshot().T_B_W
+        np.testing.assert_allclose(T1[:3, 3] - T0[:3, 3], [0.02, -0.01, 0.0], atol=1e-9)
+        np.testing.assert_allclose(T1[:3, :3], T0[:3, :3], atol=1e-9)
+    finally:
+        a.close()
+        b.close()

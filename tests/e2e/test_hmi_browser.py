@@ -21,18 +21,11 @@ import pytest
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 ARTIFACTS = Path(__file__).resolve().parents[2] / "build" / "e2e"
-CHROMIUM_ARGS = [
-    "--no-sandbox",
-    "--disable-gpu",
-    "--enable-unsafe-swiftshader",  # WebGL in software, without the deprecated fallback
-    "--disable-background-networking",  # the machine's network is closed
-    "--disable-component-update",
-    "--no-first-run",
-    "--disable-sync",
-]
 
 try:
     from playwright.sync_api import Page, sync_playwright
+
+    from hmi.browser_probe import CHROMIUM_ARGS
 except ImportError:  # pragma: no cover - depends on the machine
     sync_playwright = None
 
