@@ -11,7 +11,7 @@ import pytest
 
 from engine.cell.description import CellSpec
 from engine.errors import TrackerError
-from engine.geometry import invert_transform, make_transform, xyzwpr_from_pose
+from engine.geometry import invert_transform, make_transform, tre_factor, xyzwpr_from_pose
 from engine.sim.cell import SimCell
 from engine.sim.frames import (
     EDGE_FRACTION,
@@ -23,7 +23,7 @@ from engine.sim.frames import (
 )
 from engine.sim.links import SimRobotLink, SimTrackerStream
 from engine.sim.options import SimOptions
-from engine.sim.probe import PROBE_FRAMES, SimProbe
+from engine.sim.probe import SimProbe, probe_body
 
 MM, DEG = 1e-3, math.pi / 180
 
@@ -75,23 +75,36 @@ def test_noise_free_probe_measures_the_point_exactly(lrmate_spec: CellSpec) -> N
     assert cell.now == pytest.approx(t0 + 7 * cell.tracker.period, abs=1e-12)
 
 
-def test_probe_error_is_the_instruments_only(lrmate_spec: CellSpec) -> None:
-    """Over 20 seeds the probed point's error, less the volume's systematic field, averages to
-    zero within 3 sigma of the white noise over the frames and the drift."""
+def test_probe_tip_scatter_follows_fitzpatricks_tre(lrmate_spec: CellSpec) -> None:
+    """With isotropic white noise only, one frame's tip scatters as the target registration
+    error of the probe's body predicts (Fitzpatrick, West & Maurer 1998): RMS = σ·√(3/N) ·
+    tre_factor(tip), the stylus a lever on the body's rotation; and it is unbiased."""
     p_B = lrmate_spec.workpiece.T_B_W[:3, 3]
-    errors, sigma = [], np.zeros(3)
-    for seed in range(20):
-        cell = SimCell(lrmate_spec, seed=seed)
-        p_C = _in_C(cell, p_B)
-        noise = cell.tracker.noise
-        measured = SimProbe(cell).measure(p_B)
-        errors.append(measured - p_C - noise.systematic(p_C[None])[0])
-        white = noise.sigma(p_C[None])[0] / math.sqrt(PROBE_FRAMES)
-        sigma = np.sqrt(white**2 + lrmate_spec.tracker.noise.drift_sigma**2)
-    errors_arr = np.array(errors)
-    assert np.all(np.abs(errors_arr.mean(axis=0)) < 3 * sigma / math.sqrt(len(errors)))
-    assert np.all(errors_arr.std(axis=0, ddof=1) < 2 * sigma)  # no more scatter than that
-    assert np.all(errors_arr.std(axis=0, ddof=1) > 0)
+    sigma = 0.02e-3  # [m] per axis, at the point's range
+    depth = float(_in_C(SimCell(lrmate_spec, seed=0), p_B)[2])
+    noise = dataclasses.replace(
+        lrmate_spec.tracker.noise,
+        reference_distance=depth,
+        sigma_lateral=np.array([sigma, sigma]),
+        sigma_depth=sigma,
+        drift_sigma=np.zeros(3),
+        systematic=0.0,
+    )
+    spec = dataclasses.replace(
+        lrmate_spec, tracker=dataclasses.replace(lrmate_spec.tracker, noise=noise)
+    )
+    errors = []
+    for seed in range(150):
+        cell = SimCell(spec, seed=seed)
+        errors.append(SimProbe(cell, frames=1).measure(p_B) - _in_C(cell, p_B))
+    e = np.array(errors)
+    body = probe_body()
+    expected = sigma * math.sqrt(3 / len(body)) * tre_factor(body, np.zeros(3))
+    rms = math.sqrt(float((e**2).sum(axis=1).mean()))
+    # 150 draws know the RMS to about 3 %; the targets lie within ±6 % of the point's range,
+    # where the noise scales with it.
+    assert rms == pytest.approx(expected, rel=0.1)
+    assert np.all(np.abs(e.mean(axis=0)) < 3 * e.std(axis=0, ddof=1) / math.sqrt(len(e)))
 
 
 # -- three-point frames -----------------------------------------------------------------
