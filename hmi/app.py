@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 import viser
 
-from engine.errors import InputError
+from engine.errors import DpcError
 from engine.geometry import invert_transform, make_transform, xyzwpr_mmdeg_from_pose
 from engine.session import Session, Snapshot
 from engine.tracker.visibility import TargetState
@@ -102,7 +102,7 @@ class Hmi:
             return False
         try:
             fn()
-        except InputError as e:
+        except (DpcError, ValueError) as e:  # bad input, a busy cell, a bad cell file
             self.notify(client, "Refused", str(e), "red")
             return False
         return True
@@ -193,7 +193,7 @@ class Hmi:
     def _gizmo_moved(self, event: Any) -> None:
         if event.phase != "end":
             return
-        T_B_W0 = self.session.exp.cell.spec.workpiece.T_B_W
+        T_B_W0 = self.session.snapshot().spec.workpiece.T_B_W
         g = self.gizmo
         R = viser.transforms.SO3(np.asarray(g.wxyz)).as_matrix()
         move = xyzwpr_mmdeg_from_pose(invert_transform(T_B_W0) @ make_transform(R, g.position))
@@ -205,11 +205,7 @@ class Hmi:
     def _build_scene(self, snap: Snapshot) -> None:
         if self.scene is not None:
             self.scene.remove()
-        cell = self.session.exp.cell
-        names = [str(n) for n in cell.nominal.model.names[1:]]
-        self.scene = CellScene(
-            self.server, cell.spec, names, np.asarray(cell.nominal.T_B_root, dtype=np.float64)
-        )
+        self.scene = CellScene(self.server, snap.spec, list(snap.joint_names), snap.T_B_root)
         self._robot = snap.robot
         # Seen from the front, between the robot's base and the cube, from a distance that
         # grows with the cell (the M-20iA's is three times the LR Mate's).
@@ -257,6 +253,7 @@ class Hmi:
         if self._ticks % PANEL_EVERY == 0:
             self.status.content = self._status(snap)
             self.alarm_reset.visible = snap.alarm is not None
+            self.cell.refresh(snap)
             self.frames.refresh(snap)
             self.teach.refresh(snap)
             self.control.refresh(snap)

@@ -9,20 +9,25 @@ from __future__ import annotations
 
 import math
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import cast
 
 from engine.control import PidGains
-from engine.control.pid import KP_MAX
+from engine.control.pid import KD_MAX, KI_MAX, KP_MAX
 from engine.dpc.settings import FILTERS, MODES, DpcSettings, FilterKind, Mode
 from engine.errors import InputError
-from engine.sim.options import SimOptions
+from engine.session.session import AXES, WORKPIECE_MOVE_MAX_DEG, WORKPIECE_MOVE_MAX_MM
+from engine.sim.options import (
+    ERROR_SCALE_MAX,
+    NOISE_SCALE_MAX,
+    PC_LATENCY_MAX,
+    TRACKER_LATENCY_MAX,
+    SimOptions,
+)
 
-AXES = ("X", "Y", "Z", "W", "P", "R")
 MODE_LABELS = {"dpm": "With DPM", "pr": "Without DPM (PR)"}
-TOLERANCE_MM = (0.001, 10.0)  # [mm] allowed tolerance on position
-TOLERANCE_DEG = (0.001, 5.0)  # [deg] allowed tolerance on orientation
-KI_MAX, KD_MAX = 50.0, 5.0  # [1/s], [s] as PidGains allows
+TOLERANCE_MM = (0.001, 10.0)  # [mm] as DpcSettings allows (1e-6 to 10e-3 m)
+TOLERANCE_DEG = (0.001, 5.0)  # [deg] as DpcSettings allows
 
 
 def number(value: object, what: str, lo: float, hi: float, unit: str = "") -> float:
@@ -54,8 +59,8 @@ def axes(text: str, what: str, lo: float, hi: float) -> list[float]:
 
 
 def format_axes(values: object) -> str:
-    """Six gains as the form shows them."""
-    return ", ".join(f"{float(v):g}" for v in values)  # type: ignore[attr-defined]
+    """Six gains as the form shows them (12 significant digits: read back, the same gains)."""
+    return ", ".join(f"{float(v):.12g}" for v in values)  # type: ignore[attr-defined]
 
 
 @dataclass(frozen=True)
@@ -91,18 +96,14 @@ def settings_from_form(form: ControlForm, base: DpcSettings) -> DpcSettings:
     )
     tol_mm = number(form.tolerance_mm, "position tolerance", *TOLERANCE_MM, "mm")
     tol_deg = number(form.tolerance_deg, "orientation tolerance", *TOLERANCE_DEG, "deg")
-    return DpcSettings(
+    return replace(
+        base,
         mode=cast(Mode, mode),
         filter=cast(FilterKind, form.filter),
         filter_length=int(length),
         gains=gains,
         tolerance_pos=tol_mm * 1e-3,
         tolerance_rot=math.radians(tol_deg),
-        dwell=base.dwell,
-        timeout=base.timeout,
-        divergence=base.divergence,
-        pr_speed=base.pr_speed,
-        pr_settle=base.pr_settle,
     )
 
 
@@ -111,10 +112,13 @@ def options_from_form(
 ) -> SimOptions:
     """Simulation settings from the Cell panel (latencies in ms)."""
     return SimOptions(
-        noise_scale=number(noise_scale, "noise", 0.0, 5.0, "× the cell file's"),
-        error_scale=number(error_scale, "robot error level", 0.0, 5.0, "× the cell file's"),
-        tracker_latency=number(tracker_latency_ms, "tracker latency", 0.0, 500.0, "ms") / 1e3,
-        pc_latency=number(pc_latency_ms, "PC link latency", 0.0, 100.0, "ms") / 1e3,
+        noise_scale=number(noise_scale, "noise", 0.0, NOISE_SCALE_MAX, "× the cell file's"),
+        error_scale=number(error_scale, "robot error", 0.0, ERROR_SCALE_MAX, "× the cell file's"),
+        tracker_latency=number(
+            tracker_latency_ms, "tracker latency", 0.0, TRACKER_LATENCY_MAX * 1e3, "ms"
+        )
+        / 1e3,
+        pc_latency=number(pc_latency_ms, "PC link latency", 0.0, PC_LATENCY_MAX * 1e3, "ms") / 1e3,
     )
 
 
@@ -129,10 +133,23 @@ def seed_from(value: object) -> int:
 def move_from(xyz_mm: object, wpr_deg: object) -> list[float]:
     """A workpiece move (x, y, z [mm], w, p, r [deg]) from two vectors."""
     out = []
-    for vec, names, hi, unit in ((xyz_mm, "XYZ", 300.0, "mm"), (wpr_deg, "WPR", 45.0, "deg")):
+    limits = (
+        (xyz_mm, "XYZ", WORKPIECE_MOVE_MAX_MM, "mm"),
+        (wpr_deg, "WPR", WORKPIECE_MOVE_MAX_DEG, "deg"),
+    )
+    for vec, names, hi, unit in limits:
         values = list(vec)  # type: ignore[call-overload]
         if len(values) != 3:
             raise InputError(f"cube move {names} needs 3 values, got {values!r}")
         for name, v in zip(names, values, strict=True):
             out.append(number(v, f"cube move {name}", -hi, hi, unit))
     return out
+
+
+def initial_error_from(text: str) -> list[float]:
+    """Where a reset leaves the robot from the taught pose: six numbers (x, y, z [mm], w, p,
+    r [deg]); the engine checks them against what one DPM path may correct."""
+    parts = [p for p in re.split(r"[,\s;]+", str(text).strip()) if p]
+    if len(parts) != 6:
+        raise InputError(f"initial error: {text!r} must be six numbers (x, y, z mm, w, p, r deg)")
+    return [number(v, f"initial error {AXES[k]}", -1e3, 1e3) for k, v in enumerate(parts)]

@@ -5,18 +5,20 @@ which checks the control token and shows a refusal), and each panel shows a `Sna
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from typing import TYPE_CHECKING, Any
 
-import numpy as np
-
-from engine.cell.description import cell_path
+from engine.cell.description import cell_path, load_cell
 from engine.errors import InputError
 from engine.session import Snapshot
 from engine.session.session import AXES, JOG_FRAMES
+from engine.sim.experiment import TABLE1_INITIAL_ERROR
+from engine.sim.options import ERROR_SCALE_MAX, NOISE_SCALE_MAX
 from hmi.inputs import (
     MODE_LABELS,
     ControlForm,
     format_axes,
+    initial_error_from,
     move_from,
     options_from_form,
     seed_from,
@@ -25,8 +27,6 @@ from hmi.inputs import (
 
 if TYPE_CHECKING:
     from hmi.app import Hmi
-
-TO_MM_DEG = np.array([1e3] * 3 + [180 / math.pi] * 3)
 
 
 def cell_names() -> list[str]:
@@ -67,24 +67,29 @@ class Mirror:
 
 
 class CellPanel:
-    """Robot, seed, simulation settings, reset; the cube's configuration."""
+    """Robot, seed, simulation settings, how a reset sets the cell up; the cube's place."""
 
     def __init__(self, app: Hmi) -> None:
         gui, snap = app.server.gui, app.session.snapshot()
         self.app = app
+        opts, spec = snap.options, snap.spec
         self.robot = gui.add_dropdown("Robot", cell_names(), initial_value=snap.robot)
         self.seed = gui.add_number("Seed", snap.seed, min=0, step=1)
-        opts = snap.options
-        spec = app.session.exp.cell.spec
-        self.noise = gui.add_slider("Noise ×", 0.0, 5.0, 0.1, opts.noise_scale)
-        self.errors = gui.add_slider("Robot error ×", 0.0, 5.0, 0.1, opts.error_scale)
+        self.noise = gui.add_slider("Noise ×", 0.0, NOISE_SCALE_MAX, 0.1, opts.noise_scale)
+        self.errors = gui.add_slider("Robot error ×", 0.0, ERROR_SCALE_MAX, 0.1, opts.error_scale)
         self.tracker_latency = gui.add_number(
             "Tracker latency [ms]", round(spec.tracker.latency * 1e3, 3), step=1.0
         )
         self.pc_latency = gui.add_number(
             "PC link latency [ms]", round(spec.controller.pc_latency * 1e3, 3), step=1.0
         )
-        self.reset = gui.add_button("Reset cell", icon=None, hint="A new cell, set up as at start")
+        self.initial = gui.add_text(
+            "Start error (mm, °)", format_axes(TABLE1_INITIAL_ERROR), hint="X, Y, Z, W, P, R"
+        )
+        self.over_hole = gui.add_checkbox(
+            "Teach over the hole", False, hint="Set up for the insertion task (dpc run --insert)"
+        )
+        self.reset = gui.add_button("Reset cell", hint="A new cell, set up as at the start")
         self.reset.on_click(app.on(self._reset))
         with gui.add_folder("Workpiece (cube)"):
             self.move_xyz = gui.add_vector3("Move [mm]", (0.0, 0.0, 0.0), step=1.0)
@@ -93,21 +98,44 @@ class CellPanel:
             self.move.on_click(app.on(self._move))
             self.gizmo_on = gui.add_checkbox("Move with the gizmo", False)
             app.editable(self.gizmo_on, self._gizmo)
-        inputs: tuple[Any, ...] = (self.robot, self.seed, self.noise, self.errors)
+        inputs: tuple[Any, ...] = (self.robot, self.seed, self.noise, self.errors, self.initial)
         for h in (*inputs, self.tracker_latency, self.pc_latency, self.move_xyz, self.move_wpr):
             app.watch_only(h)
+        app.watch_only(self.over_hole)
+        self.mirror = Mirror()
 
     def _reset(self) -> None:
-        options = options_from_form(
-            self.noise.value, self.errors.value, self.tracker_latency.value, self.pc_latency.value
+        robot = self.robot.value
+        file = load_cell(robot)  # the latencies a cell file gives are not overridden
+        tracker_ms, pc_ms = self.tracker_latency.value, self.pc_latency.value
+        options = options_from_form(self.noise.value, self.errors.value, tracker_ms, pc_ms)
+        if math.isclose(tracker_ms, file.tracker.latency * 1e3):
+            options = replace(options, tracker_latency=None)
+        if math.isclose(pc_ms, file.controller.pc_latency * 1e3):
+            options = replace(options, pc_latency=None)
+        self.app.session.reset(
+            robot,
+            seed=seed_from(self.seed.value),
+            options=options,
+            initial_error_mmdeg=initial_error_from(self.initial.value),
+            over_hole=bool(self.over_hole.value),
         )
-        self.app.session.reset(self.robot.value, seed=seed_from(self.seed.value), options=options)
 
     def _move(self) -> None:
         self.app.session.move_workpiece(move_from(self.move_xyz.value, self.move_wpr.value))
 
     def _gizmo(self) -> None:
         self.app.show_gizmo(bool(self.gizmo_on.value))
+
+    def refresh(self, snap: Snapshot) -> None:
+        """Show the cell as it is (after a reset: its robot, seed, settings, latencies)."""
+        m, spec = self.mirror, snap.spec
+        m.show(self.robot, snap.robot)
+        m.show(self.seed, snap.seed)
+        m.show(self.noise, snap.options.noise_scale)
+        m.show(self.errors, snap.options.error_scale)
+        m.show(self.tracker_latency, round(spec.tracker.latency * 1e3, 3))
+        m.show(self.pc_latency, round(spec.controller.pc_latency * 1e3, 3))
 
 
 class FramesPanel:
@@ -231,7 +259,8 @@ class ControlPanel:
         self.filter = gui.add_dropdown(
             "Filter", ("block_rms", "sliding", "stepwise"), initial_value=s.filter
         )
-        self.length = gui.add_number("Filter length [frames]", s.filter_length, step=1)
+        # A float widget: an int one would truncate 10.5 to 10 before the check sees it.
+        self.length = gui.add_number("Filter length [frames]", float(s.filter_length), step=1.0)
         kp, ki, kd = s.gains.arrays()
         self.kp = gui.add_text("Kp (X…R)", format_axes(kp))
         self.ki = gui.add_text("Ki [1/s] (X…R)", format_axes(ki))
@@ -273,7 +302,9 @@ class ControlPanel:
         )
         snap = self.app.session.snapshot()
         settings = settings_from_form(form, snap.settings)  # raises before the engine sees it
-        if settings.as_record() != snap.settings.as_record():
+        if settings.mode != snap.settings.mode and snap.algorithm != "custom":
+            self.app.session.load_preset(snap.algorithm, settings.mode)  # the preset's gains
+        elif settings.as_record() != snap.settings.as_record():
             self.app.session.configure(settings, algorithm="custom")
 
     def refresh(self, snap: Snapshot, *, force: bool = False) -> None:
@@ -285,7 +316,7 @@ class ControlPanel:
         m.show(self.preset, snap.algorithm)
         m.show(self.mode, MODE_LABELS[s.mode])
         m.show(self.filter, s.filter)
-        m.show(self.length, s.filter_length)
+        m.show(self.length, float(s.filter_length))
         m.show(self.kp, format_axes(kp))
         m.show(self.ki, format_axes(ki))
         m.show(self.kd, format_axes(kd))

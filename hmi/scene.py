@@ -56,6 +56,27 @@ def frustum_segments(spec: CellSpec) -> NDArray[np.float64]:
     return np.array(segs)
 
 
+def target_plate(spec: CellSpec) -> tuple[NDArray[np.float64], float] | None:
+    """The tool's target plate, for drawing: its pose in T (centred on the targets, z along
+    their mean normal) and its radius [m]; None if the cell has no tool model."""
+    tool = next((m for m in spec.models if m.attached_to == "tool"), None)
+    if tool is None:
+        return None
+    centre = tool.points.mean(axis=0)
+    z = tool.normals.mean(axis=0)
+    z /= np.linalg.norm(z)
+    x = np.cross([0.0, 1.0, 0.0], z)
+    if np.linalg.norm(x) < 1e-6:
+        x = np.cross([1.0, 0.0, 0.0], z)
+    x /= np.linalg.norm(x)
+    T = np.eye(4)
+    T[:3, :3] = np.stack([x, np.cross(z, x), z], axis=1)
+    T[:3, 3] = centre
+    d = tool.points - centre
+    radius = float(np.linalg.norm(d - np.outer(d @ z, z), axis=1).max()) + 0.01
+    return T, radius
+
+
 class _JointFrames:
     """Poses the URDF's joint frames from joint values, as `ViserUrdf.update_cfg` does, without
     its scene-graph query per joint (2 ms a call, most of the scene's update): each frame is
@@ -155,6 +176,18 @@ class CellScene:
             color=(180, 180, 190),
             position=(0.0, 0.0, -spec.tool.pin_length / 2),
         )
+        plate = target_plate(spec)
+        if plate is not None:
+            T_T_plate, radius = plate
+            scene.add_cylinder(
+                "/cell/tool/plate",
+                radius=radius,
+                height=0.004,
+                color=(60, 60, 70),
+                opacity=0.6,
+                position=T_T_plate[:3, 3],
+                wxyz=wxyz(T_T_plate[:3, :3]),
+            )
         self.desired = scene.add_frame(
             "/cell/desired", axes_length=0.03, axes_radius=0.0025, origin_color=(255, 0, 255)
         )
@@ -197,6 +230,18 @@ class CellScene:
             )
             for m in spec.models
         }
+        # A lost model is also ringed in red: a wire sphere around its targets.
+        self.lost_marks = {
+            m.name: scene.add_icosphere(
+                f"/cell/lost_mark_{m.name}",
+                radius=float(np.linalg.norm(m.points - m.points.mean(axis=0), axis=1).max()) + 0.02,
+                color=LOST_COLOUR,
+                subdivisions=2,
+                wireframe=True,
+                visible=False,
+            )
+            for m in spec.models
+        }
         self.trail = scene.add_line_segments(
             "/cell/trail",
             np.zeros((1, 2, 3), dtype=np.float32),
@@ -232,11 +277,13 @@ class CellScene:
             self.targets.points = np.vstack(pts).astype(np.float32)
             self.targets.colors = _COLOURS[np.concatenate(states)]
             for m, why in lost:
-                label = self.lost[m.name]
+                label, mark = self.lost[m.name], self.lost_marks[m.name]
                 if why is not None:
-                    label.position = m.points_B.mean(axis=0) + np.array([0.0, 0.0, 0.06])
+                    centre = m.points_B.mean(axis=0)
+                    label.position = centre + np.array([0.0, 0.0, 0.06])
                     label.text = f"{m.name.upper()} LOST: {why}"
-                label.visible = why is not None
+                    mark.position = centre
+                label.visible = mark.visible = why is not None
             if len(trail) >= 2:
                 self.trail.points = np.stack([trail[:-1], trail[1:]], axis=1).astype(np.float32)
         self.updates += 1

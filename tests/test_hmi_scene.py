@@ -82,11 +82,15 @@ def test_a_lost_model_is_labelled(server: viser.ViserServer, session: Session) -
     scene.update(replace(snap, models=(lost, *snap.models[1:])))
     label = scene.lost[tool.name]
     assert label.visible and "occluded" in label.text
+    mark = scene.lost_marks[tool.name]  # ringed in red around its targets
+    assert mark.visible
+    np.testing.assert_allclose(mark.position, tool.points_B.mean(axis=0), atol=1e-9)
     n = len(tool.points_B)
     red = np.array(STATE_COLOURS[TargetState.OCCLUDED], dtype=np.uint8)
     assert np.all(scene.targets.colors[:n] == red)
     np.testing.assert_allclose(scene.targets.points[:n], tool.points_B, atol=1e-6)
     assert not scene.lost[snap.models[1].name].visible
+    assert not scene.lost_marks[snap.models[1].name].visible
 
 
 def test_field_of_view_edges(session: Session) -> None:

@@ -234,12 +234,15 @@ def test_bad_session_arguments_raise(kwargs: dict) -> None:
 
 
 def test_configure_takes_valid_settings(session: Session) -> None:
-    """Valid settings are shown at once with their algorithm name and the insert flag."""
+    """Valid settings are shown (once published) with their algorithm name and the insert
+    flag."""
     settings = DpcSettings(gains=PidGains(kp=0.5), dwell=0.5)
     session.configure(settings, algorithm="custom", insert=True)
+    assert session.wait_idle()
     snap = session.snapshot()
     assert snap.settings is settings and snap.algorithm == "custom" and snap.insert is True
     loaded = session.load_preset("best", mode="pr")
+    assert session.wait_idle()
     assert session.snapshot().settings is loaded and loaded.mode == "pr"
     assert loaded.filter == "stepwise" and session.snapshot().algorithm == "best"
 
@@ -433,6 +436,7 @@ def test_teach_adds_a_selected_pose_and_move_to_taught_returns() -> None:
         )
         np.testing.assert_allclose(s.snapshot().pendant_mmdeg[3:], at_teach[3:], atol=1e-3)
         s.select(0)
+        assert s.wait_idle()
         assert s.snapshot().selected == 0
     finally:
         s.close()
@@ -676,9 +680,8 @@ def test_ring_keeps_the_newest_rows_in_order() -> None:
     np.testing.assert_array_equal(v, [[6, 60], [7, 70], [8, 80], [9, 90]])
 
 
-def test_ring_since_filters_and_clear_empties() -> None:
-    """arrays(since) keeps the rows at or after ``since``; clear() empties the ring; what
-    arrays() returns is a copy."""
+def test_ring_since_filters() -> None:
+    """arrays(since) keeps the rows at or after ``since``; what arrays() returns is a copy."""
     ring = Ring(5, 1)
     for k in range(8):
         ring.append(float(k), np.array([k]))
@@ -688,14 +691,10 @@ def test_ring_since_filters_and_clear_empties() -> None:
     assert len(ring.arrays(since=100.0)[0]) == 0
     t[:] = -1
     np.testing.assert_array_equal(ring.arrays()[0], [3, 4, 5, 6, 7])
-    ring.clear()
-    assert len(ring.arrays()[0]) == 0
-    ring.append(1.0, np.array([4.0]))
-    np.testing.assert_array_equal(ring.arrays()[0], [1.0])
 
 
-def test_live_trace_sizes_and_clear() -> None:
-    """A trace holds the plot window of frames at the tracker's rate; clear() empties all."""
+def test_live_trace_sizes() -> None:
+    """A trace holds the plot window of frames at the tracker's rate."""
     trace = LiveTrace(29.0)
     for k in range(700):
         t = k / 29.0
@@ -706,8 +705,6 @@ def test_live_trace_sizes_and_clear() -> None:
     assert trace.estimates.arrays()[1].shape == (math.ceil(WINDOW * 29.0) + 1, 12)
     assert len(trace.trail.arrays()[0]) == TRAIL_POINTS
     assert trace.trail.arrays()[1][-1, 0] == 699
-    trace.clear()
-    assert all(len(r.arrays()[0]) == 0 for r in (trace.frames, trace.estimates, trace.trail))
 
 
 def test_probing_and_pivoting_from_the_session(session: Session) -> None:
@@ -730,3 +727,115 @@ def test_probing_and_pivoting_from_the_session(session: Session) -> None:
     snap = _run(session, session.start_cycle)
     assert snap.last_run is not None and snap.last_run["converged"]
     assert snap.last_run["user_frame"] == "probed"
+
+
+# -- what a review found ----------------------------------------------------------------
+
+
+def test_estop_during_reset_is_applied_to_the_new_cell() -> None:
+    """An E-STOP pressed while Reset builds the new cell (no instant of a cell ticks for it)
+    is applied when the command ends: the new controller is in alarm."""
+    s = Session(seed=0, realtime=False)
+    try:
+        s.reset(seed=2)
+        s.estop()  # the reset is queued or running: the E-STOP waits for an instant
+        assert s.wait_idle()
+        assert s.snapshot().alarm is not None and "SRVO-001" in s.snapshot().alarm
+        with pytest.raises(InputError, match="Reset it first"):
+            s.start_cycle()
+    finally:
+        s.close()
+
+
+def test_an_alarm_in_the_insertion_keeps_the_cycles_result() -> None:
+    """The insertion after a converged cycle stopped by an alarm: the report keeps the
+    cycle's result and says why the insertion has none."""
+    from engine.sim.experiment import Experiment, preset, resolved_settings
+    from engine.sim.task import insertion_fit, jog_to_hole
+
+    exp = Experiment("lrmate200ic", seed=0)
+    jog_to_hole(exp.cell, exp.link)
+    exp.teach()
+    exp.move_away(np.array([1.0, 0.0, 0.0, 0.0, 0.0, 0.0]))
+    settings, facts = resolved_settings(exp.cell.spec, "dpm", "paper", None)
+    assert settings.as_record() == preset(exp.cell.spec, "paper", "dpm").as_record()
+    result = exp.correct(settings, facts)
+    assert result.converged and insertion_fit(exp.cell).fits  # the pin would go in
+    exp.cell.controller.estop()
+    report = exp.report(result, settings, algorithm="paper", insert=True)
+    assert report["converged"] and report["insertion"]["fits"] is False
+    assert "SRVO-001" in report["insertion"]["alarm"]
+
+
+def test_a_run_that_cannot_be_written_is_kept(tmp_path: Path) -> None:
+    """A record folder that cannot be made: the run is in the history all the same, and the
+    operator is warned."""
+    blocker = tmp_path / "a-file"
+    blocker.write_text("not a folder")
+    s = Session(seed=0, realtime=False, record_dir=blocker)
+    try:
+        _run(s, s.start_cycle)
+        assert len(s.history) == 1 and s.history.get(1).report["converged"]
+        assert any(e.level == "warning" and "not written" in e.title for e in s.snapshot().events)
+    finally:
+        s.close()
+
+
+def test_select_and_configure_are_refused_while_a_command_runs() -> None:
+    """While a command runs the selected pose and the settings stay as they are."""
+    s = Session(seed=0, realtime=True, speed=1.0)
+    try:
+        s.teach("P2")  # 300 frames: 10 s in real time
+        with pytest.raises(SessionBusy):
+            s.select(0)
+        with pytest.raises(SessionBusy):
+            s.configure(DpcSettings(gains=PidGains(kp=0.5)), algorithm="custom")
+        s.estop()
+        assert s.wait_idle()
+    finally:
+        s.close()
+
+
+def test_a_failing_snapshot_leaves_the_session_working(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A snapshot that cannot be built (a bug) does not kill the cell's thread: the command
+    ends, and the next one runs."""
+    import engine.session.session as module
+
+    s = Session(seed=0, realtime=False)
+    try:
+        real = module.take_snapshot
+        monkeypatch.setattr(module, "take_snapshot", lambda *a, **k: 1 / 0)
+        s.jog("user", "X", 1.0)
+        assert s.wait_idle(timeout=30)
+        monkeypatch.setattr(module, "take_snapshot", real)
+        _run(s, s.start_cycle)
+        assert len(s.history) == 1
+    finally:
+        s.close()
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [{"mode": "jog"}, {"algorithm": "fastest"}, {"options": "noisy"}, {"seed": -1}],
+    ids=["mode", "algorithm", "options", "seed"],
+)
+def test_reset_checks_its_arguments_in_the_caller(session: Session, kwargs: dict) -> None:
+    """Reset's mode, preset, options and seed are checked before it is queued."""
+    with pytest.raises(InputError):
+        session.reset(**kwargs)
+    assert session.busy is None and session.wait_idle()
+
+
+def test_insertion_task_from_the_session_equals_dpc_run_insert() -> None:
+    """Set up over the hole, insert after convergence: the same result as ``dpc run
+    --insert`` with the same seed, the insertion included."""
+    s = Session(seed=3, realtime=False, over_hole=True)
+    try:
+        s.configure(insert=True)
+        _run(s, s.start_cycle)
+        report = s.history.get(1).report
+    finally:
+        s.close()
+    reference = run_experiment("lrmate200ic", seed=3, insert=True)
+    for key in (*RESULT_KEYS, "insertion"):
+        assert report[key] == reference[key], key

@@ -24,6 +24,8 @@ from numpy.typing import ArrayLike, NDArray
 from engine.errors import InputError
 
 KP_MAX = 1.9  # [-] beyond 2 a loop that corrects once per measurement oscillates and diverges
+KI_MAX = 50.0  # [1/s] an integrator closing the whole error in 20 ms: beyond any use here
+KD_MAX = 5.0  # [s] a derivative looking 5 s ahead: beyond any use here
 DERIVATIVE_TAU = 0.05  # [s] the derivative's low-pass: 1.5 tracker frames, smooths one frame
 
 
@@ -55,8 +57,8 @@ class PidGains:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "kp", _axes(self.kp, "Kp", 0.0, KP_MAX))
-        object.__setattr__(self, "ki", _axes(self.ki, "Ki [1/s]", 0.0, 50.0))
-        object.__setattr__(self, "kd", _axes(self.kd, "Kd [s]", 0.0, 5.0))
+        object.__setattr__(self, "ki", _axes(self.ki, "Ki [1/s]", 0.0, KI_MAX))
+        object.__setattr__(self, "kd", _axes(self.kd, "Kd [s]", 0.0, KD_MAX))
 
     def arrays(self) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
         """(Kp, Ki, Kd), each (6,)."""

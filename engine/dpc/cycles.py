@@ -98,6 +98,8 @@ class CellFacts:
                 stepwise cycle on a cell without its noise floor.
         """
         settings.check_loop(self.correction_limit(settings), self.rate)
+        if self.frame_sigma is not None and not np.all(np.asarray(self.frame_sigma) > 0):
+            raise InputError(f"frame_sigma must be > 0 on every axis, got {self.frame_sigma}")
         if settings.filter == "stepwise" and (self.frame_sigma is None or self.lever is None):
             raise InputError(
                 "the stepwise cycle needs the tracker's noise floor (frame_sigma_mm, "

@@ -11,7 +11,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from engine.dpc.records import run_files
+from engine.dpc.records import TO_MM_DEG, run_files
+from engine.dpc.settings import DpcSettings
 from engine.errors import InputError
 
 
@@ -90,3 +91,19 @@ class RunHistory:
                 allowed = f"1..{len(self._runs)}" if self._runs else "none yet"
                 raise InputError(f"no run {number}; runs recorded: {allowed}")
             return self._runs[number - 1]
+
+
+def verdict(report: dict, settings: DpcSettings) -> dict:
+    """What a session adds to a run's report: PASS (converged, and the TriCal, the cell's
+    independent instrument, reading every axis within the position tolerance) and whether the
+    true final error (the simulation's) is within the tolerance."""
+    tol = settings.tolerance * TO_MM_DEG
+    trical = report["trical_mm"]
+    return {
+        "true_in_tolerance": bool(np.all(np.abs(report["final_error_true"]) <= tol)),
+        "passed": bool(
+            report["converged"]
+            and trical is not None
+            and np.all(np.abs(trical) <= settings.tolerance_pos * 1e3 + 1e-9)
+        ),
+    }

@@ -28,10 +28,6 @@ class Ring:
             self._t[i], self._v[i] = t, values
             self._n += 1
 
-    def clear(self) -> None:
-        with self._lock:
-            self._n = 0
-
     def arrays(self, since: float = -np.inf) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """The rows in time order (those at or after ``since``): times (N,), values (N, W)."""
         with self._lock:
@@ -59,7 +55,3 @@ class LiveTrace:
         self.frames = Ring(size, 6)
         self.estimates = Ring(size, 12)
         self.trail = Ring(TRAIL_POINTS, 3)
-
-    def clear(self) -> None:
-        for ring in (self.frames, self.estimates, self.trail):
-            ring.clear()

@@ -1,9 +1,9 @@
 """A live session on the simulated cell: what an operator's HMI (or a script) drives.
 
-One thread owns the cell and runs one command at a time, each paced to the wall clock; any
-other thread submits commands, which are checked before they are queued (bad input raises
-`InputError` in the caller and never reaches the cell), and reads `Snapshot`s, which the cell's
-thread publishes about 30 times a second while it works.
+One thread owns the cell: it runs one command at a time, each paced to the wall clock, and it
+alone advances the cell and builds the `Snapshot`s it publishes (about 30 a second while it
+works, and on request when idle). Any other thread submits commands, which are checked in the
+caller (bad input raises `InputError` there and never reaches the cell), and reads snapshots.
 
 Determinism: the simulation's time runs only while a command runs; between commands the cell
 is at rest and its clock stands still. A session is thus a function of its seed and the
@@ -13,6 +13,7 @@ gives with the same seed and settings (`engine.sim.experiment`: one set-up path 
 
 from __future__ import annotations
 
+import logging
 import math
 import queue
 import threading
@@ -28,17 +29,14 @@ from numpy.typing import ArrayLike, NDArray
 from engine.cell.description import CellSpec, load_cell
 from engine.dpc.cycles import CellFacts
 from engine.dpc.error import TaughtPose, cycle_error
-from engine.dpc.loop import pause
+from engine.dpc.loop import move_pr_and_wait, pause
 from engine.dpc.records import TO_MM_DEG, write_run
-from engine.dpc.settings import DpcSettings
+from engine.dpc.settings import MODES, DpcSettings
 from engine.errors import DpcError, InputError
-from engine.geometry import (
-    pose_from_xyzwpr_mmdeg,
-    xyzwpr_mmdeg_from_pose,
-)
-from engine.session.history import RunHistory
-from engine.session.live import WINDOW, LiveTrace
-from engine.session.snapshot import Event, ModelView, Plots, Snapshot, TaughtView
+from engine.geometry import pose_from_xyzwpr_mmdeg
+from engine.session.history import RunHistory, verdict
+from engine.session.live import LiveTrace
+from engine.session.snapshot import Event, Operator, Snapshot, take_snapshot
 from engine.sim.experiment import (
     TABLE1_INITIAL_ERROR,
     Experiment,
@@ -51,6 +49,8 @@ from engine.sim.probe import SimProbe
 from engine.sim.task import jog_to_hole
 from engine.tracker.frame import TrackerFrame
 
+log = logging.getLogger(__name__)
+
 PUBLISH_PERIOD = 1 / 30  # [s] of wall time between snapshots while the cell works
 EVENTS_KEPT = 50
 JOG_REGISTER = 8  # PR[8] carries a jog's target (PR[1] the set-up move, PR[9] pivoting)
@@ -62,10 +62,11 @@ WORKPIECE_MOVE_MAX_MM = 300.0  # [mm] the cube moved from its place in the cell 
 WORKPIECE_MOVE_MAX_DEG = 45.0  # [deg]
 AXES = ("X", "Y", "Z", "W", "P", "R")
 JOG_FRAMES = ("user", "tool")
+CYCLE = "Correction cycle"  # the name a running cycle has in `Snapshot.busy`
 
 
 class SessionBusy(InputError):
-    """A command was refused because another one is running (Stop or E-STOP end it)."""
+    """A command was refused because another one is running."""
 
 
 @dataclass
@@ -94,6 +95,19 @@ def facts_for(spec: CellSpec, algorithm: str, settings: DpcSettings) -> CellFact
     return CellFacts.of(spec, algorithm)
 
 
+def _check_set_up(
+    spec: CellSpec, seed: object, options: object, algorithm: object, mode: object
+) -> None:
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise InputError(f"seed must be a non-negative integer, got {seed!r}")
+    if not isinstance(options, SimOptions):
+        raise InputError(f"options must be SimOptions, got {type(options).__name__}")
+    if algorithm not in spec.dpc:
+        raise InputError(f"algorithm {algorithm!r} unknown; allowed: {', '.join(spec.dpc)}")
+    if mode not in MODES:
+        raise InputError(f"mode {mode!r} invalid; allowed: {', '.join(MODES)}")
+
+
 class Session:
     """The live cell and everything an operator does to it.
 
@@ -105,6 +119,8 @@ class Session:
         mode: ``dpm`` or ``pr``.
         initial_error_mmdeg: Where the robot is left from the pose taught at set-up (the
             paper's Table 1 by default), so that the first cycle has a real error to correct.
+        over_hole: Set up for the insertion task: the pin jogged over the hole before the pose
+            is taught (``dpc run --insert``'s set-up).
         realtime: Pace the cell to the wall clock (``speed`` times); off, commands run as fast
             as the simulation computes (tests, scripts).
         record_dir: Where runs are written (`write_run`); None keeps them in memory only.
@@ -112,13 +128,14 @@ class Session:
 
     def __init__(
         self,
-        robot: str | CellSpec = "lrmate200ic",
+        robot: str | Path | CellSpec = "lrmate200ic",
         *,
         seed: int = 0,
         options: SimOptions | None = None,
         algorithm: str = "paper",
         mode: str = "dpm",
         initial_error_mmdeg: ArrayLike = TABLE1_INITIAL_ERROR,
+        over_hole: bool = False,
         realtime: bool = True,
         speed: float = 1.0,
         record_dir: str | Path | None = None,
@@ -129,69 +146,67 @@ class Session:
         self.record_dir = None if record_dir is None else Path(record_dir)
         self.history = RunHistory()
         self._queue: queue.Queue[tuple[str, Callable[[], str | None]] | None] = queue.Queue()
-        self._submit_lock = threading.Lock()
+        self._lock = threading.Lock()  # the state other threads read or request
         self._busy: str | None = None
         self._pending = 0
         self._submitted = self._finished = 0  # commands accepted, and done and published
         self._stop = threading.Event()  # the operator's Stop, for the running cycle
         self._estop = threading.Event()  # E-STOP requested, applied at the next instant
+        self._estopped = False  # an E-STOP came during the running command
+        self._requested = self._answered = 0  # publications asked for, and made after
         self._events: deque[Event] = deque(maxlen=EVENTS_KEPT)
         self._n_events = 0
         self._n_snapshots = 0
         self._wall_published = -math.inf
-        self._frames_report: dict[str, dict] = {}
         self._last_run: dict | None = None
         self._snapshot: Snapshot | None = None
         self._closed = False
-        self._estopped = False  # an E-STOP came during the running command
-        self._install(*self._set_up(robot, seed, options, algorithm, mode, initial_error_mmdeg))
+        options = SimOptions() if options is None else options
+        spec = robot if isinstance(robot, CellSpec) else load_cell(robot)
+        _check_set_up(spec, seed, options, algorithm, mode)
+        self._install(spec, seed, options, algorithm, mode, initial_error_mmdeg, over_hole)
         self._publish()
         self._thread = threading.Thread(target=self._work, name="session", daemon=True)
         self._thread.start()
 
     # -- set-up -------------------------------------------------------------------------
 
-    def _set_up(
+    def _install(
         self,
-        robot: str | CellSpec,
+        spec: CellSpec,
         seed: int,
-        options: SimOptions | None,
+        options: SimOptions,
         algorithm: str,
         mode: str,
         initial_error_mmdeg: ArrayLike,
-    ) -> tuple[Experiment, SimOptions, str, DpcSettings]:
-        """A new cell as ``dpc run`` sets it up: a pose taught where the robot stands, the
-        robot moved away from it by the initial error (at full speed: this is the cell as the
-        operator finds it)."""
-        options = SimOptions() if options is None else options
-        if not isinstance(options, SimOptions):
-            raise InputError(f"options must be SimOptions, got {type(options).__name__}")
-        spec = robot if isinstance(robot, CellSpec) else load_cell(robot)
+        over_hole: bool,
+    ) -> None:
+        """A new cell as ``dpc run`` sets it up: (over the hole,) a pose taught where the
+        robot stands, the robot moved away from it by the initial error; at full speed: this
+        is the cell as the operator finds it."""
         spec = options.apply(spec)
-        if mode not in ("dpm", "pr"):
-            raise InputError(f"mode {mode!r} invalid; allowed: dpm, pr")
         settings = preset(spec, algorithm, mode)  # type: ignore[arg-type]
         facts_for(spec, algorithm, settings).check(settings)
         e0 = check_initial_error(spec, initial_error_mmdeg)
         exp = Experiment(spec, seed=seed)
+        if over_hole:
+            jog_to_hole(exp.cell, exp.link)
         exp.teach()
         exp.move_away(e0)
-        return exp, options, algorithm, settings
-
-    def _install(
-        self, exp: Experiment, options: SimOptions, algorithm: str, settings: DpcSettings
-    ) -> None:
         assert exp.taught is not None and exp.T_W_T_true is not None
-        self.exp = exp
-        self.options = options
-        self._algorithm = algorithm
-        self._settings = settings
-        self._insert = False
-        self._taught = [_Taught("P1", exp.taught, exp.T_W_T_true)]
-        self._selected: int | None = 0
-        self._R_C_U = exp.T_C_U[:3, :3]
-        self._user_frame = "the cell file's, exact"
-        self._frames_report = {}
+        with self._lock:
+            self.exp = exp
+            self.options = options
+            self._seed = seed
+            self._initial_error = e0
+            self._algorithm = algorithm
+            self._settings = settings
+            self._insert = over_hole
+            self._taught = [_Taught("P1", exp.taught, exp.T_W_T_true)]
+            self._selected: int | None = 0
+            self._R_C_U = exp.T_C_U[:3, :3]
+            self._user_frame = "the cell file's, exact"
+            self._frames_report: dict[str, dict] = {}
         self._live = LiveTrace(exp.cell.spec.tracker.rate)
         self._frame: TrackerFrame | None = None
         self._error: NDArray[np.float64] | None = None
@@ -204,15 +219,19 @@ class Session:
 
     def _work(self) -> None:
         while True:
-            job = self._queue.get()
+            try:
+                job = self._queue.get(timeout=PUBLISH_PERIOD)
+            except queue.Empty:
+                if self._requested != self._answered:
+                    self._publish()
+                continue
             if job is None:
                 return
             name, fn = job
-            with self._submit_lock:
+            with self._lock:
                 self._pending -= 1
                 self._busy = name
-            cell = self.exp.cell
-            cell.clock.set_realtime(self.realtime, self.speed)  # idle time does not count
+            self.exp.cell.clock.set_realtime(self.realtime, self.speed)  # idle time is not
             try:
                 done = fn()
                 if done:
@@ -220,12 +239,16 @@ class Session:
             except DpcError as e:
                 self._event("error", f"{name} failed", str(e))
             except Exception as e:  # a bug: report it, keep the session alive
+                log.exception("%s failed", name)
                 self._event("error", f"{name} failed (internal error)", repr(e))
             finally:
-                with self._submit_lock:
+                if self._estop.is_set():  # pressed after the last instant of the command
+                    self._estop.clear()
+                    self.exp.cell.controller.estop()
+                with self._lock:
                     self._busy = None
                 self._publish()
-                with self._submit_lock:
+                with self._lock:
                     self._finished += 1  # after the snapshot that shows it done
 
     def _on_advance(self, _t: float) -> None:
@@ -266,29 +289,65 @@ class Session:
         return None if self._selected is None else self._taught[self._selected]
 
     def _event(self, level: str, title: str, text: str) -> None:
-        with self._submit_lock:
+        with self._lock:
             self._n_events += 1
             self._events.append(Event(self._n_events, level, title, text))
+            self._requested += 1
+
+    def _publish(self) -> None:
+        """Build and publish a snapshot (on the cell's thread only: it reads the cell)."""
+        self._wall_published = time.monotonic()
+        with self._lock:
+            asked = self._requested
+            self._n_snapshots += 1
+            number, busy = self._n_snapshots, self._busy
+            op = Operator(
+                seed=self._seed,
+                options=self.options,
+                taught=tuple((t.name, t.pose) for t in self._taught),
+                selected=self._selected,
+                settings=self._settings,
+                algorithm=self._algorithm,
+                insert=self._insert,
+                user_frame=self._user_frame,
+                frames_report=dict(self._frames_report),
+                runs=tuple(r.summary() for r in self.history.entries()),
+                last_run=self._last_run,
+                events=tuple(self._events),
+            )
+        try:
+            self._snapshot = take_snapshot(
+                number, self.exp.cell, self._frame, self._error, self._live, busy, op
+            )
+        except Exception:  # a bug in presenting: keep the cell's thread and the last snapshot
+            log.exception("snapshot %d failed", number)
+        with self._lock:
+            self._answered = max(self._answered, asked)
 
     # -- commands -----------------------------------------------------------------------
 
     def _submit(self, name: str, fn: Callable[[], str | None], *, urgent: bool = False) -> None:
-        with self._submit_lock:
+        with self._lock:
             if self._closed:
                 raise InputError("the session is closed")
-            if not urgent and (self._busy is not None or self._pending):
-                raise SessionBusy(
-                    f"{name} refused: the cell is busy ({self._busy or 'a command is queued'}); "
-                    "wait for it to finish, or Stop it"
-                )
-            if not urgent:  # a Stop or E-STOP pressed before belongs to what came before
-                self._stop.clear()
+            if not urgent:
+                self._refuse_if_busy(name)
+                self._stop.clear()  # a Stop or E-STOP pressed before belongs to what came before
                 self._estopped = False
             self._pending += 1
             self._submitted += 1
             self._queue.put((name, fn))
 
-    def _check_idle_alarm(self, what: str) -> None:
+    def _refuse_if_busy(self, name: str) -> None:
+        """(Holding the lock.) Refuse ``name`` while a command runs or is queued."""
+        if self._busy is not None or self._pending:
+            ends = "Stop ends a cycle, E-STOP any motion" if self._busy == CYCLE else "E-STOP"
+            raise SessionBusy(
+                f"{name} refused: the cell is busy ({self._busy or 'a command is queued'}); "
+                f"wait for it to finish ({ends})"
+            )
+
+    def _check_no_alarm(self, what: str) -> None:
         alarm = self.exp.cell.controller.alarm
         if alarm is not None:
             raise InputError(f"{what} refused: alarm {alarm} on the controller; Reset it first")
@@ -301,25 +360,32 @@ class Session:
         options: SimOptions | None = None,
         algorithm: str | None = None,
         mode: str | None = None,
-        initial_error_mmdeg: ArrayLike = TABLE1_INITIAL_ERROR,
+        initial_error_mmdeg: ArrayLike | None = None,
+        over_hole: bool = False,
     ) -> None:
-        """A new cell (by default the same robot, seed and options), set up as at the start;
-        the runs recorded so far are kept."""
+        """A new cell (by default the same robot, seed, options, preset, mode and initial
+        error), set up as at the start; the runs recorded so far are kept."""
         robot = self.exp.cell.spec.path if robot is None else robot  # its file, re-read
-        seed = self.exp.seed if seed is None else seed
-        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-            raise InputError(f"seed must be a non-negative integer, got {seed!r}")
+        seed = self._seed if seed is None else seed
         options = self.options if options is None else options
         algorithm = self._algorithm if algorithm is None else algorithm
-        if algorithm not in ("paper", "best"):
-            algorithm = "paper"
+        if algorithm == "custom":  # an edit of a preset: the set-up starts from that preset
+            same = [
+                n for n, p in self.exp.cell.spec.dpc.items() if p.filter == self._settings.filter
+            ]
+            algorithm = same[0] if same else "paper"
         mode = self._settings.mode if mode is None else mode
+        e0 = self._initial_error if initial_error_mmdeg is None else initial_error_mmdeg
         spec = robot if isinstance(robot, CellSpec) else load_cell(robot)  # raises ConfigError
-        check_initial_error(spec, initial_error_mmdeg)
+        _check_set_up(spec, seed, options, algorithm, mode)
+        check_initial_error(options.apply(spec), e0)
+        if not isinstance(over_hole, bool):
+            raise InputError(f"over_hole must be true or false, got {over_hole!r}")
 
         def job() -> str:
-            self._install(*self._set_up(spec, seed, options, algorithm, mode, initial_error_mmdeg))
-            return f"{spec.robot_model}, seed {seed}: taught P1, robot moved away from it"
+            self._install(spec, seed, options, str(algorithm), str(mode), e0, over_hole)
+            where = " over the hole" if over_hole else ""
+            return f"{spec.robot_model}, seed {seed}: P1 taught{where}, robot moved away from it"
 
         self._submit("Reset", job)
 
@@ -331,30 +397,32 @@ class Session:
         insert: bool | None = None,
     ) -> None:
         """Set the control settings (and the preset they came from, ``custom`` if edited), and
-        whether a converged cycle is followed by the insertion; takes effect at the next
-        start. Checked against the cell before it is accepted."""
+        whether a converged cycle is followed by the insertion; for the next start. Checked
+        against the cell; refused while a command runs."""
         spec = self.exp.cell.spec
         settings = self._settings if settings is None else settings
         if not isinstance(settings, DpcSettings):
             raise InputError(f"settings must be DpcSettings, got {type(settings).__name__}")
         algorithm = self._algorithm if algorithm is None else algorithm
-        if not isinstance(algorithm, str) or not algorithm:
-            raise InputError(f"algorithm must be a preset name or 'custom', got {algorithm!r}")
+        if algorithm != "custom" and algorithm not in spec.dpc:
+            allowed = ", ".join([*spec.dpc, "custom"])
+            raise InputError(f"algorithm {algorithm!r} unknown; allowed: {allowed}")
         facts_for(spec, algorithm, settings).check(settings)
         if insert is not None and not isinstance(insert, bool):
             raise InputError(f"insert must be true or false, got {insert!r}")
-        with self._submit_lock:
+        with self._lock:
+            self._refuse_if_busy("Settings")
             self._settings, self._algorithm = settings, algorithm
             if insert is not None:
                 self._insert = insert
-        self._publish_soon()
+            self._requested += 1
 
     def load_preset(self, algorithm: str, mode: str | None = None) -> DpcSettings:
-        """Configure from the cell file's preset ``algorithm`` (``paper``, ``best``); returns
-        the settings."""
+        """Configure from the cell file's preset ``algorithm`` (``paper``, ``best``) in
+        ``mode`` (by default the current one); returns the settings."""
         mode = self._settings.mode if mode is None else mode
-        if mode not in ("dpm", "pr"):
-            raise InputError(f"mode {mode!r} invalid; allowed: dpm, pr")
+        if mode not in MODES:
+            raise InputError(f"mode {mode!r} invalid; allowed: {', '.join(MODES)}")
         settings = preset(self.exp.cell.spec, algorithm, mode)  # type: ignore[arg-type]
         self.configure(settings, algorithm=algorithm)
         return settings
@@ -363,53 +431,56 @@ class Session:
         """Correct onto the selected taught pose from where the robot stands."""
         if self._selected is None:
             raise InputError("Start refused: no taught pose selected; teach one first")
-        self._check_idle_alarm("Start")
+        self._check_no_alarm("Start")
         settings, algorithm, insert = self._settings, self._algorithm, self._insert
         entry = self._taught[self._selected]
         facts = facts_for(self.exp.cell.spec, algorithm, settings)
+        self._submit(CYCLE, lambda: self._cycle(entry, settings, facts, algorithm, insert))
 
-        def job() -> str:
-            exp = self.exp
-            exp.taught, exp.T_W_T_true = entry.pose, entry.T_W_T_true
-            exp.cell.trical.zero((exp.cell.T_B_W @ entry.T_W_T_true)[:3, 3])
-            result = exp.correct(
-                settings, facts, R_C_U=self._R_C_U, observer=self._on_estimate, stop=self._stop
-            )
-            report = exp.report(result, settings, algorithm=algorithm, insert=insert)
-            record = report.pop("record")
-            if self._estopped:
-                report["reason"] = f"E-STOP (SRVO-001): {report['reason']}"
-            trical = report["trical_mm"]
-            report["taught"] = entry.name
-            report["user_frame"] = self._user_frame
-            report["true_in_tolerance"] = bool(
-                np.all(np.abs(report["final_error_true"]) <= settings.tolerance * TO_MM_DEG)
-            )
-            report["passed"] = bool(
-                result.converged
-                and trical is not None
-                and np.all(np.abs(trical) <= settings.tolerance_pos * 1e3 + 1e-9)
-            )
-            report["options"] = {
-                "noise_scale": self.options.noise_scale,
-                "error_scale": self.options.error_scale,
-                "tracker_latency_s": self.options.tracker_latency,
-                "pc_latency_s": self.options.pc_latency,
-            }
-            series = record.arrays()
-            if self.record_dir is not None:
+    def _cycle(
+        self,
+        entry: _Taught,
+        settings: DpcSettings,
+        facts: CellFacts,
+        algorithm: str,
+        insert: bool,
+    ) -> str:
+        exp = self.exp
+        exp.taught, exp.T_W_T_true = entry.pose, entry.T_W_T_true
+        exp.cell.trical.zero((exp.cell.T_B_W @ entry.T_W_T_true)[:3, 3])
+        result = exp.correct(
+            settings, facts, R_C_U=self._R_C_U, observer=self._on_estimate, stop=self._stop
+        )
+        report = exp.report(result, settings, algorithm=algorithm, insert=insert)
+        record = report.pop("record")
+        if self._estopped:
+            report["reason"] = f"E-STOP (SRVO-001): {report['reason']}"
+        report |= verdict(report, settings)
+        report["taught"] = entry.name
+        report["user_frame"] = self._user_frame
+        o = self.options
+        report["options"] = {
+            "noise_scale": o.noise_scale,
+            "error_scale": o.error_scale,
+            "tracker_latency_s": o.tracker_latency,
+            "pc_latency_s": o.pc_latency,
+        }
+        series = record.arrays()
+        run = self.history.add(report, series)  # kept first: a failing disk loses nothing
+        if self.record_dir is not None:
+            try:
                 report["run_folder"] = str(write_run(self.record_dir, report, series))
-            run = self.history.add(report, series)
+            except OSError as e:
+                self._event("warning", f"Run {run.number} not written", str(e))
+        with self._lock:
             self._last_run = report | {"number": run.number}
+        if result.converged:
             t = result.time_to_tolerance
-            verdict = "PASS" if report["passed"] else "FAIL"
-            if result.converged:
-                self._event("done", f"Run {run.number}: Converged", f"in {t:.2f} s, {verdict}")
-            else:
-                self._event("warning", f"Run {run.number}: not converged", result.reason)
-            return ""
-
-        self._submit("Correction cycle", job)
+            grade = "PASS" if report["passed"] else "FAIL"
+            self._event("done", f"Run {run.number}: Converged", f"in {t:.2f} s, {grade}")
+        else:
+            self._event("warning", f"Run {run.number}: not converged", report["reason"])
+        return ""
 
     def stop(self) -> None:
         """The operator's Stop: the running cycle ends at the next frame (a move already sent
@@ -420,17 +491,15 @@ class Session:
         """E-STOP: motion stops at the next interpolation period, the controller in alarm
         (SRVO-001) until Reset; the running command ends."""
         self._estop.set()
-        self._estopped = True
         self._stop.set()
-
-        def job() -> str:
-            self._estop.clear()
-            self.exp.cell.controller.estop()
-            return "SRVO-001 Operator panel E-stop: Reset to continue"
-
-        with self._submit_lock:
+        with self._lock:
+            self._estopped = True
             idle = self._busy is None and not self._pending
         if idle:
+
+            def job() -> str:
+                return "SRVO-001 Operator panel E-stop: Reset to continue"  # applied at the end
+
             self._submit("E-STOP", job, urgent=True)
         else:
             self._event("error", "E-STOP", "motion stopped (SRVO-001): Reset to continue")
@@ -484,7 +553,7 @@ class Session:
             raise InputError(
                 f"jog step {step!r} {unit} invalid; allowed 0 < |step| <= {limit:g} {unit}"
             )
-        self._check_idle_alarm("Jog")
+        self._check_no_alarm("Jog")
         v = np.zeros(6)
         v[k] = step
         delta = pose_from_xyzwpr_mmdeg(v)
@@ -501,10 +570,7 @@ class Session:
             why = link.check_reach(target)
             if why is not None:
                 raise InputError(f"jog {axis}{step:+g} {unit} refused: {why}")
-            link.write_pr(JOG_REGISTER, target)
-            link.move_pr(JOG_REGISTER, JOG_SPEED)
-            while not link.motion_done():
-                pass
+            move_pr_and_wait(link, self.exp.stream, JOG_REGISTER, target, JOG_SPEED)
             return ""
 
         self._submit(f"Jog {frame} {axis}{step:+g} {unit}", job)
@@ -512,7 +578,7 @@ class Session:
     def jog_over_hole(self) -> None:
         """Bring the pin over the hole, as an operator jogs it there by eye (the insertion
         task's start)."""
-        self._check_idle_alarm("Jog over hole")
+        self._check_no_alarm("Jog over hole")
 
         def job() -> str:
             left = jog_to_hole(self.exp.cell, self.exp.link)
@@ -534,28 +600,31 @@ class Session:
         name = name.strip()
         if name in names:
             raise InputError(f"a pose named {name!r} is already taught; choose another name")
-        self._check_idle_alarm("Teach")
+        self._check_no_alarm("Teach")
 
         def job() -> str:
             exp = self.exp
             taught = exp.teach(with_robot=True)
             assert exp.T_W_T_true is not None
-            self._taught.append(_Taught(name, taught, exp.T_W_T_true))
-            self._selected = len(self._taught) - 1
+            with self._lock:
+                self._taught.append(_Taught(name, taught, exp.T_W_T_true))
+                self._selected = len(self._taught) - 1
             se = taught.standard_error[0] * 1e3
             return f"{name} taught from {taught.frames} frames (±{se:.4f} mm)"
 
         self._submit(f"Teach {name}", job)
 
     def select(self, index: int) -> None:
-        """Select the taught pose cycles correct onto (0 = the first)."""
+        """Select the taught pose cycles correct onto (0 = the first); refused while a
+        command runs (the live error is to the selected pose)."""
         if isinstance(index, bool) or not isinstance(index, int):
             raise InputError(f"taught pose index must be an integer, got {index!r}")
         if not 0 <= index < len(self._taught):
             raise InputError(f"no taught pose {index}; allowed 0..{len(self._taught) - 1}")
-        with self._submit_lock:
+        with self._lock:
+            self._refuse_if_busy("Select")
             self._selected = index
-        self._publish_soon()
+            self._requested += 1
 
     def move_to_taught(self, index: int | None = None) -> None:
         """Move (linear, PR[8]) to where the robot stood when a pose was taught."""
@@ -565,15 +634,11 @@ class Session:
         entry = self._taught[index]
         if entry.pose.T_U_T_robot is None:
             raise InputError(f"{entry.name} has no robot position (taught at set-up); jog instead")
-        self._check_idle_alarm("Move")
+        self._check_no_alarm("Move")
         target = entry.pose.T_U_T_robot
 
         def job() -> str:
-            link = self.exp.link
-            link.write_pr(JOG_REGISTER, target)
-            link.move_pr(JOG_REGISTER, MOVE_SPEED)
-            while not link.motion_done():
-                pass
+            move_pr_and_wait(self.exp.link, self.exp.stream, JOG_REGISTER, target, MOVE_SPEED)
             return f"at {entry.name}"
 
         self._submit(f"Move to {entry.name}", job)
@@ -583,9 +648,10 @@ class Session:
 
         def job() -> str:
             result = probe_user_frame(self.exp.cell, SimProbe(self.exp.cell))
-            self._R_C_U = result.T_C_X[:3, :3]
-            self._user_frame = "probed"
-            self._frames_report["user"] = _probed_report(result)
+            with self._lock:
+                self._R_C_U = result.T_C_X[:3, :3]
+                self._user_frame = "probed"
+                self._frames_report["user"] = _probed_report(result)
             return "the cycles now use the user frame as probed"
 
         self._submit("Probe user frame", job)
@@ -596,23 +662,25 @@ class Session:
         def job() -> str:
             cell = self.exp.cell
             result = probe_workpiece_frame(cell, SimProbe(cell), self.exp.stream)
-            self._frames_report["workpiece"] = _probed_report(result)
+            with self._lock:
+                self._frames_report["workpiece"] = _probed_report(result)
             return ""
 
         self._submit("Probe workpiece frame", job)
 
     def pivot_tcp(self) -> None:
         """Pivot the tool about its TCP and find the point that stayed fixed."""
-        self._check_idle_alarm("Pivot")
+        self._check_no_alarm("Pivot")
 
         def job() -> str:
             fit = pivot_tcp(self.exp.link, self.exp.stream)
-            self._frames_report["tcp"] = {
-                "tcp_in_T_mm": np.round(fit.tcp_T * 1e3, 4).tolist(),
-                "rms_residual_mm": round(fit.rms_residual * 1e3, 4),
-                "max_rotation_deg": round(math.degrees(fit.max_rotation), 2),
-                "poses": fit.poses,
-            }
+            with self._lock:
+                self._frames_report["tcp"] = {
+                    "tcp_in_T_mm": np.round(fit.tcp_T * 1e3, 4).tolist(),
+                    "rms_residual_mm": round(fit.rms_residual * 1e3, 4),
+                    "max_rotation_deg": round(math.degrees(fit.max_rotation), 2),
+                    "poses": fit.poses,
+                }
             return ""
 
         self._submit("Pivot TCP", job)
@@ -636,112 +704,25 @@ class Session:
         return time.clock_gettime(time.pthread_getcpuclockid(ident))
 
     def wait_idle(self, timeout: float = 60.0) -> bool:
-        """Wait until no command runs or is queued; False on timeout."""
+        """Wait until every command accepted is done and its last snapshot published (and any
+        change made outside a command, `configure` or `select`, shown); False on timeout."""
         t_end = time.monotonic() + timeout
         while time.monotonic() < t_end:
-            with self._submit_lock:
-                if self._finished == self._submitted:
+            with self._lock:
+                if self._finished == self._submitted and self._answered == self._requested:
                     return True
             time.sleep(0.005)
         return False
 
     def close(self, timeout: float = 5.0) -> None:
-        """Stop the running command (E-STOP if it moves) and the cell's thread."""
-        with self._submit_lock:
+        """Stop the running cycle (a move already sent completes) and the cell's thread."""
+        with self._lock:
             if self._closed:
                 return
             self._closed = True
         self._stop.set()
         self._queue.put(None)
         self._thread.join(timeout)
-
-    def _publish_soon(self) -> None:
-        """After a change made outside the cell's thread: publish now if it is idle."""
-        if self._busy is None:
-            self._publish()
-
-    def _publish(self) -> None:
-        self._wall_published = time.monotonic()
-        with self._submit_lock:
-            self._n_snapshots += 1
-            number = self._n_snapshots
-            busy = self._busy
-            events = tuple(self._events)
-        self._snapshot = self._build(number, busy, events)
-
-    def _build(self, number: int, busy: str | None, events: tuple[Event, ...]) -> Snapshot:
-        exp, cell = self.exp, self.exp.cell
-        T_B_T = cell.true_tool_pose()
-        T_B_C = cell.tracker.T_B_C
-        poses = cell.true_model_poses(T_B_T)
-        frame = self._frame
-        models = []
-        lost: str | None
-        for m in cell.spec.models:
-            T = poses[m.name]
-            pts = m.points @ T[:3, :3].T + T[:3, 3]
-            mm = None if frame is None else frame.models.get(m.name)
-            if mm is None:
-                states = np.full(len(pts), 1, dtype=np.int8)
-                measured = np.full_like(pts, np.nan)
-                lost = "no frame yet"
-            else:
-                states = mm.states
-                measured = mm.points_C @ T_B_C[:3, :3].T + T_B_C[:3, 3]
-                lost = mm.lost_reason
-            models.append(ModelView(m.name, pts, measured, states, lost))
-        entry = self._current()
-        desired = None
-        if entry is not None and frame is not None:
-            T_C_W = frame.pose("workpiece")
-            if T_C_W is not None:
-                desired = T_B_C @ T_C_W @ entry.pose.T_W_Tdes
-        t_lo = cell.now - WINDOW
-        tf, ef = self._live.frames.arrays(t_lo)
-        te, ee = self._live.estimates.arrays(t_lo)
-        _, trail = self._live.trail.arrays()
-        alarm = cell.controller.alarm
-        return Snapshot(
-            number=number,
-            t=cell.now,
-            robot=cell.spec.path.stem,
-            robot_model=cell.spec.robot_model,
-            seed=exp.seed,
-            options=self.options,
-            q=cell.true_joint_values(),
-            T_B_T=T_B_T,
-            T_B_T_desired=desired,
-            T_B_W=cell.T_B_W.copy(),
-            T_B_U=cell.T_B_U_true.copy(),
-            T_B_C=T_B_C.copy(),
-            models=tuple(models),
-            pendant_mmdeg=xyzwpr_mmdeg_from_pose(cell.controller.current_pose()),
-            error=None if self._error is None else self._error.copy(),
-            busy=busy,
-            alarm=None if alarm is None else str(alarm),
-            taught=tuple(_taught_view(t) for t in self._taught),
-            selected=self._selected,
-            settings=self._settings,
-            algorithm=self._algorithm,
-            insert=self._insert,
-            user_frame=self._user_frame,
-            frames_report=dict(self._frames_report),
-            runs=tuple(r.summary() for r in self.history.entries()),
-            last_run=self._last_run,
-            events=events,
-            plots=Plots(tf, ef, te, ee[:, :6], ee[:, 6:]),
-            trail=trail,
-        )
-
-
-def _taught_view(t: _Taught) -> TaughtView:
-    return TaughtView(
-        t.name,
-        tuple(float(v) for v in np.round(xyzwpr_mmdeg_from_pose(t.pose.T_W_Tdes), 3)),
-        t.pose.frames,
-        float(t.pose.standard_error[0] * 1e3),
-        t.pose.T_U_T_robot is not None,
-    )
 
 
 def _probed_report(result: ProbedFrame) -> dict:

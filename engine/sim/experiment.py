@@ -22,7 +22,7 @@ from engine.dpc.program import run_program
 from engine.dpc.records import TO_MM_DEG
 from engine.dpc.result import CycleResult
 from engine.dpc.settings import MODES, DpcSettings, FilterKind, Mode
-from engine.errors import InputError, RobotError
+from engine.errors import ControllerAlarm, InputError, RobotError
 from engine.filters.static_model import StaticModelFilter
 from engine.geometry import (
     invert_transform,
@@ -206,13 +206,17 @@ class Experiment:
         final_true = self.true_error()
         insertion = None
         if insert and result.converged:
-            fit = insert_and_extract(cell, self.link)
-            insertion = {
-                "fits": fit.fits,
-                "max_offset_mm": round(fit.max_offset * 1e3, 4),
-                "clearance_mm": round(fit.clearance * 1e3, 4),
-                "tilt_deg": round(float(np.degrees(fit.tilt)), 4),
-            }
+            try:
+                fit = insert_and_extract(cell, self.link)
+            except ControllerAlarm as alarm:  # an E-STOP, say: the cycle's result stands
+                insertion = {"fits": False, "alarm": str(alarm)}
+            else:
+                insertion = {
+                    "fits": fit.fits,
+                    "max_offset_mm": round(fit.max_offset * 1e3, 4),
+                    "clearance_mm": round(fit.clearance * 1e3, 4),
+                    "tilt_deg": round(float(np.degrees(fit.tilt)), 4),
+                }
         assert self.taught is not None  # correct() ran
         return {
             "robot": cell.spec.path.stem,

@@ -10,9 +10,10 @@ from dataclasses import dataclass, replace
 from engine.cell.description import CellSpec
 from engine.errors import InputError
 
-NOISE_SCALE_MAX = 5.0  # [-] beyond 5× the C-Track's noise no correction reaches 0.05 mm
-ERROR_SCALE_MAX = 5.0  # [-] 5× the cell file's errors is several millimetres at the TCP
+NOISE_SCALE_MAX = 5.0  # [-] a cap for what-if runs: 5× the tracker's noise, far beyond its spec
+ERROR_SCALE_MAX = 5.0  # [-] a cap: 5× the cell file's errors, several millimetres at the TCP
 TRACKER_LATENCY_MAX = 0.5  # [s] the C-Track delivers within tens of milliseconds
+FLOOR_SCALE_MIN = 0.01  # [-] a noise-free tracker's floor: 1 % of the real one, 0.3 µm
 PC_LATENCY_MAX = 0.1  # [s] a PC link call answered later than this is a broken network
 
 
@@ -22,7 +23,9 @@ class SimOptions:
 
     Attributes:
         noise_scale: Factor on the tracker's noise: white noise, drift and systematic field.
-        error_scale: Factor on the robot's kinematic, compliance and frame errors.
+        error_scale: Factor on the robot's errors against its nominal model: kinematic
+            parameters, taught frames, and the joints' compliance (a sag the nominal model,
+            rigid, lacks).
         tracker_latency: Exposure to delivery of a frame [s]; None keeps the cell file's.
         pc_latency: One robot-link call's round trip [s]; None keeps the cell file's.
     """
@@ -80,4 +83,11 @@ class SimOptions:
             user_frame_pos=e.user_frame_pos * s,
             user_frame_rot=e.user_frame_rot * s,
         )
-        return replace(spec, tracker=tracker, controller=controller, errors=errors)
+        # The stepwise cycle's noise floor is the tracker's noise seen at the TCP: it scales
+        # too, down to FLOOR_SCALE_MIN of it (the cycle weighs frames by 1/floor²).
+        floor = max(k, FLOOR_SCALE_MIN)
+        presets = {
+            name: p if p.frame_sigma is None else replace(p, frame_sigma=p.frame_sigma * floor)
+            for name, p in spec.dpc.items()
+        }
+        return replace(spec, tracker=tracker, controller=controller, errors=errors, dpc=presets)
