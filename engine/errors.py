@@ -47,3 +47,8 @@ class DpmRefused(RobotError):
 
 class TrackerError(DpcError):
     """A tracker measurement that cannot be produced (unknown model, model lost)."""
+
+
+class CalibrationError(InputError):
+    """A calibration that cannot be computed from its input: too few poses, a rank-deficient
+    set, measurements that do not match their configurations."""

@@ -12,6 +12,19 @@ from engine.cell.description import RobotErrors
 from engine.robot.model import ArmModel
 
 
+def add_payload(
+    model: pin.Model, mass: float, com_F: NDArray[np.float64] | None = None
+) -> pin.Model:
+    """Add a payload of ``mass`` [kg] with its centre of mass at ``com_F`` (in F, the
+    faceplate ``tool0``) to the last link of ``model``, in place; returns the model."""
+    if mass > 0:
+        com = np.zeros(3) if com_F is None else com_F
+        M_6_F = model.frames[model.getFrameId("tool0")].placement  # F in link_6's frame
+        payload = pin.Inertia.FromSphere(mass, 0.03)
+        model.inertias[6] = model.inertias[6] + pin.Inertia(mass, M_6_F.act(com), payload.inertia)
+    return model
+
+
 class TrueArm:
     """The nominal arm with seeded errors drawn from the cell's error magnitudes.
 
@@ -42,14 +55,7 @@ class TrueArm:
             d_rot = rng.normal(0.0, errors.joint_axis, 3)
             model.jointPlacements[j] = model.jointPlacements[j] * pin.SE3(pin.exp3(d_rot), d_pos)
         self.joint_offsets = rng.normal(0.0, errors.joint_offset, 6)  # [rad]
-        if payload_mass > 0:
-            com = np.zeros(3) if payload_com_F is None else payload_com_F
-            # The payload's COM given in F (tool0); express it in link_6's frame.
-            fid = model.getFrameId("tool0")
-            M_6_F = model.frames[fid].placement
-            payload = pin.Inertia.FromSphere(payload_mass, 0.03)
-            payload = pin.Inertia(payload_mass, M_6_F.act(com), payload.inertia)
-            model.inertias[6] = model.inertias[6] + payload
+        add_payload(model, payload_mass, payload_com_F)
         self.compliance = errors.compliance.copy()  # [rad/(N·m)]
         self.arm = nominal.with_model(model)
 

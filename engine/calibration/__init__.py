@@ -1,0 +1,1 @@
+"""Static kinematic calibration: the model, observability, pose selection, identification."""
