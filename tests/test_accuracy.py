@@ -40,6 +40,7 @@ def test_perfect_arm_has_zero_error(lrmate: ArmModel, lrmate_spec: CellSpec) -> 
             "joint_axis": 0.0,
             "joint_offset": 0.0,
             "compliance": np.zeros(6),
+            "transmission": np.zeros(6),
         }
     )
     true = TrueArm(lrmate, errors)

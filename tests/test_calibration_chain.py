@@ -38,12 +38,13 @@ def test_the_nominal_chain_puts_the_point_where_pinocchio_does(robot, request) -
 
 @pytest.mark.parametrize("robot", ["lrmate", "m20ia"])
 def test_a_perturbed_arm_with_offsets_and_compliance_is_represented_exactly(robot, request) -> None:
-    """Every joint placement moved and tilted, mastering offsets, gravity sag: the chain with
-    Hayati's β at J3 represents it (the true arm's points to 1e-12 m)."""
+    """Every joint placement moved and tilted, mastering offsets, gravity sag (not the gears'
+    transmission errors): the chain with Hayati's β at J3 represents it (to 1e-12 m)."""
     arm: ArmModel = request.getfixturevalue(robot)
     spec = request.getfixturevalue(f"{robot}_spec")
     truth = TrueArm(arm, spec.errors, spec.payload_mass, spec.payload_com_F)
     truth.compliance = np.array([0.0, 2e-5, 3e-5, 0.0, 0.0, 0.0])
+    truth.transmission_amplitude = np.zeros(6)  # a function of q: not in the chain
     g = chain_geometry(
         truth.arm, P_F, q0=truth.joint_offsets, compliance=truth.compliance, like=None
     )

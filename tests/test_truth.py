@@ -14,7 +14,14 @@ from engine.robot.truth import TrueArm
 
 def _zero(spec: CellSpec):
     e = spec.errors
-    return replace(e, joint_origin=0.0, joint_axis=0.0, joint_offset=0.0, compliance=np.zeros(6))
+    return replace(
+        e,
+        joint_origin=0.0,
+        joint_axis=0.0,
+        joint_offset=0.0,
+        compliance=np.zeros(6),
+        transmission=np.zeros(6),
+    )
 
 
 def test_error_free_is_nominal(lrmate: ArmModel, lrmate_spec: CellSpec) -> None:
@@ -59,3 +66,21 @@ def test_payload_increases_the_sag(lrmate: ArmModel, lrmate_spec: CellSpec) -> N
     light = TrueArm(lrmate, soft, payload_mass=0.0).fk(q)[2, 3]
     heavy = TrueArm(lrmate, soft, payload_mass=5.0).fk(q)[2, 3]
     assert heavy < light
+
+
+def test_the_transmission_error_stays_within_the_catalogue_figure(
+    lrmate: ArmModel, lrmate_spec: CellSpec
+) -> None:
+    """Each gear's error over a full turn of its joint: peak-to-peak within the cell file's
+    figure, and not a constant (a mastering offset would absorb a constant)."""
+    errors = replace(_zero(lrmate_spec), transmission=lrmate_spec.errors.transmission)
+    true = TrueArm(lrmate, errors)
+    angles = np.linspace(-np.pi, np.pi, 721)
+    for i in range(6):
+        q = np.zeros((721, 6))
+        q[:, i] = angles
+        e = np.array([true.transmission_error(qk)[i] for qk in q])
+        p2p = e.max() - e.min()
+        assert 0.3 * errors.transmission[i] < p2p <= errors.transmission[i] + 1e-15
+    q = fanuc_to_urdf(np.radians([10, 20, -5, 30, -40, 50]))
+    assert not np.allclose(true.fk(q), lrmate.fk(q), atol=1e-7)  # it moves the flange

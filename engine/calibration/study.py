@@ -132,13 +132,15 @@ def run_study(
     """Draw ``candidates`` configurations, measure the true point with isotropic noise σ per
     axis [m], select ``selected`` by D-optimality, identify, validate on the others.
 
-    ``compliance`` (rad/(N·m) per joint) replaces the cell's true compliance (default: none, so
-    that the chain can represent the truth exactly)."""
+    ``compliance`` (rad/(N·m) per joint) replaces the cell's true compliance (default: none);
+    the gears' transmission errors are off, so that the chain can represent the truth
+    exactly."""
     spec = spec if isinstance(spec, CellSpec) else load_cell(spec)
     nominal_arm = ArmModel(spec.urdf)
     errors = spec.errors
     truth = TrueArm(nominal_arm, errors, spec.payload_mass, spec.payload_com_F)
     truth.compliance = np.zeros(6) if compliance is None else np.asarray(compliance, float)
+    truth.transmission_amplitude = np.zeros(6)  # not a kinematic parameter: off in the study
     rng_q, rng_noise, rng_random = np.random.default_rng(seed).spawn(3)
     q = random_configurations(nominal_arm, candidates, rng_q)
     loaded = gravity_arm(spec, nominal_arm)

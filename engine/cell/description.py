@@ -25,6 +25,7 @@ ATTACHMENTS = ("tool", "workpiece", "world")
 # against the tracker's noise (tens of micrometres per target) [m].
 MIN_MODEL_SPREAD = 5e-3
 MM = 1e-3
+ARCMIN = np.pi / (180 * 60)  # [rad]
 DEG = np.pi / 180
 
 
@@ -37,6 +38,7 @@ class RobotErrors:
     joint_axis: float
     joint_offset: float
     compliance: NDArray[np.float64]  # [rad/(N·m)] per joint
+    transmission: NDArray[np.float64]  # [rad] peak-to-peak gear transmission error per joint
     tool_frame_pos: float
     tool_frame_rot: float
     user_frame_pos: float
@@ -348,6 +350,7 @@ def load_cell(name_or_path: str | Path) -> CellSpec:
             joint_axis=err.number("joint_axis_deg", lo=0, hi=5) * DEG,
             joint_offset=err.number("joint_offset_deg", lo=0, hi=5) * DEG,
             compliance=err.vector("compliance_rad_per_Nm", 6, lo=0, hi=1e-3),
+            transmission=err.vector("transmission_error_arcmin", 6, lo=0, hi=60) * ARCMIN,
             tool_frame_pos=err.number("tool_frame_mm", lo=0, hi=10) * MM,
             tool_frame_rot=err.number("tool_frame_deg", lo=0, hi=5) * DEG,
             user_frame_pos=err.number("user_frame_mm", lo=0, hi=10) * MM,

@@ -41,6 +41,13 @@ class PositionRegister:
     utool: int
 
 
+@dataclass(frozen=True)
+class JointRegister:
+    """PR[i] in joint representation: FANUC joint angles J1..J6 [rad]."""
+
+    joints: NDArray[np.float64]
+
+
 def _number(n: object, lo: int, hi: int, what: str) -> None:
     """An integer register, frame or signal number in ``lo..hi``, or RobotError."""
     if isinstance(n, bool) or not isinstance(n, int | np.integer) or not lo <= n <= hi:
@@ -101,7 +108,7 @@ class SimController:
         self.utools: dict[int, NDArray[np.float64]] = {0: np.eye(4)}
         self.uframe = 0
         self.utool = 0
-        self.registers: dict[int, PositionRegister] = {}
+        self.registers: dict[int, PositionRegister | JointRegister] = {}
         self.di: dict[int, bool] = {}
         self.do: dict[int, bool] = {}
         self.dpm = DpmChannel(spec.dpm)
@@ -171,6 +178,31 @@ class SimController:
         """PR[i] = ``T_U_T``, recorded with the active frame numbers."""
         _number(i, 1, 100, "PR number")
         self.registers[i] = PositionRegister(_pose(T_U_T, f"PR[{i}]"), self.uframe, self.utool)
+
+    def write_register_joints(self, i: int, joints_fanuc: NDArray[np.float64]) -> None:
+        """PR[i] = FANUC joint angles [rad] (joint representation); refused outside the
+        joint limits, as the pendant refuses such a value."""
+        _number(i, 1, 100, "PR number")
+        j = self.arm.check_q(joints_fanuc).copy()
+        bad = np.flatnonzero((j < self.arm.lower) | (j > self.arm.upper))
+        if bad.size:
+            k = int(bad[0])
+            lo, hi = np.degrees(self.arm.lower[k]), np.degrees(self.arm.upper[k])
+            raise RobotError(
+                f"PR[{i}]: J{k + 1} = {np.degrees(j[k]):.3f} deg is outside its limits, "
+                f"allowed {lo:.3f} to {hi:.3f} deg"
+            )
+        self.registers[i] = JointRegister(j)
+
+    def move_joint_to_register(self, i: int, speed_fraction: float) -> None:
+        """``J PR[i] speed% FINE`` to a register in joint representation."""
+        _number(i, 1, 100, "PR number")
+        pr = self.registers.get(i)
+        if not isinstance(pr, JointRegister):
+            raise RobotError(
+                f"PR[{i}] holds no joint representation; write it with joint angles first"
+            )
+        self.move_joint(fanuc_to_urdf(pr.joints), speed_fraction)
 
     # -- motion -------------------------------------------------------------------------
 
@@ -333,6 +365,8 @@ class SimController:
         if i not in self.registers:
             raise RobotError(f"PR[{i}] is not written; written: {sorted(self.registers)}")
         pr = self.registers[i]
+        if isinstance(pr, JointRegister):
+            raise RobotError(f"PR[{i}] is in joint representation: move to it with a joint move")
         if (pr.uframe, pr.utool) != (self.uframe, self.utool):
             raise RobotError(
                 f"PR[{i}] frame mismatch: written in UF{pr.uframe}/UT{pr.utool}, "

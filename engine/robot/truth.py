@@ -31,6 +31,10 @@ class TrueArm:
     - Each joint placement (joint_1's is the robot's mounting on World) is moved by a random
       translation (σ = ``joint_origin``) and tilted by a random rotation (σ = ``joint_axis``).
     - Each joint reads zero at a random mastering offset (σ = ``joint_offset``).
+    - Each joint's gear adds a transmission error, a function of the joint's angle: a once- and
+      a twice-per-revolution harmonic (eccentricity and ellipticity of the gear and its output
+      bearing) of a quarter of ``transmission`` each, with random phases, so that the
+      peak-to-peak error stays within the catalogue's figure for the gear.
     - Each joint gives way by ``compliance[i] · τ_i(q)`` under the gravity torque of the arm and
       its payload (computed on the true model, pinocchio ``computeGeneralizedGravity``).
 
@@ -57,16 +61,27 @@ class TrueArm:
         self.joint_offsets = rng.normal(0.0, errors.joint_offset, 6)  # [rad]
         add_payload(model, payload_mass, payload_com_F)
         self.compliance = errors.compliance.copy()  # [rad/(N·m)]
+        # Drawn after the geometry so that the cell's geometric errors stay those of its seed.
+        self.transmission_amplitude = errors.transmission / 4.0  # [rad] each harmonic
+        self.transmission_phase = rng.uniform(0.0, 2 * np.pi, (2, 6))
         self.arm = nominal.with_model(model)
 
     def effective_q(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
         """The joint values the links really take when the motors are at ``q``."""
-        q_eff = q + self.joint_offsets
+        q_eff = q + self.joint_offsets + self.transmission_error(q)
         if self.compliance.any():
             # g(q) is the torque the motors apply to hold the arm; the links, behind an elastic
             # joint, give way by compliance · g in the opposite sense: they sag.
             q_eff = q_eff - self.compliance * self.arm.gravity(q_eff)
         return q_eff
+
+    def transmission_error(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
+        """The gears' transmission errors [rad] at URDF joint values ``q``."""
+        a, ph = self.transmission_amplitude, self.transmission_phase
+        if not a.any():
+            return np.zeros(6)
+        out: NDArray[np.float64] = a * (np.sin(q + ph[0]) + np.sin(2.0 * q + ph[1]))
+        return out
 
     def fk(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
         """True pose of the faceplate in World, ``T_B_F``, with the motors at ``q``."""

@@ -67,6 +67,12 @@ class SimRobotLink:
     def move_pr(self, i: int, speed: float) -> None:
         self._call(lambda: self.ctl.move_to_register(i, speed))
 
+    def write_pr_joints(self, i: int, joints: NDArray) -> None:
+        self._call(lambda: self.ctl.write_register_joints(i, joints))
+
+    def move_pr_joint(self, i: int, speed_fraction: float) -> None:
+        self._call(lambda: self.ctl.move_joint_to_register(i, speed_fraction))
+
     def motion_done(self) -> bool:
         def done() -> bool:
             if self.ctl.alarm is not None:

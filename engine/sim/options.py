@@ -78,6 +78,7 @@ class SimOptions:
             joint_axis=e.joint_axis * s,
             joint_offset=e.joint_offset * s,
             compliance=e.compliance * s,
+            transmission=e.transmission * s,
             tool_frame_pos=e.tool_frame_pos * s,
             tool_frame_rot=e.tool_frame_rot * s,
             user_frame_pos=e.user_frame_pos * s,

@@ -1,0 +1,215 @@
+"""The paper's static calibration on the simulated cell: plan and measure the configurations
+with the tracker, choose the poses by observability, identify, validate on the others, and
+compare with the truth that only the simulation knows.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from engine.calibration.chain import ChainGeometry, FreeSet, chain_geometry, position_only
+from engine.calibration.identify import (
+    Calibrated,
+    Identification,
+    PoseSet,
+    closed_form_start,
+    identify,
+)
+from engine.calibration.measure import Measurement, MeasureSettings, measure_poses
+from engine.calibration.observability import (
+    Observability,
+    observability,
+    scaled,
+    select_d_optimal,
+    select_random,
+)
+from engine.calibration.plan import plan_configurations
+from engine.calibration.study import gravity_arm
+from engine.dpc.loop import StopRequest
+from engine.errors import CalibrationError
+from engine.sim.cell import SimCell
+from engine.sim.links import SimRobotLink, SimTrackerStream
+
+Array = NDArray[np.float64]
+
+CANDIDATES = 800  # the paper's configurations ...
+SELECTED = 100  # ... and those chosen by observability; the rest validate
+HISTOGRAM_BIN = 0.010e-3 * 2  # [m] 0.02 mm bins, as fine as the paper's Figure 6 reads
+
+
+def tool_point(cell: SimCell) -> tuple[Array, Array]:
+    """The measured point: in the tool model's frame (the centroid of its targets, where the
+    C-Track puts a model's frame) and in F as the nominal tool puts it. It is 38 mm off the
+    J6 axis on the LR Mate's tool; on the axis two parameters would be lost (rank 25)."""
+    tool = next(m for m in cell.spec.models if m.attached_to == "tool")
+    p_M = np.asarray(tool.points.mean(axis=0))
+    p_F = (cell.spec.tool.T_F_T @ np.append(p_M, 1.0))[:3]
+    return p_M, np.asarray(p_F)
+
+
+def measure_cell(
+    cell: SimCell,
+    n: int = CANDIDATES,
+    *,
+    settings: MeasureSettings | None = None,
+    seed: int = 0,
+    into: Measurement | None = None,
+    progress: Callable[[int, int], None] | None = None,
+    stop: StopRequest | None = None,
+) -> Measurement:
+    """Plan ``n`` configurations the tracker sees and measure them on the cell, with the
+    simulation's true point recorded beside each measurement."""
+    plan = plan_configurations(cell.spec, cell.nominal, n, np.random.default_rng(seed))
+    p_M, _ = tool_point(cell)
+    p_h = np.append(p_M, 1.0)
+    T_C_B = cell.tracker.T_C_B
+
+    def truth() -> Array:
+        return np.asarray((T_C_B @ cell.true_tool_pose() @ p_h)[:3])
+
+    link, stream = SimRobotLink(cell), SimTrackerStream(cell)
+    return measure_poses(
+        link,
+        stream,
+        plan.joints,
+        p_M,
+        settings,
+        into=into,
+        progress=progress,
+        stop=stop,
+        truth=truth,
+    )
+
+
+@dataclass(frozen=True)
+class Validation:
+    """Errors of a model on the held-out poses [m]: against the measurement (what a real
+    cell sees) and against the truth (simulation)."""
+
+    measured: Array
+    truth: Array
+
+    def as_record(self) -> dict:
+        def stats(e: Array) -> dict:
+            return {"mean_mm": float(e.mean() * 1e3), "max_mm": float(e.max() * 1e3)}
+
+        return {"against_measurement": stats(self.measured), "against_truth": stats(self.truth)}
+
+
+@dataclass(frozen=True)
+class CalibrationRun:
+    """Everything of one calibration."""
+
+    nominal: ChainGeometry
+    poses: PoseSet
+    truth: Array  # (m, 3) true points (simulation)
+    selected: tuple[int, ...]
+    held_out: NDArray[np.intp]
+    o1_curve: Array
+    o1_random: float
+    observability_selected: Observability
+    observability_all: Observability
+    identification: Identification
+    calibrated: Validation
+    uncalibrated: Validation
+
+    def histogram(self, against: str = "measured") -> tuple[Array, Array]:
+        """Counts and bin edges [m] of the held-out errors after calibration (Figure 6)."""
+        e = self.calibrated.measured if against == "measured" else self.calibrated.truth
+        edges = np.arange(0.0, e.max() + HISTOGRAM_BIN, HISTOGRAM_BIN)
+        counts, edges = np.histogram(e, bins=edges)
+        return counts, edges
+
+    def as_record(self) -> dict:
+        ident = self.identification
+        counts, edges = self.histogram()
+        return {
+            "poses_measured": len(self.poses),
+            "poses_identified": len(self.selected),
+            "poses_validated": len(self.held_out),
+            "model": ident.free.name,
+            "parameters": len(ident.free),
+            "rank": ident.rank,
+            "condition": ident.condition,
+            "sigma_mm": ident.sigma * 1e3,
+            "observability_selected": self.observability_selected.as_record(),
+            "observability_all": self.observability_all.as_record(),
+            "o1_random": self.o1_random,
+            "o1_curve": [round(float(v), 6) for v in self.o1_curve],
+            "uncalibrated": self.uncalibrated.as_record(),
+            "calibrated": self.calibrated.as_record(),
+            "histogram_mm": {
+                "edges": [round(float(v) * 1e3, 4) for v in edges],
+                "counts": [int(c) for c in counts],
+            },
+            "estimates": {
+                name: {"value": v, "std_error": s} for name, (v, s) in ident.estimates().items()
+            },
+            "identify_s": ident.seconds,
+        }
+
+
+def pose_set(cell: SimCell, measurement: Measurement) -> PoseSet:
+    """The measured poses with their gravity torques (nominal arm with the payload)."""
+    q = measurement.q
+    loaded = gravity_arm(cell.spec, cell.nominal)
+    tau = np.array([loaded.gravity(qi) for qi in q]).reshape(-1, 6)
+    return PoseSet(q, tau, measurement.point_array())
+
+
+def calibrate(
+    cell: SimCell,
+    measurement: Measurement,
+    *,
+    selected: int = SELECTED,
+    free: FreeSet | None = None,
+    seed: int = 0,
+) -> CalibrationRun:
+    """Choose ``selected`` of the measured poses by D-optimality (O1), identify ``free``
+    (default: the 27 position-only parameters), validate on the others.
+
+    Raises:
+        CalibrationError: Too few poses measured to select from and validate on.
+    """
+    m = len(measurement)
+    if m <= selected:
+        raise CalibrationError(
+            f"{m} poses measured; more than the {selected} to identify are needed, the rest "
+            "validate"
+        )
+    free = free if free is not None else position_only()
+    _, p_F = tool_point(cell)
+    nominal = chain_geometry(cell.nominal, p_F)
+    poses = pose_set(cell, measurement)
+    start = closed_form_start(nominal, poses)  # the base as the nominal model sees it
+    Js = scaled(start.chain.jacobian(start.params, poses.q, poses.tau, free.indices), free.indices)
+    sel = select_d_optimal(Js, selected)
+    rnd = select_random(m, selected, np.random.default_rng(seed))
+    held = np.setdiff1d(np.arange(m), sel.indices)
+    ident = identify(nominal, poses.subset(sel.indices), free)
+    truth = measurement.truth_array()
+    held_poses = poses.subset(held)
+
+    def validation(model: Calibrated) -> Validation:
+        return Validation(model.errors(held_poses), model.errors(held_poses, truth[held]))
+
+    # Uncalibrated: the nominal model with its base fitted to the same identification poses.
+    uncal = closed_form_start(nominal, poses.subset(sel.indices))
+    return CalibrationRun(
+        nominal=nominal,
+        poses=poses,
+        truth=truth,
+        selected=sel.indices,
+        held_out=held,
+        o1_curve=sel.o1_curve,
+        o1_random=observability(Js[list(rnd)]).o1,
+        observability_selected=observability(Js[list(sel.indices)]),
+        observability_all=observability(Js),
+        identification=ident,
+        calibrated=validation(ident.model),
+        uncalibrated=validation(uncal),
+    )
