@@ -27,11 +27,21 @@ def _print_rows(result: dict) -> None:
         paper = f"{r['paper']:>8.4f}" if r["paper"] is not None else f"{'—':>8}"
         sim = f"{r['sim']:>8.4f}" if r["sim"] is not None else f"{'—':>8}"
         ratio = f"{r['sim'] / r['paper']:>9.2f}" if r["paper"] and r["sim"] is not None else ""
-        extra = "".join(f"  {k} {r[k]}" for k in ("converged", "true_error_in_tolerance") if k in r)
+        keys = ("converged", "true_error_in_tolerance", "within_25pct", "within_35pct")
+        extra = "".join(f"  {k} {r[k]}" for k in keys if k in r)
         print(f"{r['quantity']:<{width}}  {r['unit']:<4}  {paper}  {sim}  {ratio}{extra}")
 
 
 def _reproduce(args: argparse.Namespace) -> dict:
+    if args.item == "calibration":
+        from engine.reproduce.calibration import reproduce_calibration
+
+        return reproduce_calibration(args.robot, seed=args.seed, filter=args.filter)
+    if args.item == "repeatability":
+        from engine.reproduce.repeatability import reproduce_repeatability
+
+        robots = ("lrmate200ic", "m20ia") if args.robot == "lrmate200ic" else (args.robot,)
+        return reproduce_repeatability(robots, seed=args.seed)
     if args.item == "noise":
         from engine.reproduce.noise import reproduce_noise
 
@@ -92,6 +102,10 @@ def _bench(args: argparse.Namespace) -> dict:
         from engine.bench.dpc import bench_dpc
 
         return bench_dpc(args.trials)
+    if args.item == "calibration":
+        from engine.bench.calibration import bench_calibration
+
+        return bench_calibration(args.robot, seeds=args.repeats, seed=args.seed)
     if args.item == "sim":
         from engine.bench.sim import bench_sim
 
@@ -137,13 +151,23 @@ def build_parser(argv: Sequence[str] = ()) -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
 
     rep = sub.add_parser("reproduce", help="reproduce a figure of the paper on the simulated cell")
-    rep.add_argument("item", choices=["noise", "table1", "table3"], help="which figure")
+    rep.add_argument(
+        "item",
+        choices=["noise", "table1", "table3", "repeatability", "calibration"],
+        help="which figure",
+    )
     add_cell_arguments(rep)
     rep.add_argument(
         "--repeats",
         type=positive(int, 10_000),
         default=None,
         help="independent runs (default 100 for noise, 20 for the tables)",
+    )
+    rep.add_argument(
+        "--filter",
+        choices=["rms", "mean", "median"],
+        default="rms",
+        help="calibration: how the 80 frames of a pose are filtered (the paper: rms)",
     )
     rep.add_argument("--json", action="store_true", help="print one JSON object")
     rep.set_defaults(run=_reproduce, show=_print_rows)
@@ -188,7 +212,9 @@ def build_parser(argv: Sequence[str] = ()) -> argparse.ArgumentParser:
     # Other layers add benchmarks through the entry-point group "dpc.benchmarks" (the HMI's
     # `dpc bench hmi`): a function of the parsed arguments that returns the figures.
     plugins = {e.name: e for e in entry_points(group="dpc.benchmarks")}
-    bench.add_argument("item", choices=["sim", "dpc", *plugins], help="which benchmark")
+    bench.add_argument(
+        "item", choices=["sim", "dpc", "calibration", *plugins], help="which benchmark"
+    )
     add_cell_arguments(bench)
     bench.add_argument(
         "--seconds",
