@@ -38,3 +38,15 @@ def test_reproduce_refuses_an_unknown_filter(capsys: pytest.CaptureFixture[str])
     with pytest.raises(SystemExit):
         main(["reproduce", "calibration", "--filter", "kalman"])
     assert "invalid choice: 'kalman'" in capsys.readouterr().err
+
+
+def test_the_comparison_orders_the_three_ways() -> None:
+    """A small calibration (60 measured, 30 identified) and 3 desired poses: DPC ends closest
+    to the pose, the calibrated model next, the nominal model furthest."""
+    from engine.sim.comparison import compare
+
+    r = compare(candidates=60, selected=30, poses=3)
+    by = {m["method"]: m for m in r["methods"]}
+    assert r["poses"] == 3 and r["dpc_converged"] == 3
+    assert by["dpc"]["max_mm"] < by["calibrated"]["mean_mm"] < by["uncalibrated"]["mean_mm"]
+    assert by["dpc"]["max_mm"] < 0.06

@@ -27,7 +27,13 @@ def _print_rows(result: dict) -> None:
         paper = f"{r['paper']:>8.4f}" if r["paper"] is not None else f"{'—':>8}"
         sim = f"{r['sim']:>8.4f}" if r["sim"] is not None else f"{'—':>8}"
         ratio = f"{r['sim'] / r['paper']:>9.2f}" if r["paper"] and r["sim"] is not None else ""
-        keys = ("converged", "true_error_in_tolerance", "within_25pct", "within_35pct")
+        keys = (
+            "converged",
+            "true_error_in_tolerance",
+            "within_25pct",
+            "within_35pct",
+            "within_paper_bound",
+        )
         extra = "".join(f"  {k} {r[k]}" for k in keys if k in r)
         print(f"{r['quantity']:<{width}}  {r['unit']:<4}  {paper}  {sim}  {ratio}{extra}")
 
@@ -37,6 +43,10 @@ def _reproduce(args: argparse.Namespace) -> dict:
         from engine.reproduce.calibration import reproduce_calibration
 
         return reproduce_calibration(args.robot, seed=args.seed, filter=args.filter)
+    if args.item == "comparison":
+        from engine.reproduce.comparison import reproduce_comparison
+
+        return reproduce_comparison(args.robot, seed=args.seed)
     if args.item == "repeatability":
         from engine.reproduce.repeatability import reproduce_repeatability
 
@@ -153,7 +163,7 @@ def build_parser(argv: Sequence[str] = ()) -> argparse.ArgumentParser:
     rep = sub.add_parser("reproduce", help="reproduce a figure of the paper on the simulated cell")
     rep.add_argument(
         "item",
-        choices=["noise", "table1", "table3", "repeatability", "calibration"],
+        choices=["noise", "table1", "table3", "repeatability", "calibration", "comparison"],
         help="which figure",
     )
     add_cell_arguments(rep)

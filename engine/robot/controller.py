@@ -152,6 +152,16 @@ class SimController:
         self.uframe, self.utool = uframe, utool
         self._base_B_T = self._tool_in_world(self.q_cmd)
 
+    def load_model(self, arm: ArmModel) -> None:
+        """Use another kinematic model of the same arm (a calibration's) from now on, at rest:
+        the positions the controller reports and the moves it plans follow it."""
+        if self.moving or self.dpm.enabled:
+            raise RobotError("the model can only be changed at rest, with DPM tracking ended")
+        if arm.model.nq != self.arm.model.nq:
+            raise RobotError(f"model of {arm.model.nq} joints; this arm has {self.arm.model.nq}")
+        self.arm = arm
+        self._base_B_T = self._tool_in_world(self.q_cmd)
+
     # -- positions ----------------------------------------------------------------------
 
     def _tool_in_world(self, q: NDArray[np.float64]) -> NDArray[np.float64]:

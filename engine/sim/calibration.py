@@ -29,13 +29,14 @@ from engine.calibration.observability import (
 )
 from engine.calibration.plan import plan_configurations
 from engine.calibration.study import gravity_arm
-from engine.dpc.loop import StopRequest
+from engine.dpc.loop import StopRequest, wait_until
 from engine.errors import CalibrationError
 from engine.sim.cell import SimCell
 from engine.sim.links import SimRobotLink, SimTrackerStream
 
 Array = NDArray[np.float64]
 
+HOME_REGISTER = 21
 CANDIDATES = 800  # the paper's configurations ...
 SELECTED = 100  # ... and those chosen by observability; the rest validate
 HISTOGRAM_BIN = 0.010e-3 * 2  # [m] 0.02 mm bins, as fine as the paper's Figure 6 reads
@@ -72,17 +73,23 @@ def measure_cell(
         return np.asarray((T_C_B @ cell.true_tool_pose() @ p_h)[:3])
 
     link, stream = SimRobotLink(cell), SimTrackerStream(cell)
-    return measure_poses(
-        link,
-        stream,
-        plan.joints,
-        p_M,
-        settings,
-        into=into,
-        progress=progress,
-        stop=stop,
-        truth=truth,
-    )
+    try:
+        return measure_poses(
+            link,
+            stream,
+            plan.joints,
+            p_M,
+            settings,
+            into=into,
+            progress=progress,
+            stop=stop,
+            truth=truth,
+        )
+    finally:  # the program ends at home, as the cell's programs start there
+        if link.alarm() is None:
+            link.write_pr_joints(HOME_REGISTER, cell.spec.home_joints)
+            link.move_pr_joint(HOME_REGISTER, 0.5)
+            wait_until(stream, link.motion_done)
 
 
 @dataclass(frozen=True)

@@ -29,21 +29,36 @@ def hole_approach_pose(cell: SimCell, approach: float = APPROACH) -> NDArray[np.
     return cell.T_B_W @ T_W_T  # tool z = −z_W: into the hole
 
 
-def jog_to_hole(
-    cell: SimCell, link: SimRobotLink, *, speed: float = 0.05, max_moves: int = 6
+def jog_to(
+    cell: SimCell,
+    link: SimRobotLink,
+    T_B_T: NDArray[np.float64],
+    *,
+    speed: float = 0.05,
+    max_moves: int = 6,
+    accuracy: float = JOG_ACCURACY,
 ) -> float:
-    """Move the pin over the hole by relative jogs from what is seen; returns the distance
-    left [m]."""
+    """Move the true tool to ``T_B_T`` by relative jogs from what is seen (the operator's
+    eyes: the simulation's truth) to ``accuracy`` [m] and 0.05°; returns the distance left."""
+    R_U = cell.T_B_U_true[:3, :3]
     for _ in range(max_moves):
-        e = pose_error(cell.true_tool_pose(), hole_approach_pose(cell), cell.T_B_U_true[:3, :3])
-        if np.linalg.norm(e[:3]) < JOG_ACCURACY and np.abs(e[3:]).max() < np.radians(0.05):
+        e = pose_error(cell.true_tool_pose(), T_B_T, R_U)
+        if np.linalg.norm(e[:3]) < accuracy and np.abs(e[3:]).max() < np.radians(0.05):
             break
         link.write_pr(2, apply_pose_error(link.read_pose(), e, np.eye(3)))
         link.move_pr(2, speed)
         while not link.motion_done():
             pass
-    e = pose_error(cell.true_tool_pose(), hole_approach_pose(cell), cell.T_B_U_true[:3, :3])
+    e = pose_error(cell.true_tool_pose(), T_B_T, R_U)
     return float(np.linalg.norm(e[:3]))
+
+
+def jog_to_hole(
+    cell: SimCell, link: SimRobotLink, *, speed: float = 0.05, max_moves: int = 6
+) -> float:
+    """Move the pin over the hole by relative jogs from what is seen; returns the distance
+    left [m]."""
+    return jog_to(cell, link, hole_approach_pose(cell), speed=speed, max_moves=max_moves)
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,153 @@
+"""The paper's comparison (Table 1's closing lines): how close the tool gets to a set of desired
+poses open loop with the nominal model, open loop with the calibrated model in the controller,
+and with a correction cycle (DPC); the true error at the end of each, from the simulation.
+
+Each desired pose lies around the cell's working pose (the pin above the hole: ±40 mm, up to
+40 mm higher, ±3°) and is known in the tracker's frame, as a CAD pose of the workpiece would be.
+Open loop, the controller is sent there through the base frame its model was registered with
+(the nominal model: the rigid fit of its points to the calibration's measurements; the
+calibrated model: its own). For DPC, the pose is taught where the operator put the tool (at the
+desired pose, to 0.02 mm) and corrected from the open-loop position of the nominal model,
+as the paper's cycles (which need no calibration) would run on the cell as it is.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from engine.calibration.export import ControllerModel, controller_model
+from engine.calibration.identify import closed_form_start
+from engine.dpc.loop import StopRequest
+from engine.geometry import invert_transform, make_transform, pose_error
+from engine.geometry.transforms import exp_so3
+from engine.sim.calibration import CalibrationRun, calibrate, measure_cell, tool_point
+from engine.sim.experiment import Experiment, resolved_settings
+from engine.sim.task import hole_approach_pose, jog_to
+
+Array = NDArray[np.float64]
+
+POSES = 20
+SPREAD = 0.040  # [m] of the desired poses about the working pose (x, y; z upwards only)
+TILT = np.radians(3.0)  # [rad]
+SPEED = 0.1  # [m/s] of the open-loop moves
+JOG = 0.02e-3  # [m] the operator's jogging to the desired pose before teaching it
+UF_WORLD, UT_NOMINAL, UT_CALIBRATED = 0, 2, 3
+
+
+def desired_poses(exp: Experiment, n: int, rng: np.random.Generator) -> Array:
+    """(n, 4, 4) true ``T_B_T`` around the working pose."""
+    T0 = hole_approach_pose(exp.cell)
+    out = []
+    for _ in range(n):
+        d = rng.uniform(-SPREAD, SPREAD, 3)
+        d[2] = rng.uniform(0.0, SPREAD)
+        R = exp_so3(rng.uniform(-TILT, TILT, 3))
+        out.append(make_transform(R @ T0[:3, :3], T0[:3, 3] + d))
+    return np.array(out)
+
+
+@dataclass(frozen=True)
+class Method:
+    """Errors of one way of getting there, per pose: position [m] and rotation [rad]."""
+
+    name: str
+    position: Array
+    rotation: Array
+
+    def as_record(self) -> dict:
+        return {
+            "method": self.name,
+            "mean_mm": float(self.position.mean() * 1e3),
+            "max_mm": float(self.position.max() * 1e3),
+            "max_deg": float(np.degrees(self.rotation.max())),
+        }
+
+
+def _errors(exp: Experiment, T_B_T: Array) -> tuple[float, float]:
+    cell = exp.cell
+    e = pose_error(cell.true_tool_pose(), T_B_T, cell.T_B_U_true[:3, :3])
+    return float(np.linalg.norm(e[:3])), float(np.abs(e[3:]).max())
+
+
+def _open_loop(exp: Experiment, model: ControllerModel, utool: int, T_C_T: Array) -> None:
+    """Send the controller (with ``model``) to the pose ``T_C_T`` through its base frame."""
+    link = exp.link
+    exp.cell.controller.load_model(model.arm)
+    link.select_frames(UF_WORLD, utool)
+    link.write_pr(5, invert_transform(model.T_C_B) @ T_C_T)
+    link.move_pr(5, SPEED)
+    while not link.motion_done():
+        pass
+
+
+def compare(
+    robot: str = "lrmate200ic",
+    *,
+    seed: int = 0,
+    poses: int = POSES,
+    candidates: int = 800,
+    selected: int = 100,
+    run: CalibrationRun | None = None,
+    progress: Callable[[int, int], None] | None = None,
+    stop: StopRequest | None = None,
+) -> dict:
+    """Calibrate the cell (or use ``run``), then reach each desired pose the three ways."""
+    exp = Experiment(robot, seed=seed)
+    cell, link = exp.cell, exp.link
+    if run is None:
+        measurement = measure_cell(cell, candidates, seed=seed)
+        run = calibrate(cell, measurement, selected=selected, seed=seed)
+    nominal_arm = cell.nominal
+    T_C_B_nominal = closed_form_start(run.nominal, run.poses).chain.T_ref_1 @ invert_transform(
+        run.nominal.T_B_1
+    )
+    nominal = ControllerModel(nominal_arm, T_C_B_nominal, tool_point(cell)[1])
+    calibrated = controller_model(nominal_arm, run.nominal, run.identification.model)
+    T_F_T = cell.spec.tool.T_F_T  # the tool as designed (the true one in the simulation)
+    c_T = np.asarray(cell.spec.model("tool").points.mean(axis=0))  # the point, in T
+    T_F_T_cal = T_F_T.copy()
+    T_F_T_cal[:3, 3] = calibrated.p_F - T_F_T[:3, :3] @ c_T  # the TCP from the calibrated point
+    link.set_tool_frame(UT_NOMINAL, T_F_T)
+    link.set_tool_frame(UT_CALIBRATED, T_F_T_cal)
+    settings, facts = resolved_settings(cell.spec, "dpm", "paper", None)
+    targets = desired_poses(exp, poses, np.random.default_rng([seed, 5]))
+    T_C_B = cell.tracker.T_C_B
+    errs: dict[str, list[tuple[float, float]]] = {"uncalibrated": [], "calibrated": [], "dpc": []}
+    converged = 0
+    for k, T_B_Td in enumerate(targets):
+        if stop is not None and stop.is_set():
+            break
+        cell.controller.load_model(nominal_arm)
+        link.select_frames(1, 1)
+        jog_to(cell, link, T_B_Td, accuracy=JOG)  # the operator puts the tool there ...
+        exp.teach()  # ... and teaches it for DPC
+        T_C_Td = T_C_B @ T_B_Td
+        _open_loop(exp, calibrated, UT_CALIBRATED, T_C_Td)
+        errs["calibrated"].append(_errors(exp, T_B_Td))
+        _open_loop(exp, nominal, UT_NOMINAL, T_C_Td)
+        errs["uncalibrated"].append(_errors(exp, T_B_Td))
+        cell.controller.load_model(nominal_arm)
+        link.select_frames(1, 1)
+        result = exp.correct(settings, facts)
+        converged += bool(result.converged)
+        e = exp.true_error()  # against the taught pose, as the paper's TriCal reads it
+        errs["dpc"].append((float(np.linalg.norm(e[:3])), float(np.abs(e[3:]).max())))
+        if progress is not None:
+            progress(k + 1, poses)
+    methods = [
+        Method(name, np.array([e[0] for e in v]), np.array([e[1] for e in v]))
+        for name, v in errs.items()
+    ]
+    return {
+        "poses": len(errs["dpc"]),
+        "dpc_converged": converged,
+        "methods": [m.as_record() for m in methods],
+        "calibration": {
+            "held_out_mean_mm": float(run.calibrated.measured.mean() * 1e3),
+            "held_out_max_mm": float(run.calibrated.measured.max() * 1e3),
+        },
+    }
