@@ -10,6 +10,8 @@ from scipy.spatial.transform import Rotation
 
 from engine.errors import GeometryError
 from engine.geometry import (
+    exp_so3,
+    fit_321,
     frame_from_321,
     frame_from_three_points,
     make_transform,
@@ -139,3 +141,33 @@ def test_pivot_degenerate_input_raises() -> None:
     poses[3][1, 1] = np.nan
     with pytest.raises(GeometryError, match=r"T_list_B_F\[3\]"):
         tcp_from_pivot(poses)
+
+
+def test_fit_321_with_the_minimum_is_frame_from_321() -> None:
+    rng = np.random.default_rng(3)
+    T = make_transform(exp_so3(rng.normal(size=3)), rng.normal(size=3))
+    P = np.array([_apply(T, p) for p in ([0.0, 0.0, 0.0], [0.3, 0.0, 0.0], [0.0, 0.3, 0.0])])
+    L = np.array([_apply(T, p) for p in ([0.0, -0.05, -0.1], [0.3, -0.05, -0.1])])
+    q = _apply(T, [-0.02, 0.1, -0.1])
+    fit = fit_321(P, L, q)
+    np.testing.assert_allclose(fit.T, frame_from_321(P, L, q), atol=1e-12)
+    assert fit.plane_rms < 1e-12 and fit.line_rms < 1e-12
+
+
+def test_fit_321_measures_how_far_the_points_are_off() -> None:
+    """Residuals computed by hand: one corner of a square lifted by e leaves ±e/4 on each of
+    the four points; the middle one of three line points off by e leaves −e/3, 2e/3, −e/3."""
+    P = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 1e-4]], dtype=float)
+    L = np.array([[0, -0.1, -0.5], [0.5, -0.1, -0.5 + 1e-4], [1, -0.1, -0.5]], dtype=float)
+    fit = fit_321(P, L, [-0.1, 0.5, -0.5])
+    assert fit.plane_rms == pytest.approx(0.25e-4, rel=1e-3)
+    assert fit.line_rms == pytest.approx(np.sqrt(6 / 27) * 1e-4, rel=1e-3)
+
+
+def test_fit_321_refuses_too_few_points() -> None:
+    with pytest.raises(GeometryError, match="N >= 3"):
+        fit_321(np.zeros((2, 3)), np.zeros((2, 3)), np.zeros(3))
+    with pytest.raises(GeometryError, match="N >= 2"):
+        fit_321(np.eye(3), np.zeros((1, 3)), np.zeros(3))
+    with pytest.raises(GeometryError, match="collinear"):
+        fit_321([[0, 0, 0], [1, 0, 0], [2, 0, 0]], [[0, 1, 0], [1, 1, 0]], [0, 0, 0])

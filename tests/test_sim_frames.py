@@ -19,6 +19,7 @@ from engine.sim.frames import (
     USER_FRAME_ARM,
     pivot_tcp,
     probe_user_frame,
+    probe_workpiece_321,
     probe_workpiece_frame,
 )
 from engine.sim.links import SimRobotLink, SimTrackerStream
@@ -169,6 +170,28 @@ def test_probed_workpiece_frame_agrees_with_its_targets(lrmate_spec: CellSpec, s
     assert np.all(np.abs(result.deviation[:3]) < 0.15 * MM)
     assert np.all(np.abs(result.deviation[3:]) < 0.1 * DEG)
     assert result.squareness < 0.1 * DEG
+
+
+def test_noise_free_321_is_the_cube_and_its_faces_are_flat(lrmate_spec: CellSpec) -> None:
+    cell = _noise_free(lrmate_spec)
+    cell.move_workpiece(cell.T_B_W @ make_transform(np.eye(3), np.array([0.01, 0.02, 0.0])))
+    result = probe_workpiece_321(cell, SimProbe(cell), SimTrackerStream(cell))
+    np.testing.assert_allclose(result.T_C_X, cell.tracker.T_C_B @ cell.T_B_W, atol=1e-9)
+    assert result.method == "3-2-1" and result.points_C.shape == (8, 3)
+    assert max(result.residuals.values()) < 1e-9 and result.squareness < 1e-9
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_321_on_the_cube_agrees_with_its_targets(lrmate_spec: CellSpec, seed: int) -> None:
+    """With noise: within the probing's errors (60 mm between the plane's points: a tenth of
+    a degree, carried 70 mm to the corner where the origin is: 0.1-0.2 mm), the faces'
+    residuals of the order of the probe's noise (0.01-0.05 mm)."""
+    cell = SimCell(lrmate_spec, seed=seed)
+    result = probe_workpiece_321(cell, SimProbe(cell), SimTrackerStream(cell))
+    assert np.all(np.abs(result.deviation[:3]) < 0.25 * MM)
+    assert np.all(np.abs(result.deviation[3:]) < 0.15 * DEG)
+    assert 0 < result.residuals["line_rms"] < 0.08 * MM
+    assert result.residuals["plane_rms"] < 0.08 * MM
 
 
 # -- pivoting -------------------------------------------------------------------------

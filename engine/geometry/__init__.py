@@ -4,7 +4,9 @@ from __future__ import annotations
 
 from engine.geometry.pose_error import apply_pose_error, desired_tool_pose, pose_error
 from engine.geometry.probing import (
+    Fit321,
     PivotResult,
+    fit_321,
     frame_from_321,
     frame_from_three_points,
     tcp_from_pivot,
@@ -29,12 +31,14 @@ from engine.geometry.transforms import (
 )
 
 __all__ = [
+    "Fit321",
     "PivotResult",
     "Registration",
     "apply_pose_error",
     "check_transform",
     "desired_tool_pose",
     "exp_so3",
+    "fit_321",
     "frame_from_321",
     "frame_from_three_points",
     "invert_transform",

@@ -167,3 +167,54 @@ def tcp_from_pivot(T_list_B_F: Sequence[ArrayLike]) -> PivotResult:
         rms_residual=rms,
         max_rotation_deg=max_rotation_deg,
     )
+
+
+@dataclass(frozen=True)
+class Fit321:
+    """A 3-2-1 frame from more points than it needs, with how well they lie.
+
+    Attributes:
+        T: The frame (`frame_from_321`'s convention) in the points' frame.
+        plane_rms: RMS distance of the plane points from their best-fit plane [m].
+        line_rms: RMS distance of the line points from their best-fit line [m].
+    """
+
+    T: Array
+    plane_rms: float
+    line_rms: float
+
+
+def fit_321(plane_pts: ArrayLike, line_pts: ArrayLike, point: ArrayLike) -> Fit321:
+    """3-2-1 alignment by least squares: a plane through three or more points (its normal
+    oriented as `frame_from_321` orients three: counter-clockwise from +Z for the first
+    three), a line through two or more, a point; with exactly 3, 2, 1 points the frame is
+    `frame_from_321`'s and the residuals are zero.
+
+    Raises:
+        GeometryError: What `frame_from_321` refuses; fewer than 3 plane or 2 line points.
+    """
+    P = np.asarray(plane_pts, dtype=np.float64)
+    L = np.asarray(line_pts, dtype=np.float64)
+    if P.ndim != 2 or P.shape[1] != 3 or len(P) < 3:
+        raise GeometryError(f"plane_pts must be (N, 3) with N >= 3, got shape {P.shape}")
+    if L.ndim != 2 or L.shape[1] != 3 or len(L) < 2:
+        raise GeometryError(f"line_pts must be (N, 3) with N >= 2, got shape {L.shape}")
+    if not (np.all(np.isfinite(P)) and np.all(np.isfinite(L))):
+        raise GeometryError("probed points must be finite (NaN or inf found)")
+    T3 = frame_from_321(P[:3], L[[0, -1]], point)  # checks the geometry, orients the normal
+    c = P.mean(axis=0)
+    _, _, Vt = np.linalg.svd(P - c)
+    n = Vt[2] if Vt[2] @ T3[:3, 2] > 0 else -Vt[2]
+    plane_rms = math.sqrt(float(np.mean(((P - c) @ n) ** 2)))
+    # The line: its points' principal direction, in the plane, in the sense first → last.
+    cl = L.mean(axis=0)
+    _, _, Wt = np.linalg.svd(L - cl)
+    d = Wt[0] if Wt[0] @ (L[-1] - L[0]) > 0 else -Wt[0]
+    off_line = (L - cl) - np.outer((L - cl) @ d, d)
+    line_rms = math.sqrt(float(np.mean(np.sum(off_line**2, axis=1))))
+    x = d - (d @ n) * n
+    x /= np.linalg.norm(x)
+    y = np.cross(n, x)
+    q = _as_array(point, (3,), "point")
+    origin = (x @ q) * x + (y @ cl) * y + (n @ c) * n
+    return Fit321(_frame(x, y, n, origin), plane_rms, line_rms)

@@ -8,7 +8,7 @@ and the frames computed from it, carry the instrument's errors.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
@@ -17,6 +17,7 @@ from engine.dpc.loop import pause
 from engine.errors import TrackerError
 from engine.filters.average import average_poses
 from engine.geometry import (
+    fit_321,
     frame_from_three_points,
     invert_transform,
     make_transform,
@@ -56,6 +57,8 @@ class ProbedFrame:
     squareness: float
     deviation: NDArray[np.float64]
     reference: str
+    method: str = "three-point"
+    residuals: dict[str, float] = field(default_factory=dict)  # [m] of a least-squares fit
 
 
 def _three_points(
@@ -92,6 +95,40 @@ def probe_workpiece_frame(cell: SimCell, probe: SimProbe, stream: TrackerStream)
     deviation = xyzwpr_from_pose(invert_transform(T_C_W_targets) @ T_C_W)
     return ProbedFrame(
         "workpiece", T_C_W, pts, squareness, deviation, "the workpiece's targets as measured"
+    )
+
+
+def probe_workpiece_321(cell: SimCell, probe: SimProbe, stream: TrackerStream) -> ProbedFrame:
+    """The workpiece frame W by 3-2-1 on the cube's faces: four points on the top face (the
+    plane, z), three along the side face y = 0 (the line, x), one on the end face x = 0 (the
+    point); its deviation against the workpiece's targets as measured meanwhile."""
+    s = cell.spec.workpiece.size
+    lo, hi, mid = 0.2 * s, 0.8 * s, 0.5 * s
+    plane_W = [(lo, lo, 0.0), (hi, lo, 0.0), (hi, hi, 0.0), (lo, hi, 0.0)]
+    line_W = [(lo, 0.0, -mid), (mid, 0.0, -mid), (hi, 0.0, -mid)]
+    point_W = (0.0, mid, -mid)
+    T_B_W = cell.T_B_W
+
+    def probed(p_W: tuple[float, float, float], what: str) -> NDArray[np.float64]:
+        return probe.measure(T_B_W[:3, :3] @ np.asarray(p_W) + T_B_W[:3, 3], what)
+
+    P = np.array([probed(p, f"top face point {k + 1}") for k, p in enumerate(plane_W)])
+    L = np.array([probed(p, f"side face point {k + 1}") for k, p in enumerate(line_W)])
+    q = probed(point_W, "end face point")
+    fit = fit_321(P, L, q)
+    d = L[-1] - L[0]
+    tilt = abs(float(np.arcsin(np.clip(d @ fit.T[:3, 2] / np.linalg.norm(d), -1.0, 1.0))))
+    T_C_W_targets = average_tracked(stream, "workpiece", PIVOT_FRAMES)
+    deviation = xyzwpr_from_pose(invert_transform(T_C_W_targets) @ fit.T)
+    return ProbedFrame(
+        "workpiece",
+        fit.T,
+        np.vstack([P, L, q]),
+        tilt,
+        deviation,
+        "the workpiece's targets as measured",
+        "3-2-1",
+        {"plane_rms": fit.plane_rms, "line_rms": fit.line_rms},
     )
 
 
