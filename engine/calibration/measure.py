@@ -114,13 +114,14 @@ def measure_poses(
     progress: Callable[[int, int], None] | None = None,
     stop: StopRequest | None = None,
     truth: Callable[[], Array] | None = None,
+    first: int = 0,
 ) -> Measurement:
     """Measure the point ``point_M`` (in the model's frame [m]) at each configuration of
     ``joints`` ((n, 6) FANUC angles [rad]), in order. A configuration where the model is lost
     in more than half of the frames is skipped (with the reason). ``stop`` ends the program
     after the pose being measured; everything measured is in the result (``into``, if given,
-    is appended to, so that a caller holds it throughout). ``truth`` is called at each pose
-    for the simulation's true point.
+    is appended to, so that a caller holds it throughout; ``first`` continues a plan from that
+    index). ``truth`` is called at each pose for the simulation's true point.
 
     Raises:
         ControllerAlarm: The controller stopped (what was measured stays in ``into``).
@@ -129,7 +130,7 @@ def measure_poses(
     out = Measurement() if into is None else into
     p_h = np.append(np.asarray(point_M, dtype=np.float64), 1.0)
     n = len(joints)
-    for k in range(n):
+    for k in range(first, n):
         if stop is not None and stop.is_set():
             break
         link.write_pr_joints(settings.register, joints[k])

@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from engine.calibration.measure import MeasureSettings
 from engine.cell.description import CellSpec, load_cell
 from engine.dpc.cycles import CellFacts
 from engine.dpc.error import TaughtPose, cycle_error
@@ -36,6 +37,7 @@ from engine.errors import DpcError, InputError
 from engine.geometry import pose_from_xyzwpr_mmdeg
 from engine.session.history import RunHistory, verdict
 from engine.session.live import LiveTrace
+from engine.session.metrology import REPEATABILITY_KINDS, Metrology, check_calibration_request
 from engine.session.snapshot import Event, Operator, Snapshot, take_snapshot
 from engine.sim.experiment import (
     TABLE1_INITIAL_ERROR,
@@ -43,7 +45,13 @@ from engine.sim.experiment import (
     check_initial_error,
     preset,
 )
-from engine.sim.frames import ProbedFrame, pivot_tcp, probe_user_frame, probe_workpiece_frame
+from engine.sim.frames import (
+    ProbedFrame,
+    pivot_tcp,
+    probe_user_frame,
+    probe_workpiece_321,
+    probe_workpiece_frame,
+)
 from engine.sim.options import SimOptions
 from engine.sim.probe import SimProbe
 from engine.sim.task import jog_to_hole
@@ -63,6 +71,10 @@ WORKPIECE_MOVE_MAX_DEG = 45.0  # [deg]
 AXES = ("X", "Y", "Z", "W", "P", "R")
 JOG_FRAMES = ("user", "tool")
 CYCLE = "Correction cycle"  # the name a running cycle has in `Snapshot.busy`
+REPEATABILITY = "Repeatability test"
+CALIBRATION = "Calibration"
+STOPPABLE = (CYCLE, REPEATABILITY, CALIBRATION)  # what the operator's Stop ends
+WORKPIECE_METHODS = ("three-point", "3-2-1")
 
 
 class SessionBusy(InputError):
@@ -207,6 +219,8 @@ class Session:
             self._R_C_U = exp.T_C_U[:3, :3]
             self._user_frame = "the cell file's, exact"
             self._frames_report: dict[str, dict] = {}
+            self.metrology = Metrology()
+            self._progress: tuple[str, int, int] | None = None
         self._live = LiveTrace(exp.cell.spec.tracker.rate)
         self._frame: TrackerFrame | None = None
         self._error: NDArray[np.float64] | None = None
@@ -247,6 +261,7 @@ class Session:
                     self.exp.cell.controller.estop()
                 with self._lock:
                     self._busy = None
+                    self._progress = None
                 self._publish()
                 with self._lock:
                     self._finished += 1  # after the snapshot that shows it done
@@ -314,6 +329,8 @@ class Session:
                 runs=tuple(r.summary() for r in self.history.entries()),
                 last_run=self._last_run,
                 events=tuple(self._events),
+                progress=self._progress,
+                metrology=self.metrology.record(),
             )
         try:
             self._snapshot = take_snapshot(
@@ -341,7 +358,7 @@ class Session:
     def _refuse_if_busy(self, name: str) -> None:
         """(Holding the lock.) Refuse ``name`` while a command runs or is queued."""
         if self._busy is not None or self._pending:
-            ends = "Stop ends a cycle, E-STOP any motion" if self._busy == CYCLE else "E-STOP"
+            ends = "Stop ends it, E-STOP any motion" if self._busy in STOPPABLE else "E-STOP"
             raise SessionBusy(
                 f"{name} refused: the cell is busy ({self._busy or 'a command is queued'}); "
                 f"wait for it to finish ({ends})"
@@ -484,7 +501,8 @@ class Session:
 
     def stop(self) -> None:
         """The operator's Stop: the running cycle ends at the next frame (a move already sent
-        completes)."""
+        completes); a repeatability test or a calibration after the pose it is at, keeping
+        what it measured."""
         self._stop.set()
 
     def estop(self) -> None:
@@ -656,12 +674,18 @@ class Session:
 
         self._submit("Probe user frame", job)
 
-    def probe_workpiece_frame(self) -> None:
-        """Probe the cube's corner and edges: the workpiece frame, against its targets."""
+    def probe_workpiece_frame(self, method: str = "three-point") -> None:
+        """Probe the workpiece frame, against its targets: the cube's corner and two edges
+        (``three-point``) or its faces (``3-2-1``: the top, a side, an end)."""
+        if method not in WORKPIECE_METHODS:
+            raise InputError(
+                f"probing method {method!r} unknown; allowed: {', '.join(WORKPIECE_METHODS)}"
+            )
 
         def job() -> str:
             cell = self.exp.cell
-            result = probe_workpiece_frame(cell, SimProbe(cell), self.exp.stream)
+            how = probe_workpiece_321 if method == "3-2-1" else probe_workpiece_frame
+            result = how(cell, SimProbe(cell), self.exp.stream)
             with self._lock:
                 self._frames_report["workpiece"] = _probed_report(result)
             return ""
@@ -684,6 +708,104 @@ class Session:
             return ""
 
         self._submit("Pivot TCP", job)
+
+    # -- metrology --------------------------------------------------------------------
+
+    def _progress_of(self, what: str) -> Callable[[int, int], None]:
+        def report(done: int, total: int) -> None:
+            with self._lock:
+                self._progress = (what, done, total)
+
+        return report
+
+    def _pace(self, full_speed: bool) -> None:
+        if full_speed:  # a long measurement, simulated as fast as it computes
+            self.exp.cell.clock.set_realtime(False)
+
+    def run_repeatability(
+        self, kind: str = "paper", count: int = 30, *, full_speed: bool = False
+    ) -> None:
+        """The paper's test (``paper``: ``count`` visits of the pose where the robot stands,
+        the TriCal zeroed at a first) or ISO 9283's (``iso``: ``count`` cycles of the test
+        cube's five poses). Stop ends it after the visit it is at, keeping what it read."""
+        if kind not in REPEATABILITY_KINDS:
+            raise InputError(
+                f"repeatability test {kind!r} unknown; allowed: {', '.join(REPEATABILITY_KINDS)}"
+            )
+        if isinstance(count, bool) or not isinstance(count, int) or not 2 <= count <= 100:
+            raise InputError(f"visits or cycles {count!r} invalid; allowed an integer 2..100")
+        self._check_no_alarm("Repeatability test")
+
+        def job() -> str:
+            self._pace(full_speed)
+            what = "visits" if kind == "paper" else "cycles"
+            return self.metrology.repeatability_test(
+                self.exp, kind, count, self._progress_of(f"{kind} test, {what}"), self._stop
+            )
+
+        self._submit(REPEATABILITY, job)
+
+    def run_calibration(
+        self,
+        candidates: int = 800,
+        selected: int = 100,
+        *,
+        filter: str = "rms",
+        frames: int = 80,
+        compliance: bool = False,
+        full_speed: bool = False,
+    ) -> None:
+        """Measure ``candidates`` configurations the tracker sees (each the ``filter`` of
+        ``frames`` frames), choose ``selected`` by observability, identify (with the J2, J3
+        compliances if ``compliance``), validate on the others. Stop ends the measurement after
+        the pose it is at: what was measured is kept, and the same request continues it."""
+        check_calibration_request(candidates, selected, filter)
+        settings = MeasureSettings(frames=frames, filter=filter).check()
+        self._check_no_alarm("Calibration")
+        if self.metrology.model_in_use != "nominal":
+            raise InputError(
+                "Calibration refused: the controller uses the calibrated model; "
+                "switch back to the nominal model first"
+            )
+
+        def job() -> str:
+            self._pace(full_speed)
+            m = self.metrology.measure(
+                self.exp,
+                candidates,
+                settings,
+                self._seed,
+                self._progress_of("calibration, configurations"),
+                self._stop,
+            )
+            if self._stop.is_set():
+                return (
+                    f"stopped: {len(m)} of {candidates} configurations measured and kept; "
+                    "start again to continue, or identify from them"
+                )
+            return self.metrology.identify(self.exp, selected, compliance, self._seed)
+
+        self._submit(CALIBRATION, job)
+
+    def identify_calibration(self, selected: int = 100, *, compliance: bool = False) -> None:
+        """Identify from what has been measured so far (a stopped measurement too)."""
+        if isinstance(selected, bool) or not isinstance(selected, int) or selected < 10:
+            raise InputError(f"poses to identify from {selected!r} invalid; allowed 10 or more")
+
+        def job() -> str:
+            return self.metrology.identify(self.exp, selected, compliance, self._seed)
+
+        self._submit("Identify", job)
+
+    def use_calibrated_model(self, on: bool) -> None:
+        """Let the controller move with the calibrated model (``on``) or the nominal one."""
+        if not isinstance(on, bool):
+            raise InputError(f"use the calibrated model: {on!r} invalid; allowed True or False")
+
+        def job() -> str:
+            return self.metrology.use_model(self.exp, on)
+
+        self._submit("Controller model", job)
 
     # -- reading ------------------------------------------------------------------------
 

@@ -107,6 +107,8 @@ class Snapshot:
     runs: tuple[dict, ...]  # summaries of the runs, oldest first
     last_run: dict | None  # the last run's report (``dpc run``'s fields, without its record)
     events: tuple[Event, ...]  # the most recent messages, oldest first
+    progress: tuple[str, int, int] | None  # a long command's (what, done, of)
+    metrology: dict  # repeatability and calibration results (`Metrology.record`)
     plots: Plots
     trail: NDArray[np.float64]  # (K, 3) the true TCP over the last seconds [m]
 
@@ -127,6 +129,8 @@ class Operator:
     runs: tuple[dict, ...]
     last_run: dict | None
     events: tuple[Event, ...]
+    progress: tuple[str, int, int] | None = None
+    metrology: dict | None = None
 
 
 def _models(cell: SimCell, T_B_T: NDArray[np.float64], frame: TrackerFrame | None) -> list:
@@ -203,6 +207,8 @@ def take_snapshot(
         runs=op.runs,
         last_run=op.last_run,
         events=op.events,
+        progress=op.progress,
+        metrology=op.metrology or {},
         plots=Plots(tf, ef, te, ee[:, :6], ee[:, 6:]),
         trail=trail,
     )

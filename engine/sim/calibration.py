@@ -61,9 +61,10 @@ def measure_cell(
     into: Measurement | None = None,
     progress: Callable[[int, int], None] | None = None,
     stop: StopRequest | None = None,
+    first: int = 0,
 ) -> Measurement:
-    """Plan ``n`` configurations the tracker sees and measure them on the cell, with the
-    simulation's true point recorded beside each measurement."""
+    """Plan ``n`` configurations the tracker sees and measure them on the cell (from the
+    plan's index ``first``), with the simulation's true point recorded beside each."""
     plan = plan_configurations(cell.spec, cell.nominal, n, np.random.default_rng(seed))
     p_M, _ = tool_point(cell)
     p_h = np.append(p_M, 1.0)
@@ -84,6 +85,7 @@ def measure_cell(
             progress=progress,
             stop=stop,
             truth=truth,
+            first=first,
         )
     finally:  # the program ends at home, as the cell's programs start there
         if link.alarm() is None:

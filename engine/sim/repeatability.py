@@ -89,6 +89,10 @@ def paper_test(
         if progress is not None:
             progress(k, visits)
     E = np.array(readings).reshape(-1, 3)
+    if len(E) < 2:
+        raise CalibrationError(
+            f"stopped after {len(E)} visit(s): equations 1-4 need at least 2 readings"
+        )
     return PaperTest(E, paper_repeatability(E))
 
 
@@ -182,5 +186,7 @@ def iso_test(
         if progress is not None:
             progress(c + 1, cycles)
     A = np.array(attained).reshape(-1, 5, 4, 4)
+    if len(A) < 2:
+        raise CalibrationError(f"stopped after {len(A)} cycle(s): ISO 9283 needs at least 2")
     chars = tuple(pose_characteristics(A[:, k], commanded[k]) for k in range(5))
     return IsoTest(T_U_cube, side, commanded, A, chars)

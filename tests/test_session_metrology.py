@@ -1,0 +1,130 @@
+"""Metrology from a session: the repeatability tests and the calibration run as commands, show
+their progress, keep what was measured when stopped, and continue it."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from engine.errors import InputError
+from engine.session import Session, SessionBusy
+
+
+@pytest.fixture
+def session():
+    s = Session(seed=0, realtime=False)
+    yield s
+    s.close()
+
+
+def _done(s: Session, timeout: float = 120.0):
+    assert s.wait_idle(timeout)
+    return s.snapshot()
+
+
+def test_the_paper_repeatability_test_from_a_session(session: Session) -> None:
+    session.run_repeatability("paper", 10)
+    snap = _done(session)
+    rec = snap.metrology["repeatability"]["paper"]
+    assert rec["visits"] == 10 and len(rec["readings_mm"]) == 10
+    assert 0.0 < rec["rp_mm"] < 0.05 and snap.progress is None
+    assert any("RP =" in e.text for e in snap.events)
+
+
+def test_a_calibration_stopped_keeps_its_poses_and_continues(session: Session) -> None:
+    """Stop after a few poses: they are kept; the same request goes on from there; the
+    identification then uses every pose."""
+    seen: list[tuple[str, int, int]] = []
+
+    def watch() -> None:
+        while session.busy is None:
+            time.sleep(0.001)
+        while session.busy is not None:
+            p = session.snapshot().progress
+            if p is not None:
+                seen.append(p)
+                if p[1] >= 5:
+                    session.stop()
+                    return
+            time.sleep(0.002)
+
+    t = threading.Thread(target=watch)
+    t.start()
+    session.run_calibration(40, 15, frames=10)
+    t.join(60)
+    snap = _done(session)
+    m = snap.metrology["measurement"]
+    assert seen and seen[-1][0] == "calibration, configurations" and seen[-1][2] == 40
+    assert 5 <= m["measured"] < 40 and not m["complete"]
+    assert snap.metrology["calibration"] is None
+    kept = m["measured"]
+    session.run_calibration(40, 15, frames=10)  # the same request: continues
+    snap = _done(session)
+    m = snap.metrology["measurement"]
+    assert m["complete"] and m["measured"] + m["skipped"] == 40 and m["measured"] > kept
+    cal = snap.metrology["calibration"]
+    assert cal["poses_identified"] == 15 and cal["poses_validated"] == m["measured"] - 15
+    assert cal["rank"] == 27 and len(cal["o1_curve"]) == 15
+    assert sum(cal["histogram_mm"]["counts"]) == cal["poses_validated"]
+    before = cal["uncalibrated"]["against_truth"]["mean_mm"]
+    assert cal["calibrated"]["against_truth"]["mean_mm"] < 0.5 * before
+
+
+def test_the_calibrated_model_drives_the_controller(session: Session) -> None:
+    with pytest.raises(InputError):
+        session.use_calibrated_model("yes")  # type: ignore[arg-type]
+    session.use_calibrated_model(True)
+    snap = _done(session)
+    assert any(e.level == "error" and "no calibration" in e.text for e in snap.events)
+    session.run_calibration(30, 12, frames=10)
+    _done(session)
+    pendant_before = session.snapshot().pendant_mmdeg
+    session.use_calibrated_model(True)
+    snap = _done(session)
+    assert snap.metrology["model_in_use"] == "calibrated"
+    # Same joints, another model: the pendant reads another position (by tenths of a mm).
+    assert 0.01 < np.abs(snap.pendant_mmdeg[:3] - pendant_before[:3]).max() < 5.0
+    with pytest.raises(InputError, match="switch back to the nominal model"):
+        session.run_calibration(30, 12)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"candidates": 5}, r"configurations to measure 5 invalid; allowed an integer 11\.\.2000"),
+        ({"selected": 900}, "must be fewer than the configurations"),
+        ({"filter": "kalman"}, "allowed rms, mean, median"),
+        ({"candidates": 2.5}, "configurations to measure 2.5 invalid"),
+    ],
+)
+def test_bad_calibration_requests_are_refused(session: Session, kwargs, message) -> None:
+    with pytest.raises(InputError, match=message):
+        session.run_calibration(**kwargs)
+    assert session.busy is None
+
+
+def test_repeatability_requests_are_checked_and_one_runs_at_a_time() -> None:
+    s = Session(seed=0, realtime=True, speed=10.0)  # 30 visits: about 5 s
+    try:
+        with pytest.raises(InputError, match="allowed: paper, iso"):
+            s.run_repeatability("laser")
+        with pytest.raises(InputError, match=r"allowed an integer 2\.\.100"):
+            s.run_repeatability("paper", 1)
+        s.run_repeatability("paper", 30)
+        with pytest.raises(SessionBusy, match="Calibration refused: the cell is busy"):
+            s.run_calibration(40, 15)
+        t_end = time.monotonic() + 30
+        while time.monotonic() < t_end:  # a few visits in real time, then Stop
+            p = s.snapshot().progress
+            if p is not None and p[1] >= 3:
+                break
+            time.sleep(0.01)
+        s.stop()
+        assert s.wait_idle(30)
+        rec = s.snapshot().metrology["repeatability"]["paper"]
+        assert rec["stopped"] and rec["visits"] < 30
+    finally:
+        s.close()
