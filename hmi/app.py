@@ -22,6 +22,7 @@ from engine.geometry import invert_transform, make_transform, xyzwpr_mmdeg_from_
 from engine.session import Session, Snapshot
 from engine.tracker.visibility import TargetState
 from hmi.control_token import ControlToken
+from hmi.metrology_panels import CalibrationPanel, RepeatabilityPanel
 from hmi.panels import CellPanel, ControlPanel, FramesPanel, ResultPanel, TeachPanel
 from hmi.plots import LivePlots
 from hmi.scene import CellScene, wxyz
@@ -65,6 +66,10 @@ class Hmi:
             self.control = ControlPanel(self)
         with tabs.add_tab("Result"):
             self.result = ResultPanel(self)
+        with tabs.add_tab("Repeatability"):
+            self.repeatability = RepeatabilityPanel(self)
+        with tabs.add_tab("Calibration"):
+            self.calibration = CalibrationPanel(self)
         with gui.add_folder("Live plots", order=5):
             self.plots = LivePlots(server)
         self.gizmo = server.scene.add_transform_controls(
@@ -258,6 +263,8 @@ class Hmi:
             self.teach.refresh(snap)
             self.control.refresh(snap)
             self.result.refresh(snap)
+            self.repeatability.refresh(snap)
+            self.calibration.refresh(snap)
         new = [e for e in snap.events if e.number > self._events_seen]
         if new:
             self._events_seen = new[-1].number

@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING, Any
 from engine.cell.description import cell_path, load_cell
 from engine.errors import InputError
 from engine.session import Snapshot
-from engine.session.session import AXES, JOG_FRAMES
+from engine.session.session import AXES, JOG_FRAMES, WORKPIECE_METHODS
 from engine.sim.experiment import TABLE1_INITIAL_ERROR
 from engine.sim.options import ERROR_SCALE_MAX, NOISE_SCALE_MAX
 from hmi.inputs import (
@@ -144,11 +144,18 @@ class FramesPanel:
     def __init__(self, app: Hmi) -> None:
         gui = app.server.gui
         self.app = app
-        gui.add_markdown("Three points with the probe: origin, on +X, in the XY plane.")
+        gui.add_markdown(
+            "Three points with the probe: origin, on +X, in the XY plane; or 3-2-1 on the "
+            "cube's faces: four on the top (plane), three along a side (line), one on the end."
+        )
         self.user = gui.add_button("Probe user frame (U)")
         self.user.on_click(app.on(app.session.probe_user_frame))
+        self.method = gui.add_dropdown("Workpiece by", WORKPIECE_METHODS, initial_value="3-2-1")
+        app.watch_only(self.method)
         self.workpiece = gui.add_button("Probe workpiece frame (W)")
-        self.workpiece.on_click(app.on(app.session.probe_workpiece_frame))
+        self.workpiece.on_click(
+            app.on(lambda: app.session.probe_workpiece_frame(self.method.value))
+        )
         self.tcp = gui.add_button("TCP by pivoting")
         self.tcp.on_click(app.on(app.session.pivot_tcp))
         self.report = gui.add_markdown("_Nothing probed yet._")
@@ -159,9 +166,12 @@ class FramesPanel:
             r = snap.frames_report.get(name)
             if r is not None:
                 d = r["deviation_mmdeg"]
+                res = r.get("residuals_mm") or {}
+                fit = "".join(f"; {k.replace('_', ' ')} {v:.4f} mm" for k, v in res.items())
                 lines.append(
-                    f"**{title}**: squareness {r['squareness_deg']:.4f}°; against "
-                    f"{r['against']}: {_fmt(d[:3])} mm, {_fmt(d[3:])} °"
+                    f"**{title}** ({r.get('method', 'three-point')}): squareness "
+                    f"{r['squareness_deg']:.4f}°{fit}; against {r['against']}: "
+                    f"{_fmt(d[:3])} mm, {_fmt(d[3:])} °"
                 )
         tcp = snap.frames_report.get("tcp")
         if tcp is not None:

@@ -172,7 +172,8 @@ def test_live_plots_and_scene_reach_the_browser(hmi: Hmi) -> None:
         )
         assert hmi.scene.targets.points.dtype == np.float32
         uplots = c.messages(lambda m: m["type"] == "GuiUplotMessage")
-        assert len(uplots) == 3
+        titles = {m["props"]["title"] for m in uplots}
+        assert {"Position error [mm]", "Orientation error [deg]", "Corrections sent"} <= titles
         uuid = next(m["uuid"] for m in uplots if m["props"]["title"] == "Position error [mm]")
         assert c.updates_of(uuid, "data")  # the data reached the client
     finally:
@@ -236,3 +237,35 @@ def test_the_gizmo_moves_the_cube_for_the_holder_only(hmi: Hmi) -> None:
     finally:
         a.close()
         b.close()
+
+
+def test_the_metrology_tabs_run_their_commands(hmi: Hmi) -> None:
+    """From the browser: the paper's repeatability test and a small calibration run, their
+    results reach the page, and a whole-number field refuses 10.5 before the engine."""
+    c = _client(hmi)
+    try:
+        c.click("Take control")
+        _notified(c, "You have control")
+        c.set_value("Visits / cycles", 5.0)
+        c.click("Start test")
+        c.markdown_containing("RP = L̄ + 3 S_L")
+        assert hmi.session.snapshot().metrology["repeatability"]["paper"]["visits"] == 5
+        c.set_value("Configurations", 10.5)
+        c.click("Start / continue calibration")
+        refused = _notified(c, "Refused")
+        assert "allowed a whole number" in refused["props"]["body"]
+        c.set_value("Configurations", 30.0)
+        c.set_value("Identify from", 12.0)
+        c.set_value("Frames per pose", 10.0)
+        c.click("Start / continue calibration")
+        c.markdown_containing("rank 27", timeout=60.0)
+        cal = hmi.session.snapshot().metrology["calibration"]
+        assert cal["poses_identified"] == 12
+        titles = {
+            m["props"]["title"]: m["uuid"]
+            for m in c.messages(lambda m: m["type"] == "GuiUplotMessage")
+        }
+        hist = titles["Validation errors after calibration (against the tracker)"]
+        assert c.updates_of(hist, "data")  # the histogram reached the browser
+    finally:
+        c.close()

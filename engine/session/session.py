@@ -853,4 +853,6 @@ def _probed_report(result: ProbedFrame) -> dict:
         "squareness_deg": round(math.degrees(result.squareness), 4),
         "deviation_mmdeg": np.round(result.deviation * TO_MM_DEG, 4).tolist(),
         "against": result.reference,
+        "method": result.method,
+        "residuals_mm": {k: round(v * 1e3, 5) for k, v in result.residuals.items()},
     }

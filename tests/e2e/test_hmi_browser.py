@@ -106,3 +106,38 @@ def test_operator_teaches_and_corrects(hmi_url: str) -> None:
         finally:
             page.screenshot(path=str(ARTIFACTS / "hmi.png"))
             browser.close()
+
+
+def test_operator_calibrates(hmi_url: str) -> None:
+    """The Calibration tab: a small calibration (40 configurations, 15 identified, 10 frames
+    each, at full speed) ends with its table, the O1 curve and the histogram on the page."""
+    ARTIFACTS.mkdir(parents=True, exist_ok=True)
+    assert sync_playwright is not None
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=CHROMIUM, headless=True, args=CHROMIUM_ARGS)
+        page = browser.new_page(viewport={"width": 1500, "height": 950})
+        try:
+            page.goto(hmi_url)
+            page.get_by_text("Ready", exact=False).first.wait_for(timeout=60_000)
+            _click(page, "Take control")
+            page.get_by_text("IN CONTROL").wait_for(timeout=10_000)
+            page.get_by_role("tab", name="Calibration").click()
+            for label, value in (
+                ("Configurations", 40),
+                ("Identify from", 15),
+                ("Frames per pose", 10),
+            ):
+                field = page.get_by_label(label, exact=True)
+                field.fill(str(value))
+                field.press("Enter")
+            _click(page, "Start / continue calibration")
+            page.get_by_text("rank 27", exact=False).first.wait_for(timeout=120_000)
+            text = page.inner_text("body")
+            assert "15 poses identified, 25 validated" in text
+            page.get_by_text(
+                "O1 against the number", exact=False
+            ).first.scroll_into_view_if_needed()
+            time.sleep(1.0)
+        finally:
+            page.screenshot(path=str(ARTIFACTS / "calibration.png"))
+            browser.close()
