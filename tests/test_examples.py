@@ -43,3 +43,10 @@ def test_05_session() -> None:
     out = _load("05_session").main()
     assert out["first"]["converged"] and out["second"]["converged"] and out["runs"] == 2
     assert "allowed" in out["refused"]
+
+
+def test_06_calibration() -> None:
+    r = _load("06_calibration").main(configurations=60)
+    assert r["rank"] == 27 and r["measured"] == 60
+    assert r["held_out_after_mm"] < 0.5 * r["held_out_before_mm"]
+    assert r["open_loop_mm"]["calibrated"] < r["open_loop_mm"]["nominal"]

@@ -25,6 +25,7 @@ from engine.dpc.loop import StopRequest
 from engine.geometry import invert_transform, make_transform, pose_error
 from engine.geometry.transforms import exp_so3
 from engine.sim.calibration import CalibrationRun, calibrate, measure_cell, tool_point
+from engine.sim.cell import SimCell
 from engine.sim.experiment import Experiment, resolved_settings
 from engine.sim.task import hole_approach_pose, jog_to
 
@@ -84,6 +85,25 @@ def _open_loop(exp: Experiment, model: ControllerModel, utool: int, T_C_T: Array
         pass
 
 
+def open_loop_models(
+    cell: SimCell, run: CalibrationRun
+) -> dict[str, tuple[ControllerModel, Array]]:
+    """The two models a controller can move with, each with its tool frame ``T_F_T``: the
+    nominal arm with its base fitted to the calibration's measurements and the tool as
+    designed; the calibrated arm with the TCP where the calibrated point puts it (the tool's
+    rotation, invisible to position measurements, as designed)."""
+    T_C_B = closed_form_start(run.nominal, run.poses).chain.T_ref_1 @ invert_transform(
+        run.nominal.T_B_1
+    )
+    nominal = ControllerModel(cell.nominal, T_C_B, tool_point(cell)[1])
+    calibrated = controller_model(cell.nominal, run.nominal, run.identification.model)
+    T_F_T = cell.spec.tool.T_F_T
+    c_T = np.asarray(cell.spec.model("tool").points.mean(axis=0))  # the point, in T
+    T_F_T_cal = T_F_T.copy()
+    T_F_T_cal[:3, 3] = calibrated.p_F - T_F_T[:3, :3] @ c_T
+    return {"nominal": (nominal, T_F_T.copy()), "calibrated": (calibrated, T_F_T_cal)}
+
+
 def compare(
     robot: str = "lrmate200ic",
     *,
@@ -102,17 +122,10 @@ def compare(
         measurement = measure_cell(cell, candidates, seed=seed)
         run = calibrate(cell, measurement, selected=selected, seed=seed)
     nominal_arm = cell.nominal
-    T_C_B_nominal = closed_form_start(run.nominal, run.poses).chain.T_ref_1 @ invert_transform(
-        run.nominal.T_B_1
-    )
-    nominal = ControllerModel(nominal_arm, T_C_B_nominal, tool_point(cell)[1])
-    calibrated = controller_model(nominal_arm, run.nominal, run.identification.model)
-    T_F_T = cell.spec.tool.T_F_T  # the tool as designed (the true one in the simulation)
-    c_T = np.asarray(cell.spec.model("tool").points.mean(axis=0))  # the point, in T
-    T_F_T_cal = T_F_T.copy()
-    T_F_T_cal[:3, 3] = calibrated.p_F - T_F_T[:3, :3] @ c_T  # the TCP from the calibrated point
-    link.set_tool_frame(UT_NOMINAL, T_F_T)
-    link.set_tool_frame(UT_CALIBRATED, T_F_T_cal)
+    models = open_loop_models(cell, run)
+    for utool, (_, T_F_T) in zip((UT_NOMINAL, UT_CALIBRATED), models.values(), strict=True):
+        link.set_tool_frame(utool, T_F_T)
+    nominal, calibrated = models["nominal"][0], models["calibrated"][0]
     settings, facts = resolved_settings(cell.spec, "dpm", "paper", None)
     targets = desired_poses(exp, poses, np.random.default_rng([seed, 5]))
     T_C_B = cell.tracker.T_C_B
