@@ -15,9 +15,9 @@ from engine.errors import CalibrationError
 from engine.geometry import invert_transform
 from engine.robot.joints import fanuc_to_urdf
 from engine.robot.model import ArmModel
-from engine.tracker.ctrack import OccluderGeometry
+from engine.tracker.ctrack import OccluderGeometry, volume_of
 from engine.tracker.frame import MIN_TARGETS
-from engine.tracker.visibility import TargetState, Volume, classify
+from engine.tracker.visibility import TargetState, classify
 
 Array = NDArray[np.float64]
 
@@ -62,15 +62,7 @@ class ViewPredictor:
         self.normals_T = tool.normals
         self.T_F_T = spec.tool.T_F_T
         self.T_C_B = invert_transform(t.T_B_C)
-        half_b = t.baseline / 2
-        self.volume = Volume(
-            t.range_min,
-            t.range_max,
-            float(np.tan(t.half_angle_x)),
-            float(np.tan(t.half_angle_y)),
-            float(np.cos(t.max_incidence)),
-            np.array([[-half_b, 0.0, 0.0], [half_b, 0.0, 0.0]]),
-        )
+        self.volume = volume_of(t)
         self.occluders = OccluderGeometry(arm.primitives, arm.link_index)
         self.floor = float(spec.workpiece.T_B_W[2, 3]) + FLOOR_CLEARANCE
 

@@ -98,6 +98,19 @@ def lost_reason(states: NDArray[np.int8], blockers: list[str | None]) -> str:
     )
 
 
+def volume_of(spec: TrackerSpec) -> Volume:
+    """The measuring volume and the cameras of a tracker described by ``spec``."""
+    half_b = spec.baseline / 2
+    return Volume(
+        spec.range_min,
+        spec.range_max,
+        float(np.tan(spec.half_angle_x)),
+        float(np.tan(spec.half_angle_y)),
+        float(np.cos(spec.max_incidence)),
+        np.array([[-half_b, 0.0, 0.0], [half_b, 0.0, 0.0]]),
+    )
+
+
 class SimTracker:
     """The simulated tracker: computes one frame from the true poses of the models.
 
@@ -114,15 +127,7 @@ class SimTracker:
         self.models = models
         self.T_B_C = spec.T_B_C
         self.T_C_B = invert_transform(spec.T_B_C)
-        half_b = spec.baseline / 2
-        self.volume = Volume(
-            spec.range_min,
-            spec.range_max,
-            float(np.tan(spec.half_angle_x)),
-            float(np.tan(spec.half_angle_y)),
-            float(np.cos(spec.max_incidence)),
-            np.array([[-half_b, 0.0, 0.0], [half_b, 0.0, 0.0]]),
-        )
+        self.volume = volume_of(spec)
         self.noise = NoiseModel(spec.noise, rng)
         self.period = 1.0 / spec.rate
         # Models padded to a common number of targets, for batched work on every frame.

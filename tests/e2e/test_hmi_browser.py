@@ -15,6 +15,7 @@ import subprocess
 import sys
 import time
 from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
@@ -71,73 +72,67 @@ def hmi_url() -> Iterator[str]:
                 proc.kill()
 
 
-def _click(page: Page, name: str) -> None:
-    page.get_by_role("button", name=name, exact=True).first.click()
-
-
-def test_operator_teaches_and_corrects(hmi_url: str) -> None:
-    """Take control, teach, jog away, Start DPC: the Result tab reads Converged."""
+@contextmanager
+def _in_control(url: str, screenshot: str) -> Iterator[Page]:
+    """The HMI open in Chromium with this browser in control; the page's screenshot is kept
+    under ``build/e2e`` at the end, whatever happened."""
     ARTIFACTS.mkdir(parents=True, exist_ok=True)
     assert sync_playwright is not None
     with sync_playwright() as p:
         browser = p.chromium.launch(executable_path=CHROMIUM, headless=True, args=CHROMIUM_ARGS)
         page = browser.new_page(viewport={"width": 1500, "height": 950})
         try:
-            page.goto(hmi_url)
+            page.goto(url)
             page.wait_for_function(
                 "() => !document.body.innerText.includes('Connecting')", timeout=60_000
             )
             page.get_by_text("Ready", exact=False).first.wait_for(timeout=30_000)
             _click(page, "Take control")
             page.get_by_text("IN CONTROL").wait_for(timeout=10_000)
-            page.get_by_role("tab", name="Teach").click()
-            _click(page, "Teach desired pose")  # 300 frames: about 10 s
-            page.get_by_text("P2 taught").first.wait_for(timeout=60_000)
-            page.get_by_role("button", name="X").first.click()  # Jog + X, 1 mm
-            page.get_by_text("Ready", exact=False).first.wait_for(timeout=30_000)
-            page.get_by_role("tab", name="Control").click()
-            _click(page, "Start DPC")
-            page.get_by_role("tab", name="Result").click()
-            page.get_by_role("heading", name="Converged").wait_for(timeout=60_000)
-            time.sleep(1.0)  # the scene and the plots catch up with the end of the cycle
-            text = page.inner_text("body")
-            assert "PASS" in text or "FAIL" in text
-            assert "Run 1" in text and "pose P2" in text
+            yield page
         finally:
-            page.screenshot(path=str(ARTIFACTS / "hmi.png"))
+            page.screenshot(path=str(ARTIFACTS / screenshot))
             browser.close()
+
+
+def _click(page: Page, name: str) -> None:
+    page.get_by_role("button", name=name, exact=True).first.click()
+
+
+def test_operator_teaches_and_corrects(hmi_url: str) -> None:
+    """Take control, teach, jog away, Start DPC: the Result tab reads Converged."""
+    with _in_control(hmi_url, "hmi.png") as page:
+        page.get_by_role("tab", name="Teach").click()
+        _click(page, "Teach desired pose")  # 300 frames: about 10 s
+        page.get_by_text("P2 taught").first.wait_for(timeout=60_000)
+        page.get_by_role("button", name="X").first.click()  # Jog + X, 1 mm
+        page.get_by_text("Ready", exact=False).first.wait_for(timeout=30_000)
+        page.get_by_role("tab", name="Control").click()
+        _click(page, "Start DPC")
+        page.get_by_role("tab", name="Result").click()
+        page.get_by_role("heading", name="Converged").wait_for(timeout=60_000)
+        time.sleep(1.0)  # the scene and the plots catch up with the end of the cycle
+        text = page.inner_text("body")
+        assert "PASS" in text or "FAIL" in text
+        assert "Run 1" in text and "pose P2" in text
 
 
 def test_operator_calibrates(hmi_url: str) -> None:
     """The Calibration tab: a small calibration (40 configurations, 15 identified, 10 frames
     each, at full speed) ends with its table, the O1 curve and the histogram on the page."""
-    ARTIFACTS.mkdir(parents=True, exist_ok=True)
-    assert sync_playwright is not None
-    with sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=CHROMIUM, headless=True, args=CHROMIUM_ARGS)
-        page = browser.new_page(viewport={"width": 1500, "height": 950})
-        try:
-            page.goto(hmi_url)
-            page.get_by_text("Ready", exact=False).first.wait_for(timeout=60_000)
-            _click(page, "Take control")
-            page.get_by_text("IN CONTROL").wait_for(timeout=10_000)
-            page.get_by_role("tab", name="Calibration").click()
-            for label, value in (
-                ("Configurations", 40),
-                ("Identify from", 15),
-                ("Frames per pose", 10),
-            ):
-                field = page.get_by_label(label, exact=True)
-                field.fill(str(value))
-                field.press("Enter")
-            _click(page, "Start / continue calibration")
-            page.get_by_text("rank 27", exact=False).first.wait_for(timeout=120_000)
-            text = page.inner_text("body")
-            assert "15 poses identified, 25 validated" in text
-            page.get_by_text(
-                "O1 against the number", exact=False
-            ).first.scroll_into_view_if_needed()
-            time.sleep(1.0)
-        finally:
-            page.screenshot(path=str(ARTIFACTS / "calibration.png"))
-            browser.close()
+    with _in_control(hmi_url, "calibration.png") as page:
+        page.get_by_role("tab", name="Calibration").click()
+        for label, value in (
+            ("Configurations", 40),
+            ("Identify from", 15),
+            ("Frames per pose", 10),
+        ):
+            field = page.get_by_label(label, exact=True)
+            field.fill(str(value))
+            field.press("Enter")
+        _click(page, "Start / continue calibration")
+        page.get_by_text("rank 27", exact=False).first.wait_for(timeout=120_000)
+        text = page.inner_text("body")
+        assert "15 poses identified, 25 validated" in text
+        page.get_by_text("O1 against the number", exact=False).first.scroll_into_view_if_needed()
+        time.sleep(1.0)
