@@ -247,3 +247,14 @@ def test_pivot_on_the_cell_finds_the_controllers_tool_frame_error(
     np.testing.assert_allclose(link.read_pose()[:3, 3], T0[:3, 3], atol=0.01 * MM)
     np.testing.assert_allclose(link.read_pose()[:3, :3], T0[:3, :3], atol=1e-5)
     np.testing.assert_allclose(cell.true_tool_pose()[:3, 3], true0[:3, 3], atol=0.05 * MM)
+
+
+def test_a_face_turned_away_from_the_tracker_cannot_be_probed(lrmate_spec: CellSpec) -> None:
+    """The cube's face x = 0 looks away from the tracker: the probe, which must be seen,
+    cannot touch it from outside the part."""
+    cell = SimCell(lrmate_spec, seed=0)
+    s = lrmate_spec.workpiece.size
+    T = cell.T_B_W
+    p_B = T[:3, :3] @ np.array([0.0, s / 2, -s / 2]) + T[:3, 3]
+    with pytest.raises(TrackerError, match="faces away from the tracker"):
+        SimProbe(cell).measure(p_B, "back face", normal_B=-T[:3, 0])

@@ -71,6 +71,8 @@ class Metrology:
         self.run: CalibrationRun | None = None
         self.result: dict | None = None
         self.model_in_use = "nominal"
+        self._taught_tool: np.ndarray | None = None  # UT1 as taught, while the model is in use
+        self.discarded = 0  # poses of an earlier request the last measurement started over from
         self._lock = threading.Lock()
 
     # -- repeatability ----------------------------------------------------------------
@@ -114,7 +116,9 @@ class Metrology:
             and plan.settings == settings
             and plan.seed == seed
         )
+        self.discarded = 0
         if not same:
+            self.discarded = 0 if plan is None else len(plan.measurement)
             plan = _Plan(candidates, settings, seed)
             with self._lock:
                 self.plan, self.run, self.result = plan, None, None
@@ -155,17 +159,39 @@ class Metrology:
         )
 
     def use_model(self, exp: Experiment, calibrated: bool) -> str:
+        """Load the calibrated arm (its World where the calibration puts the robot's base,
+        UT1's TCP moved to where the calibrated point puts it, UT1's rotation as taught), or
+        the nominal arm with the tool frame as it was."""
         cell = exp.cell
-        if calibrated:
-            if self.run is None:
-                raise CalibrationError("no calibration identified yet: run one first")
-            cm = controller_model(cell.nominal, self.run.nominal, self.run.identification.model)
-            cell.controller.load_model(cm.arm)
-            self.model_in_use = "calibrated"
-            return "the controller now moves with the calibrated model"
-        cell.controller.load_model(cell.nominal)
-        self.model_in_use = "nominal"
-        return "the controller now moves with the nominal model"
+        ctl = cell.controller
+        if not calibrated:
+            ctl.load_model(cell.nominal)
+            if self._taught_tool is not None:
+                exp.link.set_tool_frame(1, self._taught_tool)
+                self._taught_tool = None
+            self.model_in_use = "nominal"
+            return "the controller now moves with the nominal model and UT1 as taught"
+        run = self.run
+        if run is None:
+            raise CalibrationError("no calibration identified yet: run one first")
+        if any(n.endswith(".c") for n in run.identification.free.names):
+            raise CalibrationError(
+                "this calibration identified the J2, J3 compliances, which a controller does "
+                "not apply: identify without them to move with the model"
+            )
+        cm = controller_model(cell.nominal, run.nominal, run.identification.model)
+        taught = self._taught_tool if self._taught_tool is not None else ctl.utools[1].copy()
+        T_F_T = taught.copy()
+        c_T = np.asarray(cell.spec.model("tool").points.mean(axis=0))  # the point, in T
+        T_F_T[:3, 3] = cm.p_F - T_F_T[:3, :3] @ c_T
+        ctl.load_model(cm.arm)
+        exp.link.set_tool_frame(1, T_F_T)
+        self._taught_tool = taught
+        self.model_in_use = "calibrated"
+        moved = float(np.linalg.norm(T_F_T[:3, 3] - taught[:3, 3]) * 1e3)
+        return (
+            f"the controller now moves with the calibrated model (UT1's TCP moved {moved:.3f} mm)"
+        )
 
     def record(self) -> dict:
         """The state as a snapshot shows it (plain values)."""

@@ -778,10 +778,17 @@ class Session:
                 self._progress_of("calibration, configurations"),
                 self._stop,
             )
+            if self.metrology.discarded:
+                self._event(
+                    "warning",
+                    "Calibration started over",
+                    f"another request: the {self.metrology.discarded} poses measured for the "
+                    "previous one were set aside",
+                )
             if self._stop.is_set():
                 return (
                     f"stopped: {len(m)} of {candidates} configurations measured and kept; "
-                    "start again to continue, or identify from them"
+                    "start again with the same settings to continue, or identify from them"
                 )
             return self.metrology.identify(self.exp, selected, compliance, self._seed)
 
@@ -791,6 +798,11 @@ class Session:
         """Identify from what has been measured so far (a stopped measurement too)."""
         if isinstance(selected, bool) or not isinstance(selected, int) or selected < 10:
             raise InputError(f"poses to identify from {selected!r} invalid; allowed 10 or more")
+        if self.metrology.model_in_use != "nominal":
+            raise InputError(
+                "Identify refused: the controller uses the calibrated model; switch back to "
+                "the nominal model first"
+            )
 
         def job() -> str:
             return self.metrology.identify(self.exp, selected, compliance, self._seed)

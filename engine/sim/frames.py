@@ -98,31 +98,59 @@ def probe_workpiece_frame(cell: SimCell, probe: SimProbe, stream: TrackerStream)
     )
 
 
+def _side_faces(cell: SimCell) -> list[tuple[NDArray[np.float64], NDArray[np.float64]]]:
+    """The cube's four side faces as (outward normal, centre) in W, the one facing the
+    tracker most first."""
+    size = cell.spec.workpiece.size
+    to_tracker = (invert_transform(cell.T_B_W) @ cell.tracker.T_B_C)[:3, 3]
+    faces = []
+    for n in ([1.0, 0.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, -1.0, 0.0]):
+        normal = np.array(n)
+        centre = np.array([size / 2, size / 2, -size / 2]) + normal * size / 2
+        faces.append((normal, centre))
+    faces.sort(key=lambda f: -float(f[0] @ (to_tracker - f[1]) / np.linalg.norm(to_tracker - f[1])))
+    return faces
+
+
 def probe_workpiece_321(cell: SimCell, probe: SimProbe, stream: TrackerStream) -> ProbedFrame:
-    """The workpiece frame W by 3-2-1 on the cube's faces: four points on the top face (the
-    plane, z), three along the side face y = 0 (the line, x), one on the end face x = 0 (the
-    point); its deviation against the workpiece's targets as measured meanwhile."""
+    """The workpiece frame W by 3-2-1 on the cube's faces that face the tracker (the probe's
+    body must see it): four points on the top face (the plane), three along the side face that
+    faces the tracker most (the line), one on the next side face that faces it (the point).
+    The 3-2-1 frame those faces define is taken to W by the cube's drawing (the same fit of
+    the nominal points), as a CMM alignment is taken to the part's frame; its deviation is
+    against the workpiece's targets as measured meanwhile."""
     s = cell.spec.workpiece.size
-    lo, hi, mid = 0.2 * s, 0.8 * s, 0.5 * s
-    plane_W = [(lo, lo, 0.0), (hi, lo, 0.0), (hi, hi, 0.0), (lo, hi, 0.0)]
-    line_W = [(lo, 0.0, -mid), (mid, 0.0, -mid), (hi, 0.0, -mid)]
-    point_W = (0.0, mid, -mid)
+    lo, hi = 0.2 * s, 0.8 * s
+    plane_W = np.array([(lo, lo, 0.0), (hi, lo, 0.0), (hi, hi, 0.0), (lo, hi, 0.0)])
+    faces = _side_faces(cell)
+    n_line, c_line = faces[0]
+    # The point face: the best of the rest that is adjacent (not opposite) to the line's face.
+    n_point, c_point = next(f for f in faces[1:] if abs(f[0] @ n_line) < 0.5)
+    along = np.cross([0.0, 0.0, 1.0], n_line)  # the line runs along the face, level
+    line_W = np.array([c_line + f * s * along for f in (-0.3, 0.0, 0.3)])
+    point_W = c_point
     T_B_W = cell.T_B_W
+    T_W_A = fit_321(plane_W, line_W, point_W).T  # the 3-2-1 frame in W, from the drawing
 
-    def probed(p_W: tuple[float, float, float], what: str) -> NDArray[np.float64]:
-        return probe.measure(T_B_W[:3, :3] @ np.asarray(p_W) + T_B_W[:3, 3], what)
+    def probed(
+        p_W: NDArray[np.float64], n_W: NDArray[np.float64], what: str
+    ) -> NDArray[np.float64]:
+        p_B = T_B_W[:3, :3] @ p_W + T_B_W[:3, 3]
+        return probe.measure(p_B, what, normal_B=T_B_W[:3, :3] @ n_W)
 
-    P = np.array([probed(p, f"top face point {k + 1}") for k, p in enumerate(plane_W)])
-    L = np.array([probed(p, f"side face point {k + 1}") for k, p in enumerate(line_W)])
-    q = probed(point_W, "end face point")
+    up = np.array([0.0, 0.0, 1.0])
+    P = np.array([probed(p, up, f"top face point {k + 1}") for k, p in enumerate(plane_W)])
+    L = np.array([probed(p, n_line, f"side face point {k + 1}") for k, p in enumerate(line_W)])
+    q = probed(point_W, n_point, "end face point")
     fit = fit_321(P, L, q)
+    T_C_W = fit.T @ invert_transform(T_W_A)
     d = L[-1] - L[0]
     tilt = abs(float(np.arcsin(np.clip(d @ fit.T[:3, 2] / np.linalg.norm(d), -1.0, 1.0))))
     T_C_W_targets = average_tracked(stream, "workpiece", PIVOT_FRAMES)
-    deviation = xyzwpr_from_pose(invert_transform(T_C_W_targets) @ fit.T)
+    deviation = xyzwpr_from_pose(invert_transform(T_C_W_targets) @ T_C_W)
     return ProbedFrame(
         "workpiece",
-        fit.T,
+        T_C_W,
         np.vstack([P, L, q]),
         tilt,
         deviation,

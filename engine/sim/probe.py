@@ -21,6 +21,7 @@ PROBE_FRAMES = 10
 # the plane's normal; the size of a hand-held probe.
 BODY_RADIUS = 0.040  # [m]
 STYLUS = 0.120  # [m]
+MIN_FACING = 0.0  # the probed surface must not face away from the tracker (at most 90°)
 
 
 def probe_body() -> NDArray[np.float64]:
@@ -40,9 +41,14 @@ class SimProbe:
         self.frames = frames
         self.body = probe_body()
 
-    def _pose_C(self, p_C: NDArray[np.float64]) -> NDArray[np.float64]:
-        """The probe's pose in C with its tip at ``p_C``, the body towards the tracker."""
+    def _pose_C(
+        self, p_C: NDArray[np.float64], n_C: NDArray[np.float64] | None = None
+    ) -> NDArray[np.float64]:
+        """The probe's pose in C with its tip at ``p_C``, the body towards the tracker (or,
+        on a surface of outward normal ``n_C``, halfway between the two: out of the part)."""
         z = -p_C / np.linalg.norm(p_C)  # from the tip towards the tracker
+        if n_C is not None:
+            z = (z + n_C) / np.linalg.norm(z + n_C)
         x = np.cross([0.0, 1.0, 0.0], z)
         x /= np.linalg.norm(x)
         T = np.eye(4)
@@ -50,12 +56,21 @@ class SimProbe:
         T[:3, 3] = p_C
         return T
 
-    def measure(self, p_B: ArrayLike, what: str = "probed point") -> NDArray[np.float64]:
+    def measure(
+        self,
+        p_B: ArrayLike,
+        what: str = "probed point",
+        *,
+        normal_B: ArrayLike | None = None,
+    ) -> NDArray[np.float64]:
         """The point truly at ``p_B`` (World [m]) as the probe measures it, in C [m]; the
-        simulation advances by the frames it takes.
+        simulation advances by the frames it takes. With ``normal_B``, the outward normal of
+        the surface probed, the body is held between the normal and the tracker, and a surface
+        that faces away from the tracker is refused (the probe could not be seen there).
 
         Raises:
-            TrackerError: The point lies outside the tracker's measuring volume.
+            TrackerError: The point lies outside the tracker's measuring volume, or on a
+                surface that faces away from the tracker.
         """
         cell = self.cell
         tracker = cell.tracker
@@ -73,7 +88,19 @@ class SimProbe:
                 f"tracker's volume: depth {z:.3f} m, allowed {v.range_min:g}..{v.range_max:g} m"
                 " within the field of view"
             )
-        T_C_P = self._pose_C(p_C)
+        n_C = None
+        if normal_B is not None:
+            n_C = tracker.T_C_B[:3, :3] @ np.asarray(normal_B, dtype=np.float64)
+            n_C = n_C / np.linalg.norm(n_C)
+            facing = float(n_C @ (-p_C) / np.linalg.norm(p_C))
+            if facing < MIN_FACING:
+                angle = np.degrees(np.arccos(np.clip(facing, -1.0, 1.0)))
+                raise TrackerError(
+                    f"{what}: the surface faces away from the tracker ({angle:.0f}° from it, at "
+                    f"most {np.degrees(np.arccos(MIN_FACING)):.0f}°): the probe held toward the "
+                    "tracker would be inside the part"
+                )
+        T_C_P = self._pose_C(p_C, n_C)
         targets_C = self.body @ T_C_P[:3, :3].T + T_C_P[:3, 3]
         tips = np.empty((self.frames, 3))
         for k in range(self.frames):
