@@ -17,7 +17,7 @@ import numpy as np
 from engine.geometry import invert_transform
 from engine.sim.calibration import calibrate, measure_cell
 from engine.sim.cell import SimCell
-from engine.sim.comparison import open_loop_models
+from engine.sim.comparison import open_loop_models, point_frame
 from engine.sim.links import SimRobotLink
 
 
@@ -27,21 +27,22 @@ def main(configurations: int = 120, seed: int = 0) -> dict:
     run = calibrate(cell, measurement, selected=configurations // 2)
     ident = run.identification
 
-    # A point known in the tracker's frame: where the TCP truly is now, 30 mm to one side.
+    # A pose known in the tracker's frame for the calibration's point (the centroid of the
+    # tool's targets): where it truly is now, 30 mm to one side.
     link = SimRobotLink(cell)
-    T_C_B = cell.tracker.T_C_B
-    target_C = T_C_B @ cell.true_tool_pose()
+    T_C_B, T_T_P = cell.tracker.T_C_B, point_frame(cell)
+    target_C = T_C_B @ cell.true_tool_pose() @ T_T_P
     target_C[:3, 3] += [0.03, 0.0, 0.0]
     errors = {}
-    for name, (model, T_F_T) in open_loop_models(cell, run).items():
+    for name, (model, T_F_P) in open_loop_models(cell, run).items():
         cell.controller.load_model(model.arm)  # its kinematics, and its World in C
-        link.set_tool_frame(2, T_F_T)
+        link.set_tool_frame(2, T_F_P)  # a tool frame at the point
         link.select_frames(0, 2)
         link.write_pr(5, invert_transform(model.T_C_B) @ target_C)
         link.move_pr(5, 0.1)
         while not link.motion_done():
             pass
-        miss = (T_C_B @ cell.true_tool_pose())[:3, 3] - target_C[:3, 3]
+        miss = (T_C_B @ cell.true_tool_pose() @ T_T_P)[:3, 3] - target_C[:3, 3]
         errors[name] = float(np.linalg.norm(miss) * 1e3)
     return {
         "measured": len(measurement),

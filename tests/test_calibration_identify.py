@@ -92,3 +92,24 @@ def test_measurements_that_do_not_match_are_refused() -> None:
     bad[2, 1] = np.nan
     with pytest.raises(CalibrationError, match="points holds NaN"):
         PoseSet(np.zeros((5, 6)), np.zeros((5, 6)), bad)
+
+
+def test_compliance_the_kinematic_model_cannot_follow_and_the_fit_with_c_can() -> None:
+    """J2 and J3 sagging by 1.5e-5 rad/(N·m): the kinematic fit's residuals are well above the
+    noise (calibration.md: σ̂ above 2σ, mean error above 0.04 mm); with c2 and c3 the fit is
+    back to the noise, c2 within 10 % and c3 within three of its standard errors (J3 carries
+    only 16 N·m on this arm: its standard error is 16 %)."""
+    c = np.array([0.0, 1.5e-5, 1.5e-5, 0.0, 0.0, 0.0])
+    kin = run_study("lrmate200ic", sigma=SIGMA, seed=6, candidates=400, compliance=c)
+    assert kin.identification.sigma > 2 * SIGMA
+    assert kin.held_out_truth.mean() > 0.04e-3
+    soft = run_study(
+        "lrmate200ic", sigma=SIGMA, seed=6, candidates=400, compliance=c, fit_compliance=True
+    )
+    assert soft.identification.rank == 29
+    assert soft.held_out_truth.mean() < 0.6 * SIGMA
+    est = soft.identification.estimates()
+    assert est["J2.c"][0] == pytest.approx(1.5e-5, rel=0.10)
+    value, se = est["J3.c"]
+    assert abs(value - 1.5e-5) < 3 * se
+    assert np.sqrt(np.mean(soft.z_scores**2)) < 1.5

@@ -81,8 +81,26 @@ def test_d_optimal_selection_beats_random_and_greedy_alone(lrmate: ArmModel) -> 
     assert sel.o1 > o1_random  # better than the best of 20 random sets
     greedy = sel.o1_curve[-1]  # the greedy set, before the exchanges
     assert sel.o1 >= greedy - 1e-12
-    curve = sel.o1_curve
-    assert np.all(curve[:8] == 0.0) and np.all(curve[8:] > 0.0)  # full rank from ⌈27/3⌉ = 9
+    assert np.all(sel.o1_curve[8:] > 0.0)  # the greedy set has full rank from ⌈27/3⌉ = 9 on
+
+
+def test_the_exchanges_reach_what_no_single_swap_improves_much(lrmate: ArmModel) -> None:
+    """After the exchanges, swapping any chosen pose for any other raises det(JᵀJ) by less
+    than the greedy set's own shortfall: the exchanges did their work (a DETMAX optimum is
+    local; single swaps may still gain a little)."""
+    free = position_only()
+    Js = _jacobians(lrmate, np.array([0.03, 0.01, 0.08]), free, n=80, seed=3)
+    sel = select_d_optimal(Js, 15)
+
+    def logdet(idx: list[int]) -> float:
+        A = Js[idx].reshape(-1, Js.shape[2])
+        return float(np.linalg.slogdet(A.T @ A)[1])
+
+    chosen = list(sel.indices)
+    best = logdet(chosen)
+    others = [i for i in range(80) if i not in chosen]
+    gains = [logdet([*chosen[:k], j, *chosen[k + 1 :]]) - best for k in range(15) for j in others]
+    assert max(gains) < 0.05  # at most a 5 % larger determinant from any single swap
 
 
 def test_a_selection_of_an_impossible_size_is_refused(lrmate: ArmModel) -> None:

@@ -74,21 +74,78 @@ def test_a_calibration_stopped_keeps_its_poses_and_continues(session: Session) -
 
 
 def test_the_calibrated_model_drives_the_controller(session: Session) -> None:
+    """Where the controller believes the calibration's point (the tool targets' centroid) is,
+    in the tracker's frame: with the calibrated model (its World, UT1's TCP from the calibrated
+    point) closer to where it truly is than with the nominal model. (The TCP itself is off by
+    UT1's taught rotation too, which position measurements cannot correct.) Back to nominal,
+    UT1 as it was taught."""
     with pytest.raises(InputError):
         session.use_calibrated_model("yes")  # type: ignore[arg-type]
     session.use_calibrated_model(True)
     snap = _done(session)
     assert any(e.level == "error" and "no calibration" in e.text for e in snap.events)
-    session.run_calibration(30, 12, frames=10)
+    session.run_calibration(60, 30, frames=10)
     _done(session)
-    pendant_before = session.snapshot().pendant_mmdeg
+    cell = session.exp.cell
+    ctl = cell.controller
+    run = session.metrology.run
+    assert run is not None
+    from engine.sim.comparison import open_loop_models, point_frame
+
+    ut1 = ctl.utools[1].copy()
+    T_T_P = point_frame(cell)
+    true_C = cell.tracker.T_C_B @ cell.true_tool_pose() @ T_T_P
+
+    def believed_C(T_C_World: np.ndarray) -> np.ndarray:
+        return T_C_World @ ctl.arm.fk(ctl.q_servo) @ ctl.utools[1] @ T_T_P
+
+    T_C_B_nominal = open_loop_models(cell, run)["nominal"][0].T_C_B
+    miss_nominal = np.linalg.norm(believed_C(T_C_B_nominal)[:3, 3] - true_C[:3, 3])
     session.use_calibrated_model(True)
     snap = _done(session)
     assert snap.metrology["model_in_use"] == "calibrated"
-    # Same joints, another model: the pendant reads another position (by tenths of a mm).
-    assert 0.01 < np.abs(snap.pendant_mmdeg[:3] - pendant_before[:3]).max() < 5.0
+    from engine.calibration.export import controller_model
+
+    cm = controller_model(cell.nominal, run.nominal, run.identification.model)
+    miss_calibrated = np.linalg.norm(believed_C(cm.T_C_B)[:3, 3] - true_C[:3, 3])
+    assert miss_calibrated < 0.5 * miss_nominal and miss_calibrated < 0.15e-3
     with pytest.raises(InputError, match="switch back to the nominal model"):
-        session.run_calibration(30, 12)
+        session.run_calibration(60, 30)
+    with pytest.raises(InputError, match="switch back to the nominal model"):
+        session.identify_calibration(30)
+    session.use_calibrated_model(False)
+    _done(session)
+    np.testing.assert_array_equal(ctl.utools[1], ut1)
+    assert ctl.arm is cell.nominal
+
+
+def test_a_fit_with_compliance_is_not_put_in_the_controller(session: Session) -> None:
+    session.run_calibration(40, 15, frames=10, compliance=True)
+    _done(session)
+    session.use_calibrated_model(True)
+    snap = _done(session)
+    assert snap.metrology["model_in_use"] == "nominal"
+    assert any("compliances" in e.text for e in snap.events if e.level == "error")
+
+
+def test_an_estop_during_a_calibration_keeps_the_poses_measured() -> None:
+    s = Session(seed=0, realtime=True, speed=20.0)
+    try:
+        s.run_calibration(40, 15, frames=10)
+        t_end = time.monotonic() + 30
+        while time.monotonic() < t_end:
+            p = s.snapshot().progress
+            if p is not None and p[1] >= 3:
+                break
+            time.sleep(0.005)
+        s.estop()
+        assert s.wait_idle(30)
+        snap = s.snapshot()
+        m = snap.metrology["measurement"]
+        assert snap.alarm is not None and "SRVO-001" in snap.alarm
+        assert 3 <= m["measured"] < 40 and not m["complete"]
+    finally:
+        s.close()
 
 
 @pytest.mark.parametrize(

@@ -12,8 +12,9 @@ import pytest
 
 from engine.cell.description import CellSpec
 from engine.geometry import invert_transform
-from engine.metrology import ISO_CYCLE_ORDER, cube_positions, paper_repeatability
+from engine.metrology import ISO_CYCLE_ORDER
 from engine.sim.cell import SimCell
+from engine.sim.links import SimRobotLink
 from engine.sim.options import SimOptions
 from engine.sim.repeatability import iso_cube, iso_test, paper_test
 
@@ -34,7 +35,8 @@ def test_the_paper_test_reads_the_cells_repeatability(robot: str) -> None:
     test = paper_test(cell)
     assert test.result.n == 30
     assert test.result.rp == pytest.approx(cell.spec.repeatability, rel=0.25)
-    assert test.result.rp == paper_repeatability(test.readings).rp
+    L = np.linalg.norm(test.readings, axis=1)  # equations 1-4 by hand
+    assert test.result.rp == pytest.approx(L.mean() + 3 * L.std(ddof=1), rel=1e-12)
 
 
 def test_stopping_keeps_the_visits_made() -> None:
@@ -48,12 +50,25 @@ def test_stopping_keeps_the_visits_made() -> None:
     assert paper_test(cell, progress=progress, stop=stop).result.n == 4
 
 
-def test_the_iso_cube_is_centred_where_the_robot_stands() -> None:
+def test_the_iso_cube_is_centred_where_the_robot_stands_and_reachable() -> None:
+    """P1 where the robot stands; P2…P5 on one plane through it, in opposite pairs, each
+    0.1 of the diagonal (√3 side) from a corner, i.e. 0.8 of the way from the centre to it;
+    all five reachable from above, with the tool's orientation kept."""
     cell = SimCell("lrmate200ic", seed=0)
-    T_U_cube, side, poses = iso_cube(cell)
+    link = SimRobotLink(cell)
+    here = link.read_pose()
+    _, side, poses = iso_cube(cell)
     assert 0.1 <= side <= 0.4
-    np.testing.assert_allclose(poses[:, :3, 3], cube_positions(T_U_cube, side))
-    np.testing.assert_allclose(poses[0], T_U_cube)  # P1 at the centre, the tool as it stands
+    np.testing.assert_allclose(poses[0], here, atol=1e-12)
+    p = poses[:, :3, 3] - here[:3, 3]
+    np.testing.assert_allclose(p[1] + p[3], 0.0, atol=1e-12)
+    np.testing.assert_allclose(p[2] + p[4], 0.0, atol=1e-12)
+    n = np.cross(p[1], p[2])
+    assert np.abs(p[1:] @ n).max() < 1e-12  # coplanar
+    np.testing.assert_allclose(np.linalg.norm(p[1:], axis=1), 0.8 * np.sqrt(3) / 2 * side)
+    for T in poses:
+        np.testing.assert_allclose(T[:3, :3], here[:3, :3], atol=1e-12)
+        assert link.check_reach(T) is None
 
 
 def test_iso_accuracy_is_the_arms_true_error_and_repeatability_vanishes(

@@ -64,9 +64,11 @@ def kind(name: str) -> str:
 
 
 # The unit each parameter is expressed in for scaling (observability, identification): mm,
-# mrad and µrad/(N·m), against residuals in mm. A 1 mrad angle at a 0.5 m lever and a 1 mm
-# length then weigh alike, and 1 µrad/(N·m) of compliance under 20 N·m moves a joint 0.02 mrad.
-UNIT = {"length": 1e-3, "angle": 1e-3, "compliance": 1e-6}
+# mrad and 1e-5 rad/(N·m), against residuals in mm. A 1 mrad angle at a 0.5 m lever and a
+# 1 mm length then weigh alike; 1e-5 rad/(N·m) is the size of a joint's compliance (a
+# strain-wave gear's, robots/lrmate200ic.toml), 0.2 mrad under 20 N·m. (With µrad/(N·m) the
+# condition number of a fit with c2, c3 is ten times larger, 1600 against 165.)
+UNIT = {"length": 1e-3, "angle": 1e-3, "compliance": 1e-5}
 RESIDUAL_UNIT = 1e-3  # [m]
 
 

@@ -106,7 +106,8 @@ class Selection:
         indices: The chosen candidates, in the order greedy addition took them (after the
             exchange passes, the swapped-in ones replace the ones taken out).
         o1_curve: O1 of the first n greedy picks, n = 1 … len(indices), before the exchange
-            passes (0 while the set is rank-deficient): the convergence plot.
+            passes: the convergence plot; 0 for n < ⌈L/3⌉, where n poses give fewer residuals
+            than the L parameters.
         o1: O1 of the final set.
         exchanges: Swaps made by the exchange passes.
     """
@@ -165,9 +166,11 @@ def select_d_optimal(Js: Array, n: int, *, max_exchanges: int | None = None) -> 
         M_add = M + info[add]
         trial = [*chosen, add]
         loss = _gains(Js[trial], np.linalg.inv(M_add), -1.0)
-        drop = trial[int(np.argmax(loss))]
-        if drop == add:
+        k_drop = int(np.argmax(loss))
+        # Stop when taking the new pose out again loses as little as any (a tie gains nothing).
+        if k_drop == len(chosen) or loss[k_drop] <= loss[-1] + 1e-12:
             break
+        drop = trial[k_drop]
         chosen[chosen.index(drop)] = add
         free[add], free[drop] = False, True
         M = M_add - info[drop]

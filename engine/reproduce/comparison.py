@@ -21,12 +21,12 @@ def reproduce_comparison(robot: str = "lrmate200ic", *, seed: int = 0, poses: in
         for stat in ("mean_mm", "max_mm"):
             paper = PAPER.get((m["method"], stat))
             row: dict = {
-                "quantity": f"{m['method']}, {stat[:-3]} true position error",
+                "quantity": f"{m['method']}: {stat[:-3]} true position error",
                 "unit": "mm",
                 "paper": paper,
                 "sim": round(m[stat], 4),
             }
-            if m["method"] == "dpc" and stat == "max_mm":
+            if m["method"].startswith("dpc") and stat == "max_mm":
                 row["within_paper_bound"] = bool(m[stat] <= 0.050)
             rows.append(row)
     return {"item": "comparison", "robot": robot, "seed": seed, "rows": rows, **result}

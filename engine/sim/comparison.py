@@ -4,11 +4,17 @@ and with a correction cycle (DPC); the true error at the end of each, from the s
 
 Each desired pose lies around the cell's working pose (the pin above the hole: ±40 mm, up to
 40 mm higher, ±3°) and is known in the tracker's frame, as a CAD pose of the workpiece would be.
-Open loop, the controller is sent there through the base frame its model was registered with
-(the nominal model: the rigid fit of its points to the calibration's measurements; the
-calibrated model: its own). For DPC, the pose is taught where the operator put the tool (at the
-desired pose, to 0.02 mm) and corrected from the open-loop position of the nominal model,
-as the paper's cycles (which need no calibration) would run on the cell as it is.
+
+- Open loop, the controller is sent there through the base frame its model was registered with
+  (the nominal model: the rigid fit of its points to the calibration's measurements; the
+  calibrated model: its own), with a tool frame at the calibration's point (the centroid of
+  the tool's targets) in UT1's rotation as taught: the nominal one where UT1 as taught puts
+  the point, the calibrated one where the calibration does. The error is the point's: what a
+  position-only calibration knows and what the paper's validation measured.
+- For DPC, the pose is taught where the operator put the tool (jogged to 0.02 mm of it), the
+  cycle corrects from the nominal model's open-loop position (the paper's cycles need no
+  calibration) in the true user frame, and the TCP's error is read against the desired pose
+  and, as the paper's TriCal reads it, against the pose taught.
 """
 
 from __future__ import annotations
@@ -24,7 +30,7 @@ from engine.calibration.identify import closed_form_start
 from engine.dpc.loop import StopRequest
 from engine.geometry import invert_transform, make_transform, pose_error
 from engine.geometry.transforms import exp_so3
-from engine.sim.calibration import CalibrationRun, calibrate, measure_cell, tool_point
+from engine.sim.calibration import CalibrationRun, calibrate, measure_cell
 from engine.sim.cell import SimCell
 from engine.sim.experiment import Experiment, resolved_settings
 from engine.sim.task import hole_approach_pose, jog_to
@@ -68,14 +74,18 @@ class Method:
         }
 
 
-def _errors(exp: Experiment, T_B_T: Array) -> tuple[float, float]:
+def _errors(exp: Experiment, T_B_T: Array, T_T_P: Array | None = None) -> tuple[float, float]:
+    """Position [m] and largest rotation [rad] error of the true tool (of its frame ``T_T_P``,
+    if given) against the desired ``T_B_T``."""
     cell = exp.cell
-    e = pose_error(cell.true_tool_pose(), T_B_T, cell.T_B_U_true[:3, :3])
+    P = np.eye(4) if T_T_P is None else T_T_P
+    e = pose_error(cell.true_tool_pose() @ P, T_B_T @ P, cell.T_B_U_true[:3, :3])
     return float(np.linalg.norm(e[:3])), float(np.abs(e[3:]).max())
 
 
 def _open_loop(exp: Experiment, model: ControllerModel, utool: int, T_C_T: Array) -> None:
-    """Send the controller (with ``model``) to the pose ``T_C_T`` through its base frame."""
+    """Send the controller (with ``model``, tool frame ``utool``) to the pose ``T_C_T``
+    through its base frame."""
     link = exp.link
     exp.cell.controller.load_model(model.arm)
     link.select_frames(UF_WORLD, utool)
@@ -88,20 +98,26 @@ def _open_loop(exp: Experiment, model: ControllerModel, utool: int, T_C_T: Array
 def open_loop_models(
     cell: SimCell, run: CalibrationRun
 ) -> dict[str, tuple[ControllerModel, Array]]:
-    """The two models a controller can move with, each with its tool frame ``T_F_T``: the
-    nominal arm with its base fitted to the calibration's measurements and the tool as
-    designed; the calibrated arm with the TCP where the calibrated point puts it (the tool's
-    rotation, invisible to position measurements, as designed)."""
+    """The two models a controller can move with, each with a tool frame ``T_F_P`` at the
+    calibration's point in UT1's rotation as taught: the nominal arm (its base fitted to the
+    calibration's measurements) with the point where UT1 as taught puts it; the calibrated arm
+    with the point where the calibration puts it."""
     T_C_B = closed_form_start(run.nominal, run.poses).chain.T_ref_1 @ invert_transform(
         run.nominal.T_B_1
     )
-    nominal = ControllerModel(cell.nominal, T_C_B, tool_point(cell)[1])
+    UT1 = cell.controller.utools[1]
+    T_T_P = point_frame(cell)
+    nominal = ControllerModel(cell.nominal, T_C_B, (UT1 @ T_T_P)[:3, 3])
     calibrated = controller_model(cell.nominal, run.nominal, run.identification.model)
-    T_F_T = cell.spec.tool.T_F_T
-    c_T = np.asarray(cell.spec.model("tool").points.mean(axis=0))  # the point, in T
-    T_F_T_cal = T_F_T.copy()
-    T_F_T_cal[:3, 3] = calibrated.p_F - T_F_T[:3, :3] @ c_T
-    return {"nominal": (nominal, T_F_T.copy()), "calibrated": (calibrated, T_F_T_cal)}
+    T_F_P_cal = UT1 @ T_T_P
+    T_F_P_cal[:3, 3] = calibrated.p_F
+    return {"nominal": (nominal, UT1 @ T_T_P), "calibrated": (calibrated, T_F_P_cal)}
+
+
+def point_frame(cell: SimCell) -> Array:
+    """``T_T_P``: the calibration's point (the centroid of the tool's targets) in T, with T's
+    rotation."""
+    return make_transform(np.eye(3), cell.spec.model("tool").points.mean(axis=0))
 
 
 def compare(
@@ -129,7 +145,13 @@ def compare(
     settings, facts = resolved_settings(cell.spec, "dpm", "paper", None)
     targets = desired_poses(exp, poses, np.random.default_rng([seed, 5]))
     T_C_B = cell.tracker.T_C_B
-    errs: dict[str, list[tuple[float, float]]] = {"uncalibrated": [], "calibrated": [], "dpc": []}
+    errs: dict[str, list[tuple[float, float]]] = {
+        "uncalibrated": [],
+        "calibrated": [],
+        "dpc": [],
+        "dpc, against the pose taught": [],
+    }
+    T_T_P = point_frame(cell)
     converged = 0
     for k, T_B_Td in enumerate(targets):
         if stop is not None and stop.is_set():
@@ -138,17 +160,20 @@ def compare(
         link.select_frames(1, 1)
         jog_to(cell, link, T_B_Td, accuracy=JOG)  # the operator puts the tool there ...
         exp.teach()  # ... and teaches it for DPC
-        T_C_Td = T_C_B @ T_B_Td
-        _open_loop(exp, calibrated, UT_CALIBRATED, T_C_Td)
-        errs["calibrated"].append(_errors(exp, T_B_Td))
-        _open_loop(exp, nominal, UT_NOMINAL, T_C_Td)
-        errs["uncalibrated"].append(_errors(exp, T_B_Td))
+        T_C_Pd = T_C_B @ T_B_Td @ T_T_P  # the point where the desired pose puts it
+        _open_loop(exp, calibrated, UT_CALIBRATED, T_C_Pd)
+        errs["calibrated"].append(_errors(exp, T_B_Td, T_T_P))
+        _open_loop(exp, nominal, UT_NOMINAL, T_C_Pd)
+        errs["uncalibrated"].append(_errors(exp, T_B_Td, T_T_P))
         cell.controller.load_model(nominal_arm)
         link.select_frames(1, 1)
         result = exp.correct(settings, facts)
         converged += bool(result.converged)
+        errs["dpc"].append(_errors(exp, T_B_Td))
         e = exp.true_error()  # against the taught pose, as the paper's TriCal reads it
-        errs["dpc"].append((float(np.linalg.norm(e[:3])), float(np.abs(e[3:]).max())))
+        errs["dpc, against the pose taught"].append(
+            (float(np.linalg.norm(e[:3])), float(np.abs(e[3:]).max()))
+        )
         if progress is not None:
             progress(k + 1, poses)
     methods = [
