@@ -110,8 +110,9 @@ def paper_repeatability(readings: ArrayLike) -> PaperRepeatability:
 
     ``L_i = |E_i|``, ``L̄ = mean L_i``, ``S_L = std(L_i, N − 1)``, ``RP = L̄ + 3 S_L``. The
     indicators are zeroed at the first visit, so the distances are taken from that visit, not
-    from the barycentre as ISO 9283 does (see ``pose_characteristics``); the first row, usually
-    zero, counts as one of the N readings.
+    from the barycentre as ISO 9283 does (see ``pose_characteristics``). Every row given counts:
+    pass the readings of the visits after the zeroing one (as `engine.sim.repeatability` does),
+    or include the zeroing visit's zero row if it is to count.
 
     Args:
         readings: Indicator readings E_x, E_y, E_z [m] of each visit, (N, 3), N ≥ 2.
