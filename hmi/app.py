@@ -7,6 +7,7 @@ into session commands. One browser at a time holds control; E-STOP works from ev
 
 from __future__ import annotations
 
+import faulthandler
 import signal
 import threading
 import time
@@ -295,6 +296,9 @@ def serve(
     server = viser.ViserServer(host=host, port=port, verbose=False)
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    # A process that will not stop can be asked where it is: SIGUSR1 prints every thread's
+    # stack to stderr (the end-to-end test does so before it gives up on a shutdown).
+    faulthandler.register(signal.SIGUSR1, all_threads=True)
     try:
         hmi = Hmi(server, session)
         actual = server.get_port()

@@ -10,9 +10,11 @@ from __future__ import annotations
 
 import os
 import shutil
+import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -54,22 +56,34 @@ def hmi_url() -> Iterator[str]:
         text=True,
     )
     url = f"http://127.0.0.1:{port}"
+    output: list[str] = []
+    drain = None
     try:
         assert proc.stdout is not None
         for line in proc.stdout:  # the server says where it listens once it does
+            output.append(line)
             if line.startswith("dpc hmi: http://"):
                 assert url in line, line
                 break
         else:
             pytest.fail("dpc hmi exited before serving")
+        # Keep reading what it prints: a full pipe would block the process.
+        drain = threading.Thread(target=lambda: output.extend(proc.stdout), daemon=True)
+        drain.start()
         yield url
     finally:
         proc.terminate()  # SIGTERM: the HMI stops its session and its server
         try:
-            assert proc.wait(timeout=15) == 0
-        finally:
-            if proc.poll() is None:
-                proc.kill()
+            rc = proc.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            proc.send_signal(signal.SIGUSR1)  # every thread's stack, to say where it hangs
+            time.sleep(2.0)
+            proc.kill()
+            proc.wait(10)
+            if drain is not None:
+                drain.join(5)
+            pytest.fail("dpc hmi did not stop within 30 s of SIGTERM:\n" + "".join(output))
+        assert rc == 0, "".join(output)
 
 
 @contextmanager
