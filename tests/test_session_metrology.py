@@ -25,6 +25,17 @@ def _done(s: Session, timeout: float = 120.0):
     return s.snapshot()
 
 
+def _progressed(s: Session, n: int, timeout: float = 30.0) -> None:
+    """Wait until the running command reports ``n`` steps done."""
+    t_end = time.monotonic() + timeout
+    while time.monotonic() < t_end:
+        p = s.snapshot().progress
+        if p is not None and p[1] >= n:
+            return
+        time.sleep(0.005)
+    raise AssertionError(f"no progress to {n} within {timeout} s")
+
+
 def test_the_paper_repeatability_test_from_a_session(session: Session) -> None:
     session.run_repeatability("paper", 10)
     snap = _done(session)
@@ -132,12 +143,7 @@ def test_an_estop_during_a_calibration_keeps_the_poses_measured() -> None:
     s = Session(seed=0, realtime=True, speed=20.0)
     try:
         s.run_calibration(40, 15, frames=10)
-        t_end = time.monotonic() + 30
-        while time.monotonic() < t_end:
-            p = s.snapshot().progress
-            if p is not None and p[1] >= 3:
-                break
-            time.sleep(0.005)
+        _progressed(s, 3)
         s.estop()
         assert s.wait_idle(30)
         snap = s.snapshot()
@@ -173,12 +179,7 @@ def test_repeatability_requests_are_checked_and_one_runs_at_a_time() -> None:
         s.run_repeatability("paper", 30)
         with pytest.raises(SessionBusy, match="Calibration refused: the cell is busy"):
             s.run_calibration(40, 15)
-        t_end = time.monotonic() + 30
-        while time.monotonic() < t_end:  # a few visits in real time, then Stop
-            p = s.snapshot().progress
-            if p is not None and p[1] >= 3:
-                break
-            time.sleep(0.01)
+        _progressed(s, 3)  # a few visits in real time, then Stop
         s.stop()
         assert s.wait_idle(30)
         rec = s.snapshot().metrology["repeatability"]["paper"]
