@@ -57,8 +57,9 @@ def test_the_iso_cube_is_centred_where_the_robot_stands_and_reachable() -> None:
     cell = SimCell("lrmate200ic", seed=0)
     link = SimRobotLink(cell)
     here = link.read_pose()
-    _, side, poses = iso_cube(cell)
+    T_U_cube, side, poses = iso_cube(cell)
     assert 0.1 <= side <= 0.4
+    np.testing.assert_allclose(T_U_cube[:3, :3], np.eye(3))  # edges along U's axes
     np.testing.assert_allclose(poses[0], here, atol=1e-12)
     p = poses[:, :3, 3] - here[:3, 3]
     np.testing.assert_allclose(p[1] + p[3], 0.0, atol=1e-12)

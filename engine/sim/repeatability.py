@@ -124,16 +124,17 @@ class IsoTest:
 
 
 def iso_cube(cell: SimCell) -> tuple[Array, float, Array]:
-    """The largest cube (of `CUBE_SIDES`) centred where the robot stands, with the tool's
-    orientation there, whose five poses the arm reaches and the tracker sees: its frame in U,
-    its side and the poses P1 … P5 (T_U_T)."""
+    """The largest cube (of `CUBE_SIDES`) centred where the robot stands, its edges along the
+    user frame's axes, whose five poses (the tool's orientation as it stands) the arm reaches
+    and the tracker sees: its frame in U, its side and the poses P1 … P5 (T_U_T)."""
     link = SimRobotLink(cell)
     P = link.read_pose()
     view = ViewPredictor(cell.spec, cell.nominal)
     ctl = cell.controller
     T_B_U, T_F_T = ctl.uframes[ctl.uframe], ctl.utools[ctl.utool]
+    cube = make_transform(np.eye(3), P[:3, 3])  # edges along the user frame's axes
     for side in CUBE_SIDES:
-        poses = [make_transform(P[:3, :3], p) for p in cube_positions(P, float(side))]
+        poses = [make_transform(P[:3, :3], p) for p in cube_positions(cube, float(side))]
         if any(link.check_reach(T) or link.check_reach(_above(T, AWAY)) for T in poses):
             continue
         try:
@@ -141,7 +142,7 @@ def iso_cube(cell: SimCell) -> tuple[Array, float, Array]:
         except IkFailure:
             continue
         if all(view.visible(qk) >= 6 for qk in q):
-            return P, float(side), np.array(poses)
+            return cube, float(side), np.array(poses)
     raise CalibrationError("no test cube of 0.1 m or more is reachable and in the tracker's view")
 
 
