@@ -21,6 +21,7 @@ import time
 import numpy as np
 import viser
 
+from engine.bench.sim import cpu_reference
 from engine.session import Session
 from hmi.app import Hmi
 
@@ -108,4 +109,7 @@ def bench_hmi(args: argparse.Namespace) -> dict:
         "hmi_cpu_share_of_one_core": round((cpu - engine) / wall, 3),
         "engine_cpu_share_of_one_core": round(engine / wall, 3),
         "targets": {"scene_hz": ">= 20", "plots_hz": ">= 10", "hmi_cpu": "<= 0.25"},
+        # The machine's speed at the time (a fixed pure-Python loop, `dpc bench sim`'s): the
+        # CPU shares scale with it (0.028 s on a quiet machine of this kind).
+        "cpu_reference_s": round(cpu_reference(), 4),
     }
