@@ -8,7 +8,8 @@ import pytest
 
 from engine.calibration.chain import chain_geometry, position_only
 from engine.calibration.identify import PoseSet, identify
-from engine.calibration.study import point_F, run_study
+from engine.calibration.plan import measured_point
+from engine.calibration.study import run_study
 from engine.errors import CalibrationError
 
 SIGMA = 25e-6  # [m] per axis, the reference study's noise
@@ -69,7 +70,7 @@ def test_the_standard_errors_match_the_monte_carlo_spread() -> None:
 
 
 def test_too_few_poses_are_refused(lrmate, lrmate_spec) -> None:
-    nominal = chain_geometry(lrmate, point_F(lrmate_spec))
+    nominal = chain_geometry(lrmate, measured_point(lrmate_spec)[1])
     q = np.zeros((9, 6))
     with pytest.raises(CalibrationError, match="at least 10 poses"):
         identify(nominal, PoseSet(q, q, np.zeros((9, 3))), position_only())

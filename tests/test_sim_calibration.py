@@ -12,11 +12,11 @@ import pytest
 
 from engine.calibration.chain import position_only
 from engine.calibration.measure import MeasureSettings, filtered, measure_poses
-from engine.calibration.plan import ViewPredictor, plan_configurations
+from engine.calibration.plan import ViewPredictor, measured_point, plan_configurations
 from engine.cell.description import CellSpec
 from engine.errors import CalibrationError, RobotError
 from engine.robot.joints import fanuc_to_urdf
-from engine.sim.calibration import calibrate, measure_cell, tool_point
+from engine.sim.calibration import calibrate, measure_cell
 from engine.sim.cell import SimCell
 from engine.sim.links import SimRobotLink, SimTrackerStream
 from engine.tracker.frame import MIN_TARGETS
@@ -101,7 +101,7 @@ def test_stop_keeps_what_was_measured() -> None:
         if k == 3:
             stop.set()
 
-    p_M, _ = tool_point(cell)
+    p_M, _ = measured_point(cell.spec)
     m = measure_poses(
         SimRobotLink(cell),
         SimTrackerStream(cell),
@@ -117,7 +117,7 @@ def test_stop_keeps_what_was_measured() -> None:
 def test_a_pose_where_the_tool_is_hidden_is_skipped_with_the_reason() -> None:
     cell = SimCell("lrmate200ic", seed=0)
     away = np.radians([[0.0, 0.0, 0.0, 0.0, -30.0, 180.0]])  # the targets turned away
-    p_M, _ = tool_point(cell)
+    p_M, _ = measured_point(cell.spec)
     m = measure_poses(
         SimRobotLink(cell), SimTrackerStream(cell), away, p_M, MeasureSettings(frames=10)
     )

@@ -28,7 +28,7 @@ import pinocchio as pin
 from numpy.typing import NDArray
 
 from engine.errors import CalibrationError
-from engine.geometry import exp_so3, invert_transform, log_so3, make_transform
+from engine.geometry import exp_so3, invert_transform, log_so3, make_transform, rot_x, rot_y
 from engine.robot.model import ArmModel
 
 Array = NDArray[np.float64]
@@ -208,30 +208,15 @@ def _link_params(X_prev: Array, X: Array, hayati: bool) -> tuple[float, float, f
     M = invert_transform(X_prev) @ X
     R, o = M[:3, :3], M[:3, 3]
     zi = R[:, 2]
+    alpha = float(np.arctan2(-zi[1], zi[2]))
     if hayati:
         # R = Rx(α) Ry(β) Rz(θ): z column = (sin β, −sin α cos β, cos α cos β).
         beta = float(np.arcsin(np.clip(zi[0], -1.0, 1.0)))
-        alpha = float(np.arctan2(-zi[1], zi[2]))
-        Rxy = make_transform(np.eye(3), np.zeros(3))
-        Rxy[:3, :3] = _rx(alpha) @ _ry(beta)
-        Rz = Rxy[:3, :3].T @ R
-        theta = float(np.arctan2(Rz[1, 0], Rz[0, 0]))
-        return alpha, float(o[0]), beta, theta, 0.0
-    alpha = float(np.arctan2(-zi[1], zi[2]))
-    Rz = _rx(alpha).T @ R
-    theta = float(np.arctan2(Rz[1, 0], Rz[0, 0]))
-    d = float((_rx(alpha).T @ o)[2])
-    return alpha, float(o[0]), 0.0, theta, d
-
-
-def _rx(a: float) -> Array:
-    c, s = np.cos(a), np.sin(a)
-    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
-
-
-def _ry(a: float) -> Array:
-    c, s = np.cos(a), np.sin(a)
-    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+        Rz = (rot_x(alpha) @ rot_y(beta)).T @ R
+        return alpha, float(o[0]), beta, float(np.arctan2(Rz[1, 0], Rz[0, 0])), 0.0
+    Rz = rot_x(alpha).T @ R
+    d = float((rot_x(alpha).T @ o)[2])
+    return alpha, float(o[0]), 0.0, float(np.arctan2(Rz[1, 0], Rz[0, 0])), d
 
 
 @dataclass(frozen=True)
@@ -270,7 +255,7 @@ def chain_geometry(
     P_B = arm.fk(q0) @ np.append(p_F, 1.0)
     x[_T0:] = (invert_transform(X6) @ P_B)[:3]
     if compliance is not None:
-        x[_J0 + 5 :: len(JOINT_FIELDS)][:N_JOINTS] = compliance
+        x[_J0 + 5 : _T0 : len(JOINT_FIELDS)] = compliance
     return ChainGeometry(X, x)
 
 
@@ -327,13 +312,8 @@ class Chain:
         per_joint = []
         for i in range(N_JOINTS):
             alpha, a, beta, theta, d, c = x[_J0 + 6 * i : _J0 + 6 * i + 6]
-            A = np.eye(4)
-            A[:3, :3] = _rx(alpha)
-            A[:3, 3] = _rx(alpha) @ np.array([a, 0.0, 0.0])
-            Y = X @ A  # after Rx(α) Tx(a): β acts about its y
-            Bm = np.eye(4)
-            Bm[:3, :3] = _ry(beta)
-            Z = Y @ Bm  # θ acts about its z
+            Y = X @ make_transform(rot_x(alpha), [a, 0.0, 0.0])  # Rx(α) Tx(a): β about its y
+            Z = Y @ make_transform(rot_y(beta), np.zeros(3))  # θ acts about its z
             ang = q[:, i] + theta - c * tau[:, i]
             ca, sa = np.cos(ang), np.sin(ang)
             Rz = np.zeros((m, 4, 4))

@@ -18,7 +18,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
-from engine.calibration.chain import _J0, _T0, N_JOINTS, ChainGeometry
+from engine.calibration.chain import _T0, N_JOINTS, ChainGeometry
 from engine.calibration.identify import Calibrated
 from engine.geometry import invert_transform
 from engine.robot.model import ArmModel
@@ -26,28 +26,13 @@ from engine.robot.model import ArmModel
 Array = NDArray[np.float64]
 
 
-def _rz(a: float) -> Array:
-    c, s = np.cos(a), np.sin(a)
-    T = np.eye(4)
-    T[:2, :2] = [[c, -s], [s, c]]
-    return T
-
-
 def chain_frames_at_zero(calibrated: Calibrated) -> Array:
-    """(6, 4, 4) the chain's frames X_i at q = 0 in the measuring frame, after each joint's
-    θ and d (the frame that carries link i)."""
-    x = calibrated.params
-    q = np.zeros((1, N_JOINTS))
-    _, per_joint = calibrated.chain.frames(x, q, np.zeros((1, N_JOINTS)))
-    out = np.empty((N_JOINTS, 4, 4))
-    for i, (_X, _Y, Z) in enumerate(per_joint):
-        theta, d = x[_J0 + 6 * i + 3], x[_J0 + 6 * i + 4]
-        out[i] = (
-            Z[0]
-            @ _rz(theta)
-            @ np.array([[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, d], [0, 0, 0, 1]], dtype=float)
-        )
-    return out
+    """(6, 4, 4) the chain's frames X_1 … X_6 at q = 0 in the measuring frame (each after its
+    joint's θ and d: the frame that carries link i)."""
+    zero = np.zeros((1, N_JOINTS))
+    X6, per_joint = calibrated.chain.frames(calibrated.params, zero, zero)
+    # Each joint's first frame is the previous joint's X: X_1 … X_5, then X_6.
+    return np.array([X[0] for X, _, _ in per_joint[1:]] + [X6[0]])
 
 
 def _joint_frames_B(arm: ArmModel) -> Array:
@@ -69,6 +54,13 @@ class ControllerModel:
     arm: ArmModel
     T_C_B: Array
     p_F: Array
+
+    def tool_frame(self, T_F_T: Array, p_T: Array) -> Array:
+        """``T_F_T`` (its rotation kept) moved so that the point ``p_T`` (in T: the
+        calibration's point) is where the calibration puts it in F."""
+        out = np.array(T_F_T, dtype=np.float64)
+        out[:3, 3] = self.p_F - out[:3, :3] @ p_T
+        return out
 
 
 def controller_model(

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from engine.cell.description import CellSpec
+from engine.cell.description import CellSpec, ModelSpec
 from engine.errors import CalibrationError
 from engine.geometry import invert_transform
 from engine.robot.joints import fanuc_to_urdf
@@ -47,14 +47,28 @@ class Plan:
         return fanuc_to_urdf(self.joints)
 
 
+def tool_model(spec: CellSpec) -> ModelSpec:
+    """The target model on the cell's tool: what the calibration measures."""
+    tool = next((m for m in spec.models if m.attached_to == "tool"), None)
+    if tool is None:
+        raise CalibrationError("the cell has no target model on the tool to measure")
+    return tool
+
+
+def measured_point(spec: CellSpec) -> tuple[Array, Array]:
+    """The calibration's point, in T and in F as the designed tool puts it: the centroid of
+    the tool's targets, where the C-Track puts a model's frame. It is 38 mm off the J6 axis on
+    the LR Mate's tool; on the axis two parameters would be lost (rank 25)."""
+    p_T = np.asarray(tool_model(spec).points.mean(axis=0))
+    return p_T, np.asarray((spec.tool.T_F_T @ np.append(p_T, 1.0))[:3])
+
+
 class ViewPredictor:
     """Whether the tracker will see the tool's targets with the arm at given joint values,
     from the nominal arm and tool and the tracker's placement (no truth)."""
 
     def __init__(self, spec: CellSpec, arm: ArmModel) -> None:
-        tool = next((m for m in spec.models if m.attached_to == "tool"), None)
-        if tool is None:
-            raise CalibrationError("the cell has no target model on the tool to measure")
+        tool = tool_model(spec)
         t = spec.tracker
         self.arm = arm
         self.spec = spec

@@ -30,6 +30,7 @@ from engine.calibration.observability import (
     select_d_optimal,
     select_random,
 )
+from engine.calibration.plan import measured_point
 from engine.cell.description import CellSpec, load_cell
 from engine.geometry import invert_transform, log_so3
 from engine.robot.accuracy import random_configurations
@@ -38,8 +39,6 @@ from engine.robot.truth import TrueArm, add_payload
 
 Array = NDArray[np.float64]
 
-# The measured point in the tool's target frame: their centroid, where the C-Track puts a
-# model's frame, 38 mm off the J6 axis on the LR Mate's tool (on the axis the rank drops to 25).
 CANDIDATES = 800
 SELECTED = 100
 
@@ -49,13 +48,6 @@ def gravity_arm(spec: CellSpec, nominal: ArmModel) -> ArmModel:
     return nominal.with_model(
         add_payload(pin.Model(nominal.model), spec.payload_mass, spec.payload_com_F)
     )
-
-
-def point_F(spec: CellSpec) -> Array:
-    """The calibration's point in F: the centroid of the tool model's targets."""
-    tool = next(m for m in spec.models if m.attached_to == "tool")
-    c = np.append(np.asarray(tool.points).mean(axis=0), 1.0)
-    return np.asarray((spec.tool.T_F_T @ c)[:3])
 
 
 def true_parameters(
@@ -145,7 +137,7 @@ def run_study(
     q = random_configurations(nominal_arm, candidates, rng_q)
     loaded = gravity_arm(spec, nominal_arm)
     tau = np.array([loaded.gravity(qi) for qi in q])
-    p_F = point_F(spec)
+    _, p_F = measured_point(spec)
     T_C_B = invert_transform(spec.tracker.T_B_C)
     p_h = np.append(p_F, 1.0)
     true_points = np.array([(T_C_B @ truth.fk(qi) @ p_h)[:3] for qi in q])

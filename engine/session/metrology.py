@@ -16,6 +16,7 @@ import numpy as np
 from engine.calibration.chain import position_only
 from engine.calibration.export import controller_model
 from engine.calibration.measure import Measurement, MeasureSettings
+from engine.calibration.plan import measured_point
 from engine.errors import CalibrationError, InputError
 from engine.sim.calibration import CalibrationRun, calibrate, measure_cell
 from engine.sim.experiment import Experiment
@@ -181,9 +182,7 @@ class Metrology:
             )
         cm = controller_model(cell.nominal, run.nominal, run.identification.model)
         taught = self._taught_tool if self._taught_tool is not None else ctl.utools[1].copy()
-        T_F_T = taught.copy()
-        c_T = np.asarray(cell.spec.model("tool").points.mean(axis=0))  # the point, in T
-        T_F_T[:3, 3] = cm.p_F - T_F_T[:3, :3] @ c_T
+        T_F_T = cm.tool_frame(taught, measured_point(cell.spec)[0])
         ctl.load_model(cm.arm)
         exp.link.set_tool_frame(1, T_F_T)
         self._taught_tool = taught

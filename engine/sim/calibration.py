@@ -27,7 +27,7 @@ from engine.calibration.observability import (
     select_d_optimal,
     select_random,
 )
-from engine.calibration.plan import plan_configurations
+from engine.calibration.plan import measured_point, plan_configurations
 from engine.calibration.study import gravity_arm
 from engine.dpc.loop import StopRequest, wait_until
 from engine.errors import CalibrationError
@@ -39,17 +39,7 @@ Array = NDArray[np.float64]
 HOME_REGISTER = 21
 CANDIDATES = 800  # the paper's configurations ...
 SELECTED = 100  # ... and those chosen by observability; the rest validate
-HISTOGRAM_BIN = 0.010e-3 * 2  # [m] 0.02 mm bins, as fine as the paper's Figure 6 reads
-
-
-def tool_point(cell: SimCell) -> tuple[Array, Array]:
-    """The measured point: in the tool model's frame (the centroid of its targets, where the
-    C-Track puts a model's frame) and in F as the nominal tool puts it. It is 38 mm off the
-    J6 axis on the LR Mate's tool; on the axis two parameters would be lost (rank 25)."""
-    tool = next(m for m in cell.spec.models if m.attached_to == "tool")
-    p_M = np.asarray(tool.points.mean(axis=0))
-    p_F = (cell.spec.tool.T_F_T @ np.append(p_M, 1.0))[:3]
-    return p_M, np.asarray(p_F)
+HISTOGRAM_BIN = 0.02e-3  # [m] 0.02 mm bins, as fine as the paper's Figure 6 reads
 
 
 def measure_cell(
@@ -66,7 +56,7 @@ def measure_cell(
     """Plan ``n`` configurations the tracker sees and measure them on the cell (from the
     plan's index ``first``), with the simulation's true point recorded beside each."""
     plan = plan_configurations(cell.spec, cell.nominal, n, np.random.default_rng(seed))
-    p_M, _ = tool_point(cell)
+    p_M, _ = measured_point(cell.spec)
     p_h = np.append(p_M, 1.0)
     T_C_B = cell.tracker.T_C_B
 
@@ -191,7 +181,7 @@ def calibrate(
             "validate"
         )
     free = free if free is not None else position_only()
-    _, p_F = tool_point(cell)
+    _, p_F = measured_point(cell.spec)
     nominal = chain_geometry(cell.nominal, p_F)
     poses = pose_set(cell, measurement)
     start = closed_form_start(nominal, poses)  # the base as the nominal model sees it

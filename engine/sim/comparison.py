@@ -27,6 +27,7 @@ from numpy.typing import NDArray
 
 from engine.calibration.export import ControllerModel, controller_model
 from engine.calibration.identify import closed_form_start
+from engine.calibration.plan import measured_point
 from engine.dpc.loop import StopRequest
 from engine.geometry import invert_transform, make_transform, pose_error
 from engine.geometry.transforms import exp_so3
@@ -105,19 +106,19 @@ def open_loop_models(
     T_C_B = closed_form_start(run.nominal, run.poses).chain.T_ref_1 @ invert_transform(
         run.nominal.T_B_1
     )
-    UT1 = cell.controller.utools[1]
-    T_T_P = point_frame(cell)
-    nominal = ControllerModel(cell.nominal, T_C_B, (UT1 @ T_T_P)[:3, 3])
+    T_F_P = cell.controller.utools[1] @ point_frame(cell)  # the point as UT1 puts it
+    nominal = ControllerModel(cell.nominal, T_C_B, T_F_P[:3, 3])
     calibrated = controller_model(cell.nominal, run.nominal, run.identification.model)
-    T_F_P_cal = UT1 @ T_T_P
-    T_F_P_cal[:3, 3] = calibrated.p_F
-    return {"nominal": (nominal, UT1 @ T_T_P), "calibrated": (calibrated, T_F_P_cal)}
+    return {
+        "nominal": (nominal, T_F_P),
+        "calibrated": (calibrated, calibrated.tool_frame(T_F_P, np.zeros(3))),
+    }
 
 
 def point_frame(cell: SimCell) -> Array:
     """``T_T_P``: the calibration's point (the centroid of the tool's targets) in T, with T's
     rotation."""
-    return make_transform(np.eye(3), cell.spec.model("tool").points.mean(axis=0))
+    return make_transform(np.eye(3), measured_point(cell.spec)[0])
 
 
 def compare(
