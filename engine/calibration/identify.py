@@ -14,7 +14,6 @@ from numpy.typing import NDArray
 from scipy.optimize import least_squares
 
 from engine.calibration.chain import (
-    INDEX,
     NAMES,
     RESIDUAL_UNIT,
     Chain,
@@ -22,7 +21,14 @@ from engine.calibration.chain import (
     FreeSet,
     scales,
 )
-from engine.calibration.observability import observability, scaled, unidentifiable
+from engine.calibration.observability import (
+    Selection,
+    observability,
+    scaled,
+    select_d_optimal,
+    select_random,
+    unidentifiable,
+)
 from engine.errors import CalibrationError
 from engine.geometry import register
 
@@ -86,7 +92,6 @@ class Identification:
         std_errors: (k,) standard error of each free parameter [SI], σ̂²(JᵀJ)⁻¹.
         covariance: (k, k) their covariance [SI].
         sigma: Estimated noise per coordinate, √(2·cost / (3m − k)) [m].
-        rms_start, rms: RMS residual distance per pose before and after [m].
         rank: Numerical rank of the scaled Jacobian at the solution (k when identifiable).
         condition: Its condition number.
         iterations: Function evaluations of the solver.
@@ -99,8 +104,6 @@ class Identification:
     std_errors: Array
     covariance: Array
     sigma: float
-    rms_start: float
-    rms: float
     rank: int
     condition: float
     iterations: int
@@ -164,13 +167,12 @@ def identify(nominal: ChainGeometry, poses: PoseSet, free: FreeSet) -> Identific
         J = chain.jacobian(full(z), poses.q, poses.tau, free.indices)
         return np.asarray(-scaled(J, free.indices).reshape(3 * m, k))
 
-    r0 = residuals(np.zeros(k))
     fit = least_squares(
         residuals, np.zeros(k), jac=jacobian, method="lm", xtol=1e-15, ftol=1e-15, gtol=1e-15
     )
     x = full(fit.x)
     Js = fit.jac  # scaled, at the solution
-    s = np.linalg.svd(Js, compute_uv=False)
+    at_solution = observability(Js.reshape(m, 3, k))
     sigma2 = 2.0 * float(fit.cost) / (3 * m - k)  # [mm²]
     cov_scaled = sigma2 * np.linalg.inv(Js.T @ Js)
     cov = cov_scaled * np.outer(unit, unit)  # SI
@@ -182,22 +184,50 @@ def identify(nominal: ChainGeometry, poses: PoseSet, free: FreeSet) -> Identific
         std_errors=np.sqrt(np.diag(cov)),
         covariance=cov,
         sigma=math.sqrt(sigma2) * RESIDUAL_UNIT,
-        rms_start=_rms_distance(r0) * RESIDUAL_UNIT,
-        rms=_rms_distance(fit.fun) * RESIDUAL_UNIT,
-        rank=int((s > 1e-8 * s[0]).sum()),
-        condition=float(s[0] / s[-1]),
+        rank=at_solution.rank,
+        condition=at_solution.condition,
         iterations=int(fit.nfev),
         seconds=time.perf_counter() - t0,
     )
 
 
-def _rms_distance(r: Array) -> float:
-    return math.sqrt(float(r @ r) / (len(r) // 3))
+@dataclass(frozen=True)
+class SelectedFit:
+    """A calibration from candidate poses: which were chosen, how observable, the fit.
+
+    Attributes:
+        jacobians: (N, 3, k) the scaled Jacobian of every candidate at the closed-form start.
+        selection: The D-optimal choice (`select_d_optimal`).
+        o1_random: O1 of as many candidates drawn at random, for comparison.
+        held_out: The candidates not chosen: the validation set.
+        identification: The fit on the chosen ones.
+    """
+
+    jacobians: Array
+    selection: Selection
+    o1_random: float
+    held_out: NDArray[np.intp]
+    identification: Identification
 
 
-def parameter_index(name: str) -> int:
-    """Position of a named parameter in the 45-vector (``J2.alpha``, ``base.x``, ``tool.z``)."""
-    try:
-        return INDEX[name]
-    except KeyError:
-        raise CalibrationError(f"unknown parameter {name!r}; known: {', '.join(NAMES)}") from None
+def select_and_identify(
+    nominal: ChainGeometry,
+    poses: PoseSet,
+    selected: int,
+    free: FreeSet,
+    rng: np.random.Generator,
+) -> SelectedFit:
+    """Choose ``selected`` of ``poses`` by D-optimality on the Jacobian at the closed-form
+    start (what the nominal model knows before calibrating), identify ``free`` on them, and
+    keep the others for validation."""
+    start = closed_form_start(nominal, poses)
+    Js = scaled(start.chain.jacobian(start.params, poses.q, poses.tau, free.indices), free.indices)
+    sel = select_d_optimal(Js, selected)
+    rnd = select_random(len(poses), selected, rng)
+    return SelectedFit(
+        jacobians=Js,
+        selection=sel,
+        o1_random=observability(Js[list(rnd)]).o1,
+        held_out=np.setdiff1d(np.arange(len(poses)), sel.indices),
+        identification=identify(nominal, poses.subset(sel.indices), free),
+    )

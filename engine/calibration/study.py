@@ -23,16 +23,10 @@ from engine.calibration.chain import (
     kind,
     position_only,
 )
-from engine.calibration.identify import Identification, PoseSet, identify
-from engine.calibration.observability import (
-    o1_of,
-    scaled,
-    select_d_optimal,
-    select_random,
-)
+from engine.calibration.identify import Identification, PoseSet, select_and_identify
 from engine.calibration.plan import measured_point
 from engine.cell.description import CellSpec, load_cell
-from engine.geometry import invert_transform, log_so3
+from engine.geometry import invert_transform
 from engine.robot.accuracy import random_configurations
 from engine.robot.model import ArmModel
 from engine.robot.truth import TrueArm, add_payload
@@ -58,11 +52,7 @@ def true_parameters(
     g = chain_geometry(
         true_arm.arm, p_F, q0=true_arm.joint_offsets, compliance=true_arm.compliance, like=nominal
     )
-    x = g.params.copy()
-    T = T_C_B @ g.T_B_1
-    x[0:3] = T[:3, 3] - T_ref_1[:3, 3]
-    x[3:6] = log_so3(T[:3, :3] @ T_ref_1[:3, :3].T)
-    return x
+    return Chain(T_C_B @ g.T_B_1).rebased(g.params, T_ref_1)  # g's base part is zero
 
 
 def parameter_difference(a: Array, b: Array) -> Array:
@@ -144,12 +134,8 @@ def run_study(
     poses = PoseSet(q, tau, true_points + rng_noise.normal(0.0, sigma, true_points.shape))
     nominal = chain_geometry(nominal_arm, p_F)
     free = free if free is not None else position_only(compliance=fit_compliance)
-    chain = Chain(T_C_B @ nominal.T_B_1)
-    Js = scaled(chain.jacobian(nominal.params, q, tau, free.indices), free.indices)
-    sel = select_d_optimal(Js, selected)
-    rnd = select_random(candidates, selected, rng_random)
-    held = np.setdiff1d(np.arange(candidates), sel.indices)
-    ident = identify(nominal, poses.subset(sel.indices), free)
+    fit = select_and_identify(nominal, poses, selected, free, rng_random)
+    ident, held = fit.identification, fit.held_out
     model = ident.model
     x_true = true_parameters(truth, p_F, T_C_B, nominal, model.chain.T_ref_1)
     d = parameter_difference(model.params, x_true)[list(free.indices)]
@@ -159,10 +145,10 @@ def run_study(
         nominal=nominal,
         poses=poses,
         true_points=true_points,
-        selected=sel.indices,
-        o1_selected=sel.o1,
-        o1_random=o1_of(Js[list(rnd)]),
-        o1_curve=sel.o1_curve,
+        selected=fit.selection.indices,
+        o1_selected=fit.selection.o1,
+        o1_random=fit.o1_random,
+        o1_curve=fit.selection.o1_curve,
         held_out_truth=model.errors(held_poses, true_points[held]),
         held_out_measured=model.errors(held_poses),
         z_scores=d / ident.std_errors,

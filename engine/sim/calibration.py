@@ -17,15 +17,12 @@ from engine.calibration.identify import (
     Identification,
     PoseSet,
     closed_form_start,
-    identify,
+    select_and_identify,
 )
 from engine.calibration.measure import Measurement, MeasureSettings, measure_poses
 from engine.calibration.observability import (
     Observability,
     observability,
-    scaled,
-    select_d_optimal,
-    select_random,
 )
 from engine.calibration.plan import measured_point, plan_configurations
 from engine.calibration.study import gravity_arm
@@ -184,12 +181,8 @@ def calibrate(
     _, p_F = measured_point(cell.spec)
     nominal = chain_geometry(cell.nominal, p_F)
     poses = pose_set(cell, measurement)
-    start = closed_form_start(nominal, poses)  # the base as the nominal model sees it
-    Js = scaled(start.chain.jacobian(start.params, poses.q, poses.tau, free.indices), free.indices)
-    sel = select_d_optimal(Js, selected)
-    rnd = select_random(m, selected, np.random.default_rng(seed))
-    held = np.setdiff1d(np.arange(m), sel.indices)
-    ident = identify(nominal, poses.subset(sel.indices), free)
+    fit = select_and_identify(nominal, poses, selected, free, np.random.default_rng(seed))
+    ident, sel, held, Js = fit.identification, fit.selection, fit.held_out, fit.jacobians
     truth = measurement.truth_array()
     held_poses = poses.subset(held)
 
@@ -205,7 +198,7 @@ def calibrate(
         selected=sel.indices,
         held_out=held,
         o1_curve=sel.o1_curve,
-        o1_random=observability(Js[list(rnd)]).o1,
+        o1_random=fit.o1_random,
         observability_selected=observability(Js[list(sel.indices)]),
         observability_all=observability(Js),
         identification=ident,
