@@ -42,6 +42,17 @@ def number(value: object, what: str, lo: float, hi: float, unit: str = "") -> fl
     return x
 
 
+def whole(value: object, what: str, lo: int, hi: int) -> int:
+    """``value`` as a whole number within ``lo``..``hi`` (10.0 is 10; 10.5 is refused)."""
+    try:
+        x = float(value)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        x = math.nan
+    if isinstance(value, bool) or not math.isfinite(x) or not x.is_integer():
+        raise InputError(f"{what} = {value!r} invalid; allowed a whole number {lo} to {hi}")
+    return int(number(x, what, lo, hi))
+
+
 def axes(text: str, what: str, lo: float, hi: float) -> list[float]:
     """Six numbers (X, Y, Z, W, P, R) from ``text``: one number for all six, or six
     separated by commas or spaces."""
@@ -86,9 +97,7 @@ def settings_from_form(form: ControlForm, base: DpcSettings) -> DpcSettings:
     assert mode in MODES
     if form.filter not in FILTERS:
         raise InputError(f"filter {form.filter!r} invalid; allowed: {', '.join(FILTERS)}")
-    length = number(form.filter_length, "filter length", 1, 1000, "frames")
-    if length != int(length):
-        raise InputError(f"filter length = {form.filter_length!r} must be a whole number")
+    length = whole(form.filter_length, "filter length [frames]", 1, 1000)
     gains = PidGains(
         kp=axes(form.kp, "Kp", 0.0, KP_MAX),
         ki=axes(form.ki, "Ki [1/s]", 0.0, KI_MAX),
@@ -124,10 +133,7 @@ def options_from_form(
 
 def seed_from(value: object) -> int:
     """A run seed: a whole number 0 .. 2**31 - 1."""
-    x = number(value, "seed", 0, 2**31 - 1)
-    if x != int(x):
-        raise InputError(f"seed = {value!r} must be a whole number")
-    return int(x)
+    return whole(value, "seed", 0, 2**31 - 1)
 
 
 def move_from(xyz_mm: object, wpr_deg: object) -> list[float]:

@@ -9,27 +9,17 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from engine.calibration.measure import FILTERS
-from engine.errors import InputError
+from engine.calibration.measure import FILTERS, MAX_FRAMES
 from engine.session import Snapshot
+from engine.session.metrology import MAX_CANDIDATES, MAX_VISITS, MIN_SELECTED, MIN_VISITS
 from engine.session.session import CALIBRATION, REPEATABILITY
+from hmi.inputs import whole
 from hmi.panels import Mirror
 
 if TYPE_CHECKING:
     from hmi.app import Hmi
 
 TEST_LABELS = {"paper": "Paper (30 visits, TriCal)", "iso": "ISO 9283 (5 poses, cube)"}
-
-
-def _count(value: Any, what: str) -> int:
-    """A widget's number as the integer the engine asks for (10.0 is 10, 10.5 is refused)."""
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise InputError(f"{what} {value!r} is not a number") from None
-    if not v.is_integer():
-        raise InputError(f"{what} {value!r} invalid; allowed a whole number")
-    return int(v)
 
 
 def _progress(bar: Any, label: Any, snap: Snapshot, busy_name: str) -> None:
@@ -75,7 +65,7 @@ class RepeatabilityPanel:
         kinds = {label: kind for kind, label in TEST_LABELS.items()}
         self.app.session.run_repeatability(
             kinds[self.kind.value],
-            _count(self.count.value, "visits / cycles"),
+            whole(self.count.value, "visits / cycles", MIN_VISITS, MAX_VISITS),
             full_speed=bool(self.fast.value),
         )
 
@@ -169,17 +159,17 @@ class CalibrationPanel:
 
     def _start(self) -> None:
         self.app.session.run_calibration(
-            _count(self.candidates.value, "configurations"),
-            _count(self.selected.value, "poses to identify from"),
+            whole(self.candidates.value, "configurations", MIN_SELECTED + 1, MAX_CANDIDATES),
+            whole(self.selected.value, "poses to identify from", MIN_SELECTED, MAX_CANDIDATES),
             filter=self.filter.value,
-            frames=_count(self.frames.value, "frames per pose"),
+            frames=whole(self.frames.value, "frames per pose", 1, MAX_FRAMES),
             compliance=bool(self.compliance.value),
             full_speed=bool(self.fast.value),
         )
 
     def _identify(self) -> None:
         self.app.session.identify_calibration(
-            _count(self.selected.value, "poses to identify from"),
+            whole(self.selected.value, "poses to identify from", MIN_SELECTED, MAX_CANDIDATES),
             compliance=bool(self.compliance.value),
         )
 

@@ -21,6 +21,7 @@ from engine.robot.joints import fanuc_to_urdf
 Array = NDArray[np.float64]
 
 FILTERS = ("rms", "mean", "median")
+MAX_FRAMES = 1000  # tracker frames a pose, at most (34 s at 29 Hz)
 
 
 @dataclass(frozen=True)
@@ -45,9 +46,11 @@ class MeasureSettings:
 
     def check(self) -> MeasureSettings:
         if isinstance(self.frames, bool) or not isinstance(self.frames, int):
-            raise CalibrationError(f"frames {self.frames!r} invalid; allowed an integer 1..1000")
-        if not 1 <= self.frames <= 1000:
-            raise CalibrationError(f"frames {self.frames} invalid; allowed 1..1000")
+            raise CalibrationError(
+                f"frames {self.frames!r} invalid; allowed an integer 1..{MAX_FRAMES}"
+            )
+        if not 1 <= self.frames <= MAX_FRAMES:
+            raise CalibrationError(f"frames {self.frames} invalid; allowed 1..{MAX_FRAMES}")
         if self.filter not in FILTERS:
             raise CalibrationError(f"filter {self.filter!r} unknown; allowed {', '.join(FILTERS)}")
         if not 0.0 < self.speed_fraction <= 1.0:

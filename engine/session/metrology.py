@@ -25,6 +25,7 @@ from engine.sim.repeatability import iso_test, paper_test
 Progress = Callable[[int, int], None]
 
 REPEATABILITY_KINDS = ("paper", "iso")
+MIN_VISITS, MAX_VISITS = 2, 100  # of a repeatability test (visits or cycles)
 MAX_CANDIDATES = 2000
 MIN_SELECTED = 10  # ⌈27 / 3⌉ + 1: fewer poses cannot determine the 27 parameters
 

@@ -37,7 +37,13 @@ from engine.errors import DpcError, InputError
 from engine.geometry import pose_from_xyzwpr_mmdeg
 from engine.session.history import RunHistory, verdict
 from engine.session.live import LiveTrace
-from engine.session.metrology import REPEATABILITY_KINDS, Metrology, check_calibration_request
+from engine.session.metrology import (
+    MAX_VISITS,
+    MIN_VISITS,
+    REPEATABILITY_KINDS,
+    Metrology,
+    check_calibration_request,
+)
 from engine.session.snapshot import Event, Operator, Snapshot, take_snapshot
 from engine.sim.experiment import (
     TABLE1_INITIAL_ERROR,
@@ -732,8 +738,14 @@ class Session:
             raise InputError(
                 f"repeatability test {kind!r} unknown; allowed: {', '.join(REPEATABILITY_KINDS)}"
             )
-        if isinstance(count, bool) or not isinstance(count, int) or not 2 <= count <= 100:
-            raise InputError(f"visits or cycles {count!r} invalid; allowed an integer 2..100")
+        if (
+            isinstance(count, bool)
+            or not isinstance(count, int)
+            or not MIN_VISITS <= count <= MAX_VISITS
+        ):
+            raise InputError(
+                f"visits or cycles {count!r} invalid; allowed an integer {MIN_VISITS}..{MAX_VISITS}"
+            )
         self._check_no_alarm("Repeatability test")
 
         def job() -> str:

@@ -28,7 +28,7 @@ from numpy.typing import NDArray
 from engine.calibration.export import ControllerModel, controller_model
 from engine.calibration.identify import closed_form_start
 from engine.calibration.plan import measured_point
-from engine.dpc.loop import StopRequest
+from engine.dpc.loop import StopRequest, move_pr_and_wait
 from engine.geometry import invert_transform, make_transform, pose_error
 from engine.geometry.transforms import exp_so3
 from engine.sim.calibration import CalibrationRun, calibrate, measure_cell
@@ -87,13 +87,9 @@ def _errors(exp: Experiment, T_B_T: Array, T_T_P: Array | None = None) -> tuple[
 def _open_loop(exp: Experiment, model: ControllerModel, utool: int, T_C_T: Array) -> None:
     """Send the controller (with ``model``, tool frame ``utool``) to the pose ``T_C_T``
     through its base frame."""
-    link = exp.link
     exp.cell.controller.load_model(model.arm)
-    link.select_frames(UF_WORLD, utool)
-    link.write_pr(5, invert_transform(model.T_C_B) @ T_C_T)
-    link.move_pr(5, SPEED)
-    while not link.motion_done():
-        pass
+    exp.link.select_frames(UF_WORLD, utool)
+    move_pr_and_wait(exp.link, exp.stream, 5, invert_transform(model.T_C_B) @ T_C_T, SPEED)
 
 
 def open_loop_models(

@@ -160,28 +160,21 @@ def probe_workpiece_321(cell: SimCell, probe: SimProbe, stream: TrackerStream) -
     )
 
 
-def average_tracked(
-    stream: TrackerStream, model: str, frames: int, *, relative_to: str | None = None
-) -> NDArray[np.float64]:
-    """The average pose in C of ``model`` over the next ``frames`` frames that track it; with
-    ``relative_to``, its pose in that model's frame, frame by frame (dynamic referencing: the
-    tracker's drift, common to both, cancels).
+def average_tracked(stream: TrackerStream, model: str, frames: int) -> NDArray[np.float64]:
+    """The average pose in C of ``model`` over the next ``frames`` frames that track it.
 
     Raises:
-        TrackerError: A model is lost in more than half of twice that many frames.
+        TrackerError: The model is lost in more than half of twice that many frames.
     """
     poses: list[NDArray[np.float64]] = []
     reason = None
     for _ in range(2 * frames):
         frame = stream.next_frame()
         T = frame.pose(model)
-        ref = None if relative_to is None else frame.pose(relative_to)
         if T is None:
             reason = frame.models[model].lost_reason
-        elif relative_to is not None and ref is None:
-            model, reason = relative_to, frame.models[relative_to].lost_reason
         else:
-            poses.append(T if ref is None else invert_transform(ref) @ T)
+            poses.append(T)
             if len(poses) == frames:
                 return average_poses(np.array(poses))
     raise TrackerError(f"the {model} model is lost ({reason}): it cannot be measured here")

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from engine.calibration.plan import ViewPredictor
+from engine.calibration.plan import VISIBILITY_MARGIN, ViewPredictor
 from engine.dpc.loop import StopRequest, move_pr_and_wait, pause, wait_until
 from engine.errors import CalibrationError
 from engine.geometry import invert_transform, make_transform
@@ -29,6 +29,7 @@ from engine.robot.model import IkFailure
 from engine.sim.cell import SimCell
 from engine.sim.frames import average_tracked
 from engine.sim.links import SimRobotLink, SimTrackerStream
+from engine.tracker.frame import MIN_TARGETS
 
 Array = NDArray[np.float64]
 
@@ -141,7 +142,7 @@ def iso_cube(cell: SimCell) -> tuple[Array, float, Array]:
             q = [cell.nominal.ik(T_B_U @ T @ invert_transform(T_F_T), ctl.q_cmd) for T in poses]
         except IkFailure:
             continue
-        if all(view.visible(qk) >= 6 for qk in q):
+        if all(view.visible(qk) >= MIN_TARGETS + VISIBILITY_MARGIN for qk in q):
             return cube, float(side), np.array(poses)
     raise CalibrationError("no test cube of 0.1 m or more is reachable and in the tracker's view")
 
@@ -154,8 +155,8 @@ def iso_test(
     stop: StopRequest | None = None,
 ) -> IsoTest:
     """Run ``cycles`` cycles P1 → P5 → P4 → P3 → P2, each pose approached from ``AWAY``
-    above; measure the attained tool pose with the tracker against the reference model
-    (``ISO_FRAMES`` averaged) and express it in the user frame as the controller holds it."""
+    above; measure the attained tool pose with the tracker (``ISO_FRAMES`` averaged) and
+    express it in the user frame as the controller holds it."""
     T_U_cube, side, commanded = iso_cube(cell)
     link, stream = SimRobotLink(cell), SimTrackerStream(cell)
     ctl = cell.controller
