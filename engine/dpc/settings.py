@@ -19,6 +19,9 @@ FilterKind = Literal["block_rms", "sliding", "stepwise"]
 MODES = ("dpm", "pr")
 FILTERS = ("block_rms", "sliding", "stepwise")
 DEG = math.pi / 180
+# The cycle every entry point starts with: the project's, whose "converged" rests on a 3σ
+# bound per axis on fresh frames (the paper's stops on the first block of frames inside).
+DEFAULT_ALGORITHM = "best"
 
 
 @dataclass(frozen=True)
@@ -163,6 +166,12 @@ class DpcSettings:
                     f"allows between two estimates: the loop would saturate and oscillate; "
                     f"allowed: Kp + Ki·Δt + Kd·α/Δt <= {u_max[i] / self.tolerance[i]:.3g}"
                 )
+
+    @property
+    def uses_gains(self) -> bool:
+        """Whether the cycle applies the PID gains: the block-wise cycles do; the stepwise
+        cycle corrects the whole estimated error at once and uses none."""
+        return self.filter != "stepwise"
 
     @property
     def tolerance(self) -> NDArray[np.float64]:
