@@ -14,6 +14,7 @@ from engine.errors import (
     GeometryError,
     RobotError,
     TrackerError,
+    TrackerTimeout,
 )
 from engine.interfaces import RobotLink, TrackerStream
 from engine.sim.cell import SimCell
@@ -35,6 +36,7 @@ __all__ = [
     "SimTrackerStream",
     "TrackerError",
     "TrackerFrame",
+    "TrackerTimeout",
     "TrackerStream",
     "load_cell",
 ]

@@ -49,6 +49,10 @@ class TrackerError(DpcError):
     """A tracker measurement that cannot be produced (unknown model, model lost)."""
 
 
+class TrackerTimeout(TrackerError):
+    """No tracker frame arrived within the time a reader allowed (a dropout, a dead link)."""
+
+
 class CalibrationError(InputError):
     """A calibration that cannot be computed from its input: too few poses, a rank-deficient
     set, measurements that do not match their configurations."""

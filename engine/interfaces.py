@@ -64,15 +64,29 @@ class RobotLink(Protocol):
 
 @runtime_checkable
 class TrackerStream(Protocol):
-    """Time-stamped frames of target and model measurements, in delivery order."""
+    """Time-stamped frames of target and model measurements, in delivery order.
+
+    ``now()`` is the PC's clock, the one a frame's ``t_delivery`` is stamped on: it advances
+    whatever the tracker delivers (the simulation's clock in the simulation, a monotonic clock
+    on a real PC), so every wait of the engine has a deadline on it.
+    """
 
     @property
     def rate(self) -> float:
         """Frames per second [Hz]."""
         ...
 
-    def next_frame(self) -> TrackerFrame:
-        """Wait for and return the next frame not yet returned."""
+    def now(self) -> float:
+        """The PC's clock [s], on which frames' ``t_delivery`` is stamped."""
+        ...
+
+    def next_frame(self, timeout: float | None = None) -> TrackerFrame:
+        """Wait for and return the next frame not yet returned.
+
+        Raises:
+            TrackerTimeout: None arrived within ``timeout`` seconds of ``now()`` (None: wait
+                as long as it takes).
+        """
         ...
 
     def latest(self) -> TrackerFrame | None:

@@ -375,10 +375,10 @@ def test_a_cycle_holds_while_the_workpiece_is_hidden_and_resumes(algorithm: str)
     t_begin = cell.now
 
     class Walker(SimTrackerStream):
-        def next_frame(self):  # type: ignore[override]
+        def next_frame(self, timeout=None):  # type: ignore[override]
             t = cell.now - t_begin
             cell.move_workpiece(away if 0.3 <= t < 1.3 else here)
-            frame = super().next_frame()
+            frame = super().next_frame(timeout)
             hidden.append(frame.pose("workpiece") is None)
             return frame
 

@@ -71,11 +71,11 @@ def test_a_workpiece_moved_while_teaching_is_refused() -> None:
     class Nudging(SimTrackerStream):
         calls = 0
 
-        def next_frame(self):  # type: ignore[override]
+        def next_frame(self, timeout=None):  # type: ignore[override]
             Nudging.calls += 1
             if Nudging.calls == 60:
                 cell.move_workpiece(T0 @ pose_from_xyzwpr_mmdeg([2, 0, 0, 0, 0, 1]))
-            return super().next_frame()
+            return super().next_frame(timeout)
 
     with pytest.raises(TrackerError, match="moved while teaching"):
         teach(Nudging(cell), workpiece_centroid=workpiece_centroid(cell))

@@ -13,7 +13,7 @@ from typing import TypeVar
 import numpy as np
 from numpy.typing import NDArray
 
-from engine.errors import ControllerAlarm, RobotError, TrackerError
+from engine.errors import ControllerAlarm, RobotError, TrackerError, TrackerTimeout
 from engine.sim.cell import SimCell
 from engine.tracker.frame import TrackerFrame
 
@@ -126,13 +126,20 @@ class SimTrackerStream:
     def rate(self) -> float:
         return self.cell.spec.tracker.rate
 
-    def next_frame(self) -> TrackerFrame:
+    def now(self) -> float:
+        """The simulation's clock [s]: the PC's, on which frames are delivered."""
+        return self.cell.now
+
+    def next_frame(self, timeout: float | None = None) -> TrackerFrame:
         """Advance the simulation until the next unread frame is delivered, and return it.
 
         Raises:
-            TrackerError: Every delivered frame is read and the tracker is off.
+            TrackerTimeout: None was delivered within ``timeout`` seconds (the simulation
+                has advanced by that much).
+            TrackerError: Every delivered frame is read and the tracker is off (no timeout).
         """
         cell = self.cell
+        deadline = None if timeout is None else cell.now + timeout
         while True:
             oldest = cell.n_delivered - len(cell.frames)  # sequence number of frames[0]
             if self._next < oldest:  # fell behind the queue: those frames are gone
@@ -142,12 +149,18 @@ class SimTrackerStream:
                 frame = cell.frames[self._next - oldest]
                 self._next += 1
                 return frame
+            if deadline is not None and cell.now >= deadline:
+                raise TrackerTimeout(f"no tracker frame within {timeout:g} s")
             if not cell.tracking and not cell._in_flight:
+                if deadline is not None:  # a reader with a deadline waits it out
+                    cell.advance_to(deadline)
+                    continue
                 raise TrackerError("tracker is off: turn it on with SimCell.set_tracking(True)")
             # The next frame that will exist: in flight, or still to be exposed.
             upcoming = cell._in_flight[0].index if cell._in_flight else cell._exposures
             t = upcoming * cell.tracker.period + cell.spec.tracker.latency
-            cell.advance_to(max(cell.now, t) + 1e-9)
+            t = max(cell.now, t) + 1e-9
+            cell.advance_to(t if deadline is None else min(t, deadline))
 
     def drain(self) -> None:
         """Skip every delivered frame (not counted as dropped: the reader chose to)."""
