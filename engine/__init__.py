@@ -36,7 +36,7 @@ __all__ = [
     "SimTrackerStream",
     "TrackerError",
     "TrackerFrame",
-    "TrackerTimeout",
     "TrackerStream",
+    "TrackerTimeout",
     "load_cell",
 ]
