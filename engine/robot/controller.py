@@ -389,6 +389,17 @@ class SimController:
         with contextlib.suppress(ControllerAlarm):
             self._raise("SRVO-001", "Operator panel E-stop")
 
+    def hold(self) -> None:
+        """HOLD from the PC (a controlled stop, no alarm): the motion in progress stops where
+        the motors are, a DPM offset not yet applied is dropped and tracking ends, the TP
+        program's handshake is answered no more (DO ready off). Nothing moves afterwards."""
+        self._path = None
+        self.q_cmd = self.q_servo.copy()
+        self.dpm.disable()
+        self._tp_tracking = False
+        self.do[self.spec.io.do_ready] = False
+        self._base_B_T = self._tool_in_world(self.q_cmd)
+
     def reset(self) -> None:
         """RESET: clear the alarm (the cause must be gone)."""
         self.alarm = None

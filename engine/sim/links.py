@@ -103,6 +103,9 @@ class SimRobotLink:
         _signal(n, "DO")
         return self._call(lambda: self.ctl.do.get(n, False))
 
+    def hold(self) -> None:
+        self._call(self.ctl.hold)
+
     def alarm(self) -> ControllerAlarm | None:
         return self._call(lambda: self.ctl.alarm)
 
