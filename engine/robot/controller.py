@@ -389,6 +389,12 @@ class SimController:
         with contextlib.suppress(ControllerAlarm):
             self._raise("SRVO-001", "Operator panel E-stop")
 
+    def raise_alarm(self, code: str, message: str) -> None:
+        """An alarm from outside the PC's requests (a collision detected, a fence opened):
+        motion stops at once and DPM tracking ends, as in `estop`; the next request sees it."""
+        with contextlib.suppress(ControllerAlarm):
+            self._raise(code, message)
+
     def hold(self) -> None:
         """HOLD from the PC (a controlled stop, no alarm): the motion in progress stops where
         the motors are, a DPM offset not yet applied is dropped and tracking ends, the TP
