@@ -67,8 +67,11 @@ def _reproduce(args: argparse.Namespace) -> dict:
 
 
 def _run(args: argparse.Namespace) -> dict:
+    from engine.dpc.records import check_record_root, write_run
     from engine.sim.experiment import run_experiment
 
+    if args.record:
+        check_record_root(args.record)  # a root that cannot take the run: status 2, no cycle
     result = run_experiment(
         args.robot,
         mode=args.mode,
@@ -79,9 +82,15 @@ def _run(args: argparse.Namespace) -> dict:
     )
     record = result.pop("record")
     if args.record:
-        from engine.dpc.records import write_run
-
-        result["run_folder"] = str(write_run(args.record, result, record.arrays()))
+        # The cycle's result is the primary output: a record that still fails after the cycle
+        # (the disk filled, the folder removed) does not hide it. The result is printed as
+        # usual with `record_error`, the failure goes to stderr, and the exit status is 1
+        # (2 stays for what is refused before anything moves).
+        try:
+            result["run_folder"] = str(write_run(args.record, result, record.arrays()))
+        except (OSError, DpcError) as exc:
+            result["record_error"] = str(exc)
+            print(f"dpc: warning: run not recorded under {args.record}: {exc}", file=sys.stderr)
     return result
 
 
@@ -272,7 +281,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(json.dumps(result))
     else:
         args.show(result)
-    return 0
+    return 1 if "record_error" in result else 0  # `dpc run`: printed, but not recorded
 
 
 if __name__ == "__main__":
