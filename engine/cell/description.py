@@ -9,11 +9,13 @@ from __future__ import annotations
 import tomllib
 from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from engine.cell.fields import Table
+from engine.cell import ranges
+from engine.cell.fields import Range, Table
 from engine.errors import ConfigError
 from engine.geometry import make_transform, pose_from_xyzwpr_mmdeg
 from engine.robot.urdf_check import ARM_JOINTS, check_urdf
@@ -212,9 +214,10 @@ def cell_path(name_or_path: str | Path) -> Path:
     return Path(name_or_path)
 
 
-def _pose(t: Table) -> NDArray[np.float64]:
-    xyz = t.vector("xyz_mm", 3)
-    wpr = t.vector("wpr_deg", 3, lo=-360, hi=360)
+def _pose(t: Table, position: Range) -> NDArray[np.float64]:
+    """A pose ``xyz_mm``, ``wpr_deg`` of the table, its position in ``position``."""
+    xyz = t.vector("xyz_mm", 3, position)
+    wpr = t.vector("wpr_deg", 3, ranges.POSE_ANGLE)
     return pose_from_xyzwpr_mmdeg(np.concatenate([xyz, wpr]))
 
 
@@ -223,7 +226,7 @@ def _look_at(
 ) -> NDArray[np.float64]:
     z = target - position
     if np.linalg.norm(z) < 1e-6 or np.linalg.norm(z[:2]) < 1e-6:
-        raise t._fail("look_at_mm", "must differ from position_mm and not be straight below it")
+        raise t.fail("look_at_mm", "must differ from position_mm and not be straight below it")
     z = z / np.linalg.norm(z)
     x = np.cross(z, [0.0, 0.0, 1.0])  # horizontal, so that C's y points down-ish
     x /= np.linalg.norm(x)
@@ -237,77 +240,229 @@ def _second_spread(points: NDArray[np.float64]) -> float:
     return float(np.sqrt(np.linalg.eigvalsh(q.T @ q)[1] / len(points)))
 
 
-def _models(root: Table) -> tuple[ModelSpec, ...]:
-    out = []
-    for t in root.tables("models"):
-        pts = t.points("targets_mm", min_count=4) * MM
-        if t.has("normals"):
-            normals = t.points("normals", min_count=len(pts))
-            if len(normals) != len(pts):
-                raise t._fail("normals", f"has {len(normals)} rows for {len(pts)} targets")
-        else:
-            normals = np.tile(t.vector("normal", 3), (len(pts), 1))
-        lengths = np.linalg.norm(normals, axis=1)
-        if np.any(lengths < 1e-9):
-            raise t._fail("normals", "must be non-zero vectors")
-        spread = _second_spread(pts)
-        if spread < MIN_MODEL_SPREAD:
-            raise t._fail(
-                "targets_mm",
-                f"are (nearly) collinear or coincident: {spread * 1e3:.2f} mm of spread off "
-                f"their line; at least {MIN_MODEL_SPREAD * 1e3:g} mm needed",
-            )
-        out.append(
-            ModelSpec(
-                t.string("name"),
-                t.string("attached_to", choices=ATTACHMENTS),
-                pts,
-                normals / lengths[:, None],
-            )
+def _model(t: Table) -> ModelSpec:
+    """One ``[[models]]`` entry: its targets in the frame it is attached to, unit normals."""
+    attached_to = t.string("attached_to", choices=ATTACHMENTS)
+    frame = ranges.TOOL_POSITION if attached_to == "tool" else ranges.CELL_POSITION
+    pts = t.points("targets_mm", frame, min_count=4) * MM
+    if t.has("normals"):
+        key = "normals"
+        normals = t.points(key, ranges.DIRECTION, min_count=len(pts))
+        if len(normals) != len(pts):
+            raise t.fail(key, f"has {len(normals)} rows for {len(pts)} targets")
+    else:
+        key = "normal"
+        normals = np.tile(t.vector(key, 3, ranges.DIRECTION), (len(pts), 1))
+    lengths = np.linalg.norm(normals, axis=1)
+    if np.any(lengths < 1e-9):
+        raise t.fail(key, f"must be non-zero vectors, got {normals[lengths < 1e-9][0].tolist()}")
+    spread = _second_spread(pts)
+    if spread < MIN_MODEL_SPREAD:
+        raise t.fail(
+            "targets_mm",
+            f"are (nearly) collinear or coincident: {spread * 1e3:.2f} mm of spread off "
+            f"their line; at least {MIN_MODEL_SPREAD * 1e3:g} mm needed",
         )
+    return ModelSpec(t.string("name"), attached_to, pts, normals / lengths[:, None])
+
+
+def _models(root: Table) -> tuple[ModelSpec, ...]:
+    out = tuple(_model(t) for t in root.tables("models"))
     names = [m.name for m in out]
     if len(set(names)) != len(names):
-        raise root._fail("models", f"names must be unique, got {names}")
+        raise root.fail("models", f"names must be unique, got {names}")
     for required in ("tool", "workpiece"):
         if required not in names:
-            raise root._fail("models", f"needs a model named {required!r}; have {names}")
-    return tuple(out)
+            raise root.fail("models", f"needs a model named {required!r}; have {names}")
+    return out
+
+
+def _preset(t: Table) -> DpcPreset:
+    """One ``[dpc.<algorithm>]`` table."""
+    preset = DpcPreset(
+        filter=t.string("filter", choices=("block_rms", "sliding", "stepwise")),
+        filter_length=t.integer(
+            "filter_length", ranges.FILTER_LENGTH_MIN, ranges.FILTER_LENGTH_MAX
+        ),
+        kp=t.vector("kp", 6, ranges.KP),
+        ki=t.vector("ki", 6, ranges.KI),
+        kd=t.vector("kd", 6, ranges.KD),
+        kp_pr=t.vector("kp_pr", 6, ranges.KP),
+        dwell=t.number("dwell_s", ranges.CYCLE_WAIT),
+        pr_speed=t.number("pr_speed_mm_s", ranges.PR_SPEED) * MM,
+        pr_settle=t.number("pr_settle_s", ranges.CYCLE_WAIT),
+    )
+    if preset.filter != "stepwise":
+        return preset
+    # Per axis of the user frame (x, y, z; w, p, r): the tracker's noise is not isotropic.
+    sigma_pos = t.vector("frame_sigma_mm", 3, ranges.FRAME_SIGMA_LENGTH) * MM
+    sigma_rot = t.vector("frame_sigma_deg", 3, ranges.FRAME_SIGMA_ANGLE) * DEG
+    return replace(
+        preset,
+        frame_sigma=np.concatenate([sigma_pos, sigma_rot]),
+        lever=t.number("lever_mm", ranges.LEVER) * MM,
+    )
 
 
 def _presets(root: Table) -> dict[str, DpcPreset]:
-    out = {}
     dpc = root.table("dpc")
-    for name in list(dpc.data):
-        t = dpc.table(name)
-        out[name] = DpcPreset(
-            filter=t.string("filter", choices=("block_rms", "sliding", "stepwise")),
-            filter_length=t.integer("filter_length", lo=1, hi=1000),
-            kp=t.vector("kp", 6, lo=0, hi=1.9),
-            ki=t.vector("ki", 6, lo=0, hi=50),
-            kd=t.vector("kd", 6, lo=0, hi=5),
-            kp_pr=t.vector("kp_pr", 6, lo=0, hi=1.9),
-            dwell=t.number("dwell_s", lo=0, hi=10),
-            pr_speed=t.number("pr_speed_mm_s", lo=0, lo_open=True, hi=2000) * MM,
-            pr_settle=t.number("pr_settle_s", lo=0, hi=10),
-        )
-        if out[name].filter == "stepwise":
-            # Per axis of the user frame (x, y, z; w, p, r): the tracker's noise is not
-            # isotropic.
-            sigma_pos = t.vector("frame_sigma_mm", 3, lo=1e-6, hi=1) * MM
-            sigma_rot = t.vector("frame_sigma_deg", 3, lo=1e-6, hi=1) * DEG
-            out[name] = replace(
-                out[name],
-                frame_sigma=np.concatenate([sigma_pos, sigma_rot]),
-                lever=t.number("lever_mm", lo=0, lo_open=True, hi=5000) * MM,
+    return {name: _preset(dpc.table(name)) for name in list(dpc.data)}
+
+
+def _seed(t: Table) -> int:
+    return t.integer("seed", ranges.SEED_MIN, ranges.SEED_MAX)
+
+
+def _errors(err: Table) -> RobotErrors:
+    """``[robot.errors]``: the true arm's error magnitudes against its nominal model."""
+    length, angle = ranges.ERROR_LENGTH, ranges.ERROR_ANGLE
+    return RobotErrors(
+        seed=_seed(err),
+        joint_origin=err.number("joint_origin_mm", length) * MM,
+        joint_axis=err.number("joint_axis_deg", angle) * DEG,
+        joint_offset=err.number("joint_offset_deg", angle) * DEG,
+        compliance=err.vector("compliance_rad_per_Nm", 6, ranges.COMPLIANCE),
+        transmission=err.vector("transmission_error_arcmin", 6, ranges.TRANSMISSION_ERROR) * ARCMIN,
+        tool_frame_pos=err.number("tool_frame_mm", length) * MM,
+        tool_frame_rot=err.number("tool_frame_deg", angle) * DEG,
+        user_frame_pos=err.number("user_frame_mm", length) * MM,
+        user_frame_rot=err.number("user_frame_deg", angle) * DEG,
+    )
+
+
+def _dpm(dpm: Table) -> DpmLimits:
+    """``[controller.dpm]``; each per-period limit at most its per-path limit."""
+    limits = {}
+    for key, per_path, per_itp in (
+        ("mm", ranges.DPM_PER_PATH_LENGTH, ranges.DPM_PER_ITP_LENGTH),
+        ("deg", ranges.DPM_PER_PATH_ANGLE, ranges.DPM_PER_ITP_ANGLE),
+    ):
+        path = dpm.number(f"max_offset_per_path_{key}", per_path)
+        itp = dpm.number(f"max_offset_per_itp_{key}", per_itp)
+        if itp > path:
+            raise dpm.fail(
+                f"max_offset_per_itp_{key}",
+                f"= {itp!r} {key} exceeds max_offset_per_path_{key} = {path!r} {key}; "
+                "allowed: at most the per-path limit",
             )
-    return out
+        limits[key] = (path, itp)
+    (path_mm, itp_mm), (path_deg, itp_deg) = limits["mm"], limits["deg"]
+    return DpmLimits(path_mm * MM, path_deg * DEG, itp_mm * MM, itp_deg * DEG)
+
+
+def _io(io: Table) -> IoMap:
+    """``[controller.io]``: the handshake's signals, start and finish (ready and done) apart."""
+    sig = IoMap(
+        *(
+            io.integer(k, ranges.SIGNAL_MIN, ranges.SIGNAL_MAX)
+            for k in ("di_start", "di_finish", "do_ready", "do_done")
+        )
+    )
+    for key, first, second in (
+        ("di_finish", sig.di_start, sig.di_finish),
+        ("do_done", sig.do_ready, sig.do_done),
+    ):
+        if first == second:
+            raise io.fail(key, f"= {second} is the same signal as its pair; they must differ")
+    return sig
+
+
+def _controller(ctl: Table) -> ControllerSpec:
+    """``[controller]`` with its DPM limits and I/O map."""
+    return ControllerSpec(
+        itp=ctl.number("interpolation_period_s", ranges.ITP),
+        linear_speed=ctl.number("linear_speed_mm_s", ranges.LINEAR_SPEED) * MM,
+        linear_accel=ctl.number("linear_accel_mm_s2", ranges.LINEAR_ACCEL) * MM,
+        rotation_speed=ctl.number("rotation_speed_deg_s", ranges.ROTATION_SPEED) * DEG,
+        rotation_accel=ctl.number("rotation_accel_deg_s2", ranges.ROTATION_ACCEL) * DEG,
+        servo_tau=ctl.number("servo_time_constant_s", ranges.SERVO_TIME_CONSTANT),
+        inpos_tolerance=ctl.number("inpos_tolerance_deg", ranges.INPOS_TOLERANCE) * DEG,
+        settle_time=ctl.number("settle_time_s", ranges.SETTLE_TIME),
+        pc_latency=ctl.number("pc_latency_s", ranges.PC_LATENCY),
+        joint_speed_fraction=ctl.number("max_joint_speed_fraction", ranges.JOINT_SPEED_FRACTION),
+        dpm=_dpm(ctl.table("dpm")),
+        io=_io(ctl.table("io")),
+    )
+
+
+def _tool(tool: Table) -> ToolSpec:
+    """``[tool]``: the TCP in F and the pin."""
+    return ToolSpec(
+        T_F_T=_pose(tool, ranges.TOOL_POSITION),
+        pin_diameter=tool.number("pin_diameter_mm", ranges.PIN_DIAMETER) * MM,
+        pin_length=tool.number("pin_length_mm", ranges.PIN_LENGTH) * MM,
+    )
+
+
+def _workpiece(wp: Table) -> WorkpieceSpec:
+    """``[workpiece]``: the cube in B and its hole, which fits inside it."""
+    spec = WorkpieceSpec(
+        T_B_W=_pose(wp, ranges.CELL_POSITION),
+        size=wp.number("size_mm", ranges.WORKPIECE_SIZE) * MM,
+        hole_W=wp.vector("hole_xyz_mm", 3, ranges.CELL_POSITION) * MM,
+        hole_diameter=wp.number("hole_diameter_mm", ranges.HOLE_DIAMETER) * MM,
+        hole_depth=wp.number("hole_depth_mm", ranges.HOLE_DEPTH) * MM,
+    )
+    for key, value in (
+        ("hole_diameter_mm", spec.hole_diameter),
+        ("hole_depth_mm", spec.hole_depth),
+    ):
+        if value > spec.size:
+            raise wp.fail(
+                key,
+                f"= {value / MM:g} mm is larger than the cube (size_mm = {spec.size / MM:g} mm); "
+                "allowed: at most size_mm",
+            )
+    return spec
+
+
+def _noise(noise: Table) -> NoiseSpec:
+    """``[tracker.noise]``."""
+    sigma = ranges.TRACKER_NOISE
+    return NoiseSpec(
+        reference_distance=noise.number("reference_distance_mm", ranges.TRACKER_DISTANCE) * MM,
+        sigma_lateral=noise.vector("sigma_lateral_mm", 2, sigma) * MM,
+        sigma_depth=noise.number("sigma_depth_mm", sigma) * MM,
+        drift_sigma=noise.vector("drift_sigma_mm", 3, sigma) * MM,
+        drift_tau=noise.number("drift_time_constant_s", ranges.DRIFT_TIME_CONSTANT),
+        systematic=noise.number("systematic_mm", sigma) * MM,
+        systematic_wavelength=noise.number("systematic_wavelength_mm", ranges.SYSTEMATIC_WAVELENGTH)
+        * MM,
+        seed=_seed(noise),
+    )
+
+
+def _tracker(trk: Table) -> TrackerSpec:
+    """``[tracker]``: its placement, rate, latency, measuring volume and noise."""
+    near, far = trk.vector("range_mm", 2, ranges.TRACKER_DISTANCE) * MM
+    if not near < far:
+        raise trk.fail(
+            "range_mm",
+            f"= {[float(near / MM), float(far / MM)]} mm must be [near, far] with near < far",
+        )
+    position = trk.vector("position_mm", 3, ranges.CELL_POSITION) * MM
+    look_at = trk.vector("look_at_mm", 3, ranges.CELL_POSITION) * MM
+    return TrackerSpec(
+        T_B_C=_look_at(position, look_at, trk),
+        rate=trk.number("rate_hz", ranges.TRACKER_RATE),
+        latency=trk.number("latency_s", ranges.TRACKER_LATENCY),
+        baseline=trk.number("camera_baseline_mm", ranges.CAMERA_BASELINE) * MM,
+        range_min=float(near),
+        range_max=float(far),
+        half_angle_x=trk.number("half_angle_x_deg", ranges.HALF_ANGLE) * DEG,
+        half_angle_y=trk.number("half_angle_y_deg", ranges.HALF_ANGLE) * DEG,
+        max_incidence=trk.number("max_incidence_deg", ranges.MAX_INCIDENCE) * DEG,
+        noise=_noise(trk.table("noise")),
+    )
 
 
 def load_cell(name_or_path: str | Path) -> CellSpec:
     """Load and validate a cell file.
 
     Raises:
-        ConfigError: The file is missing or malformed; the message names the file and field.
+        ConfigError: The file is missing or malformed, or a value is outside its physical
+            range (``engine.cell.ranges``); the message names the file, the field, the value
+            and what is allowed.
     """
     path = cell_path(name_or_path)
     if not path.is_file():
@@ -316,115 +471,45 @@ def load_cell(name_or_path: str | Path) -> CellSpec:
         data = tomllib.loads(path.read_text())
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path}: not valid TOML ({exc})") from None
+    return parse_cell(data, path)
+
+
+def parse_cell(data: dict[str, Any], path: Path) -> CellSpec:
+    """Validate a parsed cell file; ``path`` names it in errors and locates its URDF.
+
+    Raises:
+        ConfigError: As `load_cell`.
+    """
     root = Table(data, path)
     robot = root.table("robot")
     urdf = path.parent / robot.string("urdf")
     if not urdf.is_file():
-        raise robot._fail(
-            "urdf", f"names {urdf.name!r}, which does not exist next to the cell file"
-        )
-    err = robot.table("errors")
-    ctl = root.table("controller")
-    dpm = ctl.table("dpm")
-    io = ctl.table("io")
-    trk = root.table("tracker")
-    noise = trk.table("noise")
-    tool = root.table("tool")
-    wp = root.table("workpiece")
-    rng = trk.vector("range_mm", 2, lo=0) * MM
-    if not rng[0] < rng[1]:
-        raise trk._fail("range_mm", f"= {(rng / MM).tolist()} must be [near, far] with near < far")
-    position = trk.vector("position_mm", 3) * MM
+        raise robot.fail("urdf", f"names {urdf.name!r}, which does not exist next to the cell file")
     spec = CellSpec(
         name=root.string("name"),
         path=path,
         urdf=urdf,
         robot_model=robot.string("model"),
-        repeatability=robot.number("repeatability_mm", lo=0) * MM,
-        home_joints=robot.vector("home_joints_deg", 6, lo=-360, hi=360) * DEG,
-        payload_mass=robot.number("payload_kg", lo=0, hi=1000),
-        payload_com_F=robot.vector("payload_com_mm", 3) * MM,
-        errors=RobotErrors(
-            seed=err.integer("seed"),
-            joint_origin=err.number("joint_origin_mm", lo=0, hi=10) * MM,
-            joint_axis=err.number("joint_axis_deg", lo=0, hi=5) * DEG,
-            joint_offset=err.number("joint_offset_deg", lo=0, hi=5) * DEG,
-            compliance=err.vector("compliance_rad_per_Nm", 6, lo=0, hi=1e-3),
-            transmission=err.vector("transmission_error_arcmin", 6, lo=0, hi=60) * ARCMIN,
-            tool_frame_pos=err.number("tool_frame_mm", lo=0, hi=10) * MM,
-            tool_frame_rot=err.number("tool_frame_deg", lo=0, hi=5) * DEG,
-            user_frame_pos=err.number("user_frame_mm", lo=0, hi=10) * MM,
-            user_frame_rot=err.number("user_frame_deg", lo=0, hi=5) * DEG,
-        ),
-        controller=ControllerSpec(
-            itp=ctl.number("interpolation_period_s", lo=0.001, hi=0.1),
-            linear_speed=ctl.number("linear_speed_mm_s", lo=0, lo_open=True, hi=1e4) * MM,
-            linear_accel=ctl.number("linear_accel_mm_s2", lo=0, lo_open=True, hi=1e5) * MM,
-            rotation_speed=ctl.number("rotation_speed_deg_s", lo=0, lo_open=True, hi=3600) * DEG,
-            rotation_accel=ctl.number("rotation_accel_deg_s2", lo=0, lo_open=True, hi=1e5) * DEG,
-            servo_tau=ctl.number("servo_time_constant_s", lo=0, hi=1),
-            inpos_tolerance=ctl.number("inpos_tolerance_deg", lo=0, lo_open=True, hi=1) * DEG,
-            settle_time=ctl.number("settle_time_s", lo=0, hi=5),
-            pc_latency=ctl.number("pc_latency_s", lo=0, hi=1),
-            joint_speed_fraction=ctl.number("max_joint_speed_fraction", lo=0, lo_open=True, hi=1),
-            dpm=DpmLimits(
-                max_per_path_pos=dpm.number("max_offset_per_path_mm", lo=0, lo_open=True) * MM,
-                max_per_path_rot=dpm.number("max_offset_per_path_deg", lo=0, lo_open=True) * DEG,
-                max_per_itp_pos=dpm.number("max_offset_per_itp_mm", lo=0, lo_open=True) * MM,
-                max_per_itp_rot=dpm.number("max_offset_per_itp_deg", lo=0, lo_open=True) * DEG,
-            ),
-            io=IoMap(
-                *(
-                    io.integer(k, lo=1, hi=1024)
-                    for k in ("di_start", "di_finish", "do_ready", "do_done")
-                )
-            ),
-        ),
-        T_B_U=_pose(root.table("user_frame")),
-        tool=ToolSpec(
-            T_F_T=_pose(tool),
-            pin_diameter=tool.number("pin_diameter_mm", lo=0, lo_open=True) * MM,
-            pin_length=tool.number("pin_length_mm", lo=0, lo_open=True) * MM,
-        ),
-        workpiece=WorkpieceSpec(
-            T_B_W=_pose(wp),
-            size=wp.number("size_mm", lo=0, lo_open=True) * MM,
-            hole_W=wp.vector("hole_xyz_mm", 3) * MM,
-            hole_diameter=wp.number("hole_diameter_mm", lo=0, lo_open=True) * MM,
-            hole_depth=wp.number("hole_depth_mm", lo=0, lo_open=True) * MM,
-        ),
+        repeatability=robot.number("repeatability_mm", ranges.REPEATABILITY) * MM,
+        home_joints=robot.vector("home_joints_deg", 6, ranges.JOINT_ANGLE) * DEG,
+        payload_mass=robot.number("payload_kg", ranges.PAYLOAD),
+        payload_com_F=robot.vector("payload_com_mm", 3, ranges.TOOL_POSITION) * MM,
+        errors=_errors(robot.table("errors")),
+        controller=_controller(root.table("controller")),
+        T_B_U=_pose(root.table("user_frame"), ranges.CELL_POSITION),
+        tool=_tool(root.table("tool")),
+        workpiece=_workpiece(root.table("workpiece")),
         models=_models(root),
         dpc=_presets(root),
-        tracker=TrackerSpec(
-            T_B_C=_look_at(position, trk.vector("look_at_mm", 3) * MM, trk),
-            rate=trk.number("rate_hz", lo=0, lo_open=True, hi=1000),
-            latency=trk.number("latency_s", lo=0, hi=1),
-            baseline=trk.number("camera_baseline_mm", lo=0, lo_open=True) * MM,
-            range_min=float(rng[0]),
-            range_max=float(rng[1]),
-            half_angle_x=trk.number("half_angle_x_deg", lo=0, lo_open=True, hi=89) * DEG,
-            half_angle_y=trk.number("half_angle_y_deg", lo=0, lo_open=True, hi=89) * DEG,
-            max_incidence=trk.number("max_incidence_deg", lo=0, lo_open=True, hi=90) * DEG,
-            noise=NoiseSpec(
-                reference_distance=noise.number("reference_distance_mm", lo=0, lo_open=True) * MM,
-                sigma_lateral=noise.vector("sigma_lateral_mm", 2, lo=0) * MM,
-                sigma_depth=noise.number("sigma_depth_mm", lo=0) * MM,
-                drift_sigma=noise.vector("drift_sigma_mm", 3, lo=0) * MM,
-                drift_tau=noise.number("drift_time_constant_s", lo=0, lo_open=True),
-                systematic=noise.number("systematic_mm", lo=0) * MM,
-                systematic_wavelength=noise.number("systematic_wavelength_mm", lo=0, lo_open=True)
-                * MM,
-                seed=noise.integer("seed"),
-            ),
-        ),
+        tracker=_tracker(root.table("tracker")),
     )
     root.check_unknown()
-    _check_consistency(spec, robot, dpm, io)
+    _check_home(spec, robot)
     return spec
 
 
-def _check_consistency(spec: CellSpec, robot: Table, dpm: Table, io: Table) -> None:
-    """Checks across fields and against the URDF: home inside the joint limits, DPM limits."""
+def _check_home(spec: CellSpec, robot: Table) -> None:
+    """The home joints inside the URDF's joint limits."""
     root, _ = check_urdf(spec.urdf)
     joints = {j.get("name"): j for j in root.findall("joint")}
     for k, name in enumerate(ARM_JOINTS):
@@ -432,21 +517,8 @@ def _check_consistency(spec: CellSpec, robot: Table, dpm: Table, io: Table) -> N
         assert limit is not None  # check_urdf guarantees it
         lo, hi = float(limit.get("lower", 0)), float(limit.get("upper", 0))
         if not lo <= spec.home_joints[k] <= hi:
-            raise robot._fail(
-                "home_joints_deg",
-                f"J{k + 1} = {np.degrees(spec.home_joints[k]):.3f} is outside the joint limits; "
-                f"allowed {np.degrees(lo):.3f} to {np.degrees(hi):.3f} (FANUC convention)",
+            raise robot.fail(
+                f"home_joints_deg[{k}]",
+                f"= {np.degrees(spec.home_joints[k]):.3f} deg is outside J{k + 1}'s limits; "
+                f"allowed {np.degrees(lo):.3f} to {np.degrees(hi):.3f} deg (FANUC convention)",
             )
-    sig = spec.controller.io
-    if sig.di_start == sig.di_finish or sig.do_ready == sig.do_done:
-        raise io._fail(
-            "di_start",
-            f"and the other handshake signals must differ: DI start/finish "
-            f"{sig.di_start}/{sig.di_finish}, DO ready/done {sig.do_ready}/{sig.do_done}",
-        )
-    d = spec.controller.dpm
-    if d.max_per_itp_pos > d.max_per_path_pos or d.max_per_itp_rot > d.max_per_path_rot:
-        raise dpm._fail(
-            "max_offset_per_itp_mm",
-            "and max_offset_per_itp_deg must not exceed the per-path limits",
-        )
