@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 
 from engine.control import PidGains
-from engine.dpc.cycle_dpm import run_dpm_cycle
+from engine.dpc.cycles import CellFacts, run_cycle
 from engine.dpc.error import teach
 from engine.dpc.loop import move_pr_and_wait
 from engine.dpc.settings import DpcSettings
-from engine.errors import InputError, RobotError
+from engine.errors import InputError
 from engine.geometry import pose_from_xyzwpr_mmdeg
 from engine.sim.cell import SimCell
 from engine.sim.experiment import per_correction_limit, run_experiment
@@ -78,14 +78,13 @@ def test_lost_workpiece_holds_the_robot() -> None:
     before = link.read_pose()
     cell.move_workpiece(cell.T_B_W @ pose_from_xyzwpr_mmdeg([0, 0, -3000, 0, 0, 0]))  # away
     settings = DpcSettings(timeout=1.5)
-    result = run_dpm_cycle(
+    result = run_cycle(
         link,
         stream,
         taught,
         (cell.tracker.T_C_B @ cell.T_B_U_true)[:3, :3],
         settings,
-        cell.spec.controller.io,
-        per_correction_limit(cell, settings),
+        CellFacts.of(cell.spec),
     )
     assert not result.converged and result.reason.startswith("timeout: workpiece lost (")
     assert result.corrections == 0
@@ -127,15 +126,7 @@ def test_gains_the_loop_cannot_run_with_are_refused_before_anything_moves() -> N
     cell, link, stream, taught, R_C_U = _away_from_taught(2)
     before = link.read_pose()
     with pytest.raises(InputError, match="spectral radius"):
-        run_dpm_cycle(
-            link,
-            stream,
-            taught,
-            R_C_U,
-            unstable,
-            cell.spec.controller.io,
-            per_correction_limit(cell, unstable),
-        )
+        run_cycle(link, stream, taught, R_C_U, unstable, CellFacts.of(cell.spec))
     assert not cell.controller.dpm.enabled and not link.get_do(cell.spec.controller.io.do_ready)
     # Nothing was sent: the pose moves only by the servo settling inside its FINE band.
     np.testing.assert_allclose(link.read_pose(), before, atol=5e-6)
@@ -150,28 +141,14 @@ def test_gains_the_loop_cannot_run_with_are_refused_before_anything_moves() -> N
 
 @pytest.mark.parametrize("mode", ["dpm", "pr"])
 def test_stepwise_cycle_converges_with_few_corrections(mode: str) -> None:
-    from engine.dpc.cycle_stepwise import run_stepwise_cycle
-
     cell, link, stream, taught, R_C_U = _away_from_taught(5)
-    spec = cell.spec.controller
-    rate = spec.dpm.per_itp / spec.itp
-    limit = spec.dpm.per_path
-    settings = DpcSettings(mode=mode, filter="stepwise", filter_length=30, pr_speed=0.1)
-    result = run_stepwise_cycle(
-        link,
-        stream,
-        taught,
-        R_C_U,
-        settings,
-        spec.io,
-        limit,
-        np.array([20e-6] * 3 + [2.6e-4] * 3),
-        0.05,
-        spec.servo_tau,
-        0.7,
-        rate * spec.servo_tau,
-        itp=spec.itp,
+    settings = DpcSettings(
+        mode=mode, filter="stepwise", filter_length=30, pr_speed=0.1, pr_settle=0.05
     )
+    facts = replace(
+        CellFacts.of(cell.spec, "best"), frame_sigma=np.array([20e-6] * 3 + [2.6e-4] * 3)
+    )
+    result = run_cycle(link, stream, taught, R_C_U, settings, facts)
     assert result.converged and 1 <= result.corrections <= 6
     assert np.all(np.abs(result.final_error) <= settings.tolerance)
 
@@ -193,16 +170,19 @@ def test_handshake_cleared_when_the_cycle_cannot_start() -> None:
     link.move_pr(1, 0.02)  # moving for 3 s: the TP program cannot start tracking
     io = cell.spec.controller.io
     settings = DpcSettings()
-    with pytest.raises(RobotError, match="DO"):
-        run_dpm_cycle(
-            link,
-            stream,
-            taught,
-            (cell.tracker.T_C_B @ cell.T_B_U_true)[:3, :3],
-            settings,
-            io,
-            per_correction_limit(cell, settings),
-        )
+    result = run_cycle(
+        link,
+        stream,
+        taught,
+        (cell.tracker.T_C_B @ cell.T_B_U_true)[:3, :3],
+        settings,
+        CellFacts.of(cell.spec),
+    )
+    # Ended by name in the safe state: the move held, the handshake cleared, nothing sent.
+    assert not result.converged and "DO[101] did not become True" in result.reason
+    assert result.safe_state.startswith("held") and "NOT" not in result.safe_state
+    assert result.corrections == 0
+    assert not cell.controller.moving  # held
     assert not cell.controller.di.get(io.di_start) and not cell.controller.di.get(io.di_finish)
     while not link.motion_done():
         pass

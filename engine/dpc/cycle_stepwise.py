@@ -32,24 +32,13 @@ blocks; and "converged" means the true error is inside the tolerance with high p
 
 from __future__ import annotations
 
-import contextlib
 from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
-from engine.cell.description import IoMap
-from engine.dpc.cycle_pr import PR_INDEX
 from engine.dpc.error import TaughtPose, cycle_error
-from engine.dpc.loop import (
-    CycleLog,
-    Observer,
-    StopRequest,
-    dpm_tracking,
-    ended_by_alarm_or_stop,
-    refuse_unreachable,
-    timed_frames,
-)
 from engine.dpc.moving_estimate import MovingEstimate, ServoTail, known_after
 from engine.dpc.rest_estimate import (
     CONFIDENCE,
@@ -58,13 +47,12 @@ from engine.dpc.rest_estimate import (
     another_stop_sooner,
     frames_to_confirm,
 )
-from engine.dpc.result import CycleResult
 from engine.dpc.settings import DpcSettings
+from engine.dpc.strategy import Cycle, Estimate, Execution, Observation
 from engine.errors import InputError
 from engine.filters.static_model import StaticModelFilter
-from engine.geometry import apply_pose_error
-from engine.interfaces import RobotLink, TrackerStream
 from engine.robot.motion import Trapezoid
+from engine.tracker.frame import TrackerFrame
 
 MIN_FRAMES = 2  # at rest, before any decision
 MIN_TEACH_FRAMES = 10  # a taught pose's standard error needs a scatter to come from
@@ -73,37 +61,18 @@ MIN_TEACH_FRAMES = 10  # a taught pose's standard error needs a scatter to come 
 # a quarter of the finest standard error a cycle reaches (0.01 mm).
 SETTLED = 0.05
 
+Aim = tuple[NDArray[np.float64], NDArray[np.float64]]
 
-def run_stepwise_cycle(
-    link: RobotLink,
-    stream: TrackerStream,
-    taught: TaughtPose,
-    R_C_U: NDArray[np.float64],
-    settings: DpcSettings,
-    io: IoMap,
-    u_max: NDArray[np.float64],
-    sigma_frame: NDArray[np.float64],
-    settle: float,
-    servo_tau: float,
-    lever: float,
-    ramp_lag: NDArray[np.float64],
-    *,
-    itp: float,
-    stop_sigma: float = 0.0,
-    move_limits: tuple[float, float, float] | None = None,
-    fine_settle: float = 0.0,
-    observer: Observer | None = None,
-    stop: StopRequest | None = None,
-) -> CycleResult:
-    """Run the stepwise cycle in ``settings.mode`` (``dpm`` or ``pr``).
 
-    Args:
+@dataclass(frozen=True)
+class StepwiseFacts:
+    """What the stepwise cycle needs to know of the cell (SI units).
+
+    Attributes:
         u_max: Largest single correction per axis (the DPM per-path limits).
         sigma_frame: The tracker's noise of one frame's error, per axis (a floor for the
             scatter, so two equal frames never look certain).
-        settle: Wait after a correction is executed before measuring again [s].
-        servo_tau: The arm's servo time constant [s]: after a DPM correction the cycle waits
-            until the lag has decayed (``settle`` is the wait after a PR move's FINE).
+        servo_tau: The arm's servo time constant [s].
         lever: Displacement of the TCP per squared radian of a rotation's servo lag [m/rad²]
             (bounded by the arm's reach: the lag is along the commanded path, so a rotation
             about the TCP moves it only to second order).
@@ -118,110 +87,346 @@ def run_stepwise_cycle(
             the PR speed).
         fine_settle: The controller's settling after a FINE move reaches its position [s]:
             the first guess of a move's time beyond its motion, until one is measured.
-        Others: as `engine.dpc.cycle_dpm.run_dpm_cycle`.
+        rate: The tracker's frame rate [Hz].
     """
-    if taught.frames < MIN_TEACH_FRAMES or not np.all(np.isfinite(taught.sigma(False))):
-        raise InputError(
-            "the stepwise cycle needs the taught relation's standard error: teach the pose "
-            f"over at least {MIN_TEACH_FRAMES} frames (it was taught over {taught.frames})"
+
+    u_max: NDArray[np.float64]
+    sigma_frame: NDArray[np.float64]
+    servo_tau: float
+    lever: float
+    ramp_lag: NDArray[np.float64]
+    itp: float
+    stop_sigma: float
+    move_limits: tuple[float, float, float] | None
+    fine_settle: float
+    rate: float
+
+
+class StepwiseCycle(Cycle):
+    """The stepwise cycle in ``settings.mode`` (``dpm`` or ``pr``), as a strategy of the
+    runner.
+
+    Args:
+        settings: Tolerances, the cap of frames (``filter_length``), the PR speed and the
+            settling after a PR move (``pr_settle``).
+        taught, R_C_U: The desired relation and the user frame's orientation in C.
+        facts: What the cycle needs to know of the cell.
+
+    Raises:
+        InputError: The pose was taught over too few frames for its standard error.
+    """
+
+    def __init__(
+        self,
+        settings: DpcSettings,
+        taught: TaughtPose,
+        R_C_U: NDArray[np.float64],
+        facts: StepwiseFacts,
+    ) -> None:
+        if taught.frames < MIN_TEACH_FRAMES or not np.all(np.isfinite(taught.sigma(False))):
+            raise InputError(
+                "the stepwise cycle needs the taught relation's standard error: teach the "
+                f"pose over at least {MIN_TEACH_FRAMES} frames (it was taught over "
+                f"{taught.frames})"
+            )
+        self.settings, self.taught, self.R_C_U, self.facts = settings, taught, R_C_U, facts
+        self.tol = settings.tolerance
+        self.dpm = settings.mode == "dpm"
+        self.lever_w = taught.lever()
+        self.sigma_frame = facts.sigma_frame
+        self.frame_period = 1 / facts.rate
+        self.dpm_rate = facts.ramp_lag / facts.servo_tau  # DPM's rate limit per axis
+        tol = self.tol
+        self.still = SETTLED * np.repeat([float(tol[:3].min()), float(tol[3:].min())], 3)
+        self.stop_var = np.repeat([facts.stop_sigma**2, 0.0], 3)
+        # What a FINE move takes beside its motion (the calls, the in-position wait, the
+        # controller's settling, the poll that sees it done): the cell's figure until one
+        # move has measured it.
+        self.fine_overhead = facts.fine_settle + self.frame_period
+        self.latency = 0.0  # the tracker's, from exposure to delivery [s]
+        centroid = np.zeros(3) if taught.workpiece_centroid is None else taught.workpiece_centroid
+        self.workpiece = StaticModelFilter(centroid, reference=taught.workpiece)
+        self.epoch = self.workpiece.epoch
+        self.estimate = RestEstimate(self.sigma_frame)
+        self.total = np.zeros(6)  # the DPM offsets of this path so far (DPM cuts beyond)
+        self.t_ready = -np.inf  # frames exposed before this see the arm still moving
+        # A DPM correction's execution, modelled: the frames taken while it executes, and at
+        # rest after it, estimate the error it leaves (PR moves: frames at rest only).
+        self.moving: MovingEstimate | None = None
+        self.tail: ServoTail | None = None  # a large PR move's servo decay, fitted
+        self.decide_now = False  # decide on the fit's value at the move's end
+        # Without DPM: the error of the commanded pose, as distinct from the arm's. A FINE
+        # stop's error is the arm's and the next move replaces it, so a correction aims at
+        # the commanded pose, estimated over every landing so far (each one the commanded
+        # error plus its stop's scatter) and moved exactly by each correction.
+        self.aim: Aim = (np.zeros(6), np.full(6, np.inf))
+        self.aim_mean, self.aim_var = self.aim
+        self.aim_after: Callable[[int], NDArray[np.float64]] | None = None
+        self.var = np.full(6, np.inf)  # the decision's estimate: its variance and frames
+        self.sem = np.full(6, np.inf)
+        self.sigma_taught = np.full(6, np.inf)
+        self.n = 0
+        self.u: NDArray[np.float64] | None = None  # the correction decided, to be sent
+        self.basis = (
+            f"|error| + {CONFIDENCE:g}σ inside the tolerance on every axis (σ: the estimate's "
+            f"standard error and the taught pose's)"
         )
 
-    tol = settings.tolerance
-    log = CycleLog(observer, stop)
-    dpm = settings.mode == "dpm"
-    lever_w = taught.lever()
-    t_in_tol: float | None = None
-    mean = np.full(6, np.nan)
-    reason = "timeout"
+    # -- the cycle's start ----------------------------------------------------------------
 
-    def send(u: NDArray[np.float64]) -> None:
-        """Send one full correction (one DPM offset, or one PR move); it runs meanwhile."""
-        if dpm:
-            link.dpm_write(u)  # the last one was executed before the arm was measured again
-        else:
-            link.write_pr(PR_INDEX, apply_pose_error(link.read_pose(), u, np.eye(3)))
-            link.move_pr(PR_INDEX, settings.pr_speed)
-        log.correction(u)
+    def begin(self, backlog: list[TrackerFrame]) -> None:
+        """The workpiece as averaged while teaching, for as long as the frames agree with it;
+        the frames queued since (the approach, the handshake) are read for it."""
+        for frame in backlog:
+            if (W0 := frame.pose("workpiece")) is not None:
+                self.workpiece.update(W0)
+        self.epoch = self.workpiece.epoch
+        if backlog:
+            self.latency = backlog[-1].t_delivery - backlog[-1].t_exposure
 
-    def settle_time(u: NDArray[np.float64]) -> float:
-        """How long after the correction has been executed the arm is still moving [s]."""
-        if not dpm:
-            return settle  # FINE has waited for the servo; the arm's structure settles
-        # Every joint lags its command through the same first-order servo, so the tool lags
-        # along its commanded path: by the translation's rate × τ in position and the
-        # rotation's rate × τ in orientation (at most the correction itself), each decaying
-        # with τ. A rotation about the TCP displaces the TCP only to second order, lever × lag²
-        # (measured 2.6 µm for 0.2° on the M-20iA). Wait until all are below SETTLED of the
-        # tolerance.
-        lagging = np.minimum(np.abs(u), ramp_lag)
-        lag_pos, lag_rot = float(lagging[:3].max()), float(lagging[3:].max())
-        rest_pos, rest_rot = SETTLED * float(tol[:3].min()), SETTLED * float(tol[3:].min())
-        decays = (lag_pos / rest_pos, lag_rot / rest_rot, lever * lag_rot**2 / rest_pos)
-        return servo_tau * float(np.log(max(*decays, 1.0)))
+    def restart(self) -> None:
+        """A confirmed jump: what was measured no longer counts (the workpiece's own filter
+        restarts by itself on a jump of the workpiece)."""
+        self._forget()
 
-    def move_time(u: NDArray[np.float64]) -> float:
-        """How long the controller's linear move of ``u`` takes [s]: the slower of its
-        translation's and its rotation's trapezoidal profiles (the speed asked for)."""
-        if move_limits is None:
-            return float(np.linalg.norm(u[:3])) / settings.pr_speed
-        accel, rot_speed, rot_accel = move_limits
-        lin = Trapezoid.plan(float(np.linalg.norm(u[:3])), settings.pr_speed, accel)
-        rot = Trapezoid.plan(float(np.linalg.norm(u[3:])), rot_speed, rot_accel)
-        return max(lin.duration, rot.duration)
+    def _forget(self) -> None:
+        self.estimate = RestEstimate(self.sigma_frame)
+        if self.moving is not None:
+            self.moving.clear(forget_prior=True)
+        self.tail = None
+        self.aim = (np.zeros(6), np.full(6, np.inf))
 
-    def begin(
+    # -- frames ---------------------------------------------------------------------------
+
+    def step(self, obs: Observation, execution: Execution | None) -> Estimate | None:
+        frame = obs.frame
+        if not self.latency:
+            self.latency = frame.t_delivery - frame.t_exposure
+        W = None if obs.T_C_W is None else self.workpiece.update(obs.T_C_W)  # at rest
+        e = (
+            None
+            if obs.T_C_T is None or W is None
+            else cycle_error(obs.T_C_T, W, self.taught, self.R_C_U)
+        )
+        if self.workpiece.epoch != self.epoch:
+            # The workpiece moved, or left the taught average: what was measured against the
+            # old estimate of it no longer counts.
+            self.epoch = self.workpiece.epoch
+            self._forget()
+        if execution is not None and not self._executing(frame, e, execution):
+            return None
+        if e is None:
+            return None  # no decision on a frame without both models
+        measured = self._measured(frame, e)
+        if measured is None:
+            return None
+        mean, self.var, self.n = measured
+        return self._estimate(frame, mean)
+
+    def _executing(
+        self, frame: TrackerFrame, e: NDArray[np.float64] | None, execution: Execution
+    ) -> bool:
+        """A correction in flight: take the frame into its models; once it is done (True),
+        wait out the settling unless the model of the motion takes the frames."""
+        done = execution.done
+        if self.moving is not None and not (
+            execution.timed and self.moving.as_modelled(frame.t_delivery, done)
+        ):
+            # Not executed as modelled (a joint at its speed limit, a call that stalled):
+            # what was known before it still holds; wait the motion out.
+            self.estimate = RestEstimate(self.sigma_frame)
+            self.estimate.prior, self.estimate.prior_var = self.moving.prior
+            self.moving = None
+        if not done:
+            if e is not None:
+                if self.moving is not None:
+                    self.moving.add(frame.t_exposure, e)
+                if self.tail is not None:
+                    self.tail.add(frame.t_exposure, e)
+            return False
+        self.t_ready = frame.t_delivery + self.settle_time(execution.u)
+        if not self.dpm:  # what the move took beside its motion: calls, FINE, polling
+            took = frame.t_delivery - execution.t_sent - self.move_time(execution.u)
+            self.fine_overhead = max(took, 0.0)
+        if self.tail is not None:
+            # Where the move ended but for the FINE stop's scatter, which the frames at rest
+            # will measure: what they start from, and enough to decide on now when another
+            # move is sure anyway.
+            fitted = self.tail.value() if execution.timed else None
+            self.tail = None
+            if fitted is not None:
+                self.aim = fitted  # the commanded pose's error: where the move ended
+                self.estimate = RestEstimate(self.sigma_frame)
+                self.estimate.prior = fitted[0]
+                self.estimate.prior_var = fitted[1] + self.stop_var
+                self.decide_now = True
+        return True
+
+    def _measured(
+        self, frame: TrackerFrame, e: NDArray[np.float64]
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], int] | None:
+        """The error's estimate on this frame (mean, variance, frames), or None while there
+        is none: the tail's fit at a move's end, the moving model's, or the frames at rest."""
+        if self.decide_now:
+            self.decide_now = False
+            mean, sem = self.estimate.value()
+            return mean, sem**2, 0
+        if self.moving is not None:
+            self.moving.add(frame.t_exposure, e)
+            if self.moving.n_known < MIN_FRAMES:
+                return None  # part of the arm's remaining motion still unmodelled
+            mean, var = self.moving.value()
+            return mean, var, self.moving.n_known
+        if frame.t_exposure < self.t_ready:
+            return None  # no decision on a moving arm
+        self.estimate.add(e)
+        if self.estimate.frames < MIN_FRAMES:
+            return None
+        mean, sem = self.estimate.value()
+        return mean, sem**2, self.estimate.frames
+
+    def _estimate(self, frame: TrackerFrame, mean: NDArray[np.float64]) -> Estimate:
+        """The estimate the runner judges: the error, and where the tool truly is against
+        where it was taught: the measured error's standard error (every sample shares the
+        workpiece's averaged rotation, whose error through the lever to the TCP does not
+        average out) and the taught relation's own, which no frame of the cycle can see."""
+        w_sem = self.workpiece.rotation_sem()
+        self.sem = np.sqrt(self.var + np.repeat([self.lever_w * w_sem, w_sem], 3) ** 2)
+        self.aim_mean, self.aim_var, self.aim_after = mean, self.var, None
+        if not self.dpm:
+            self.aim_mean, self.aim_var, self.aim_after = self.commanded(mean, self.var)
+        self.sigma_taught = self.taught.sigma(self.workpiece.holds_reference)
+        self.mean = mean
+        return Estimate(mean, np.hypot(self.sem, self.sigma_taught), frame.t_exposure, self.basis)
+
+    # -- the decision ---------------------------------------------------------------------
+
+    def decide(self, estimate: Estimate, inside: bool) -> NDArray[np.float64] | None:
+        if inside or not self.should_correct(self.mean, self.sem, self.sigma_taught, self.n):
+            return None
+        u_max = self.facts.u_max
+        u = np.clip(self.mean if self.dpm else self.aim_mean, -u_max, u_max)
+        if self.dpm:  # within what DPM still allows on this path
+            u = np.clip(u, -u_max - self.total, u_max - self.total)
+        self.u = u
+        return u
+
+    def sent(self, execution: Execution) -> None:
+        """What is known now, moved by the correction and made uncertain by its execution, is
+        what the frames after it start from."""
+        u, facts = execution.u, self.facts
+        applied = self.total.copy()  # the offsets on this path before this one
+        if self.dpm:
+            self.total = self.total + u
+        prior = (self.mean, self.var) if self.dpm else (self.aim_mean, self.aim_var)
+        self.estimate = RestEstimate(self.sigma_frame)
+        self.estimate.prior, self.estimate.prior_var = prior
+        self.estimate.corrected(u, 0.0 if self.dpm else facts.stop_sigma)
+        if not self.dpm:  # the commanded pose moved by the correction, to its execution
+            self.aim = (self.estimate.prior, self.estimate.prior_var - self.stop_var)
+        self.moving = None
+        if self.dpm:
+            # Applied from the next interpolation period: a quarter period after sending,
+            # give or take one (the write's transit, the period's phase; a servo updated once
+            # a period leads a continuous one by up to one).
+            t_begin = execution.t_sent + facts.itp / 4
+            moved = (self.estimate.prior, self.estimate.prior_var)
+            self.moving = self.begin_model(u, t_begin, moved, applied)
+        elif EXECUTION * np.linalg.norm(u[:3]) >= facts.stop_sigma:
+            # A move large enough that its execution error, not the FINE stop's scatter, is
+            # what it leaves: its servo tail tells where it ends. The profile ends its
+            # planned duration after the calls that start it and the next period (two
+            # periods, late rather than early).
+            t_end = execution.t_sent + self.move_time(u) + 2 * facts.itp
+            self.tail = ServoTail(t_end, facts.servo_tau, self.sigma_frame)
+
+    def begin_model(
+        self,
         u: NDArray[np.float64],
-        t_begin: float = 0.0,
-        prior: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None,
+        t_begin: float,
+        prior: Aim | None = None,
         applied: NDArray[np.float64] | None = None,
     ) -> MovingEstimate:
         """The model of a DPM correction ``u`` the schedule begins applying at ``t_begin``,
         after ``applied`` on the same path."""
+        f = self.facts
         return MovingEstimate(
-            u, t_begin, itp, rate, servo_tau, lever, sigma_frame, still, prior, applied
-        )
+            u, t_begin, f.itp, self.dpm_rate, f.servo_tau, f.lever, f.sigma_frame, self.still,
+            prior, applied,
+        )  # fmt: skip
+
+    # -- the cost model -------------------------------------------------------------------
+
+    def settle_time(self, u: NDArray[np.float64]) -> float:
+        """How long after the correction has been executed the arm is still moving [s].
+
+        Every joint lags its command through the same first-order servo, so the tool lags
+        along its commanded path: by the translation's rate × τ in position and the
+        rotation's rate × τ in orientation (at most the correction itself), each decaying
+        with τ. A rotation about the TCP displaces the TCP only to second order, lever × lag²
+        (measured 2.6 µm for 0.2° on the M-20iA). Wait until all are below SETTLED of the
+        tolerance. Without DPM, FINE has waited for the servo; the arm's structure settles
+        for ``pr_settle``."""
+        if not self.dpm:
+            return self.settings.pr_settle
+        tol, f = self.tol, self.facts
+        lagging = np.minimum(np.abs(u), f.ramp_lag)
+        lag_pos, lag_rot = float(lagging[:3].max()), float(lagging[3:].max())
+        rest_pos, rest_rot = SETTLED * float(tol[:3].min()), SETTLED * float(tol[3:].min())
+        decays = (lag_pos / rest_pos, lag_rot / rest_rot, f.lever * lag_rot**2 / rest_pos)
+        return f.servo_tau * float(np.log(max(*decays, 1.0)))
+
+    def move_time(self, u: NDArray[np.float64]) -> float:
+        """How long the controller's linear move of ``u`` takes [s]: the slower of its
+        translation's and its rotation's trapezoidal profiles (the speed asked for)."""
+        limits, speed = self.facts.move_limits, self.settings.pr_speed
+        if limits is None:
+            return float(np.linalg.norm(u[:3])) / speed
+        accel, rot_speed, rot_accel = limits
+        lin = Trapezoid.plan(float(np.linalg.norm(u[:3])), speed, accel)
+        rot = Trapezoid.plan(float(np.linalg.norm(u[3:])), rot_speed, rot_accel)
+        return max(lin.duration, rot.duration)
+
+    def frames_busy(self, u: NDArray[np.float64]) -> float:
+        """Frames a correction ``u`` costs before the frames that see its end arrive: with
+        DPM until they know the motion to its end (see `known_after`); without, the move,
+        what a FINE move takes beside it (as last measured, the poll that sees it done
+        included) and the settling; then the tracker's latency."""
+        f = self.facts
+        if self.dpm:
+            busy = known_after(u, self.dpm_rate, f.servo_tau, f.itp, self.still)
+        else:
+            busy = self.move_time(u) + self.fine_overhead + self.settle_time(u)
+        return (busy + self.latency) / self.frame_period
 
     def cost_of_correcting(
-        mean: NDArray[np.float64], sem: NDArray[np.float64], fixed: NDArray[np.float64]
+        self, mean: NDArray[np.float64], sem: NDArray[np.float64], fixed: NDArray[np.float64]
     ) -> float:
         """Frames until a confirmed convergence if the cycle corrects ``mean`` now: those the
         correction takes to execute and settle, then those its residual error needs to be
         confirmed: the estimate's own error and a FINE stop's scatter (one sigma), known to
         the estimate's precision with the execution's added (a large correction's residual is
         measured afresh; one more small correction, if it needs it, is not counted)."""
-        u = np.clip(mean, -u_max, u_max)
-        after = RestEstimate(sigma_frame)
+        stop_sigma = self.facts.stop_sigma
+        u = np.clip(mean, -self.facts.u_max, self.facts.u_max)
+        after = RestEstimate(self.sigma_frame)
         after.prior, after.prior_var = mean, sem**2
-        after.corrected(u, 0.0 if dpm else stop_sigma)
+        after.corrected(u, 0.0 if self.dpm else stop_sigma)
         left = sem.copy()  # the error expected after it
-        left[:3] = np.hypot(left[:3], 0.0 if dpm else stop_sigma)
-        # Frames lost beside: the tracker's latency before the first frame exposed then
-        # arrives; then the frames that confirm, never fewer than a decision needs.
-        confirm = frames_to_confirm(left, after.prior_var, sigma_frame, fixed, tol)
-        return frames_busy(u) + max(confirm, MIN_FRAMES)
-
-    def frames_busy(u: NDArray[np.float64]) -> float:
-        """Frames a correction ``u`` costs before the frames that see its end arrive: with
-        DPM until they know the motion to its end (see `known_after`); without, the move,
-        what a FINE move takes beside it (as last measured, the poll that sees it done
-        included) and the settling; then the tracker's latency."""
-        if dpm:
-            busy = known_after(u, rate, servo_tau, itp, still)
-        else:
-            busy = move_time(u) + fine_overhead + settle_time(u)
-        return (busy + latency) / frame_period
+        left[:3] = np.hypot(left[:3], 0.0 if self.dpm else stop_sigma)
+        # Then the frames that confirm, never fewer than a decision needs.
+        confirm = frames_to_confirm(left, after.prior_var, self.sigma_frame, fixed, self.tol)
+        return self.frames_busy(u) + max(confirm, MIN_FRAMES)
 
     def commanded(
-        aim: tuple[NDArray[np.float64], NDArray[np.float64]],
-        estimate: RestEstimate,
-        mean: NDArray[np.float64],
-        var: NDArray[np.float64],
+        self, mean: NDArray[np.float64], var: NDArray[np.float64]
     ) -> tuple[NDArray[np.float64], NDArray[np.float64], Callable[[int], NDArray[np.float64]]]:
-        """Without DPM, the commanded pose's error: what was known of it (``aim``) and this
+        """Without DPM, the commanded pose's error: what was known of it (the aim) and this
         landing's frames, less their stop's scatter; its mean, its variance, and its
         variance once k more frames of this landing are in (``mean``, ``var``: the landing's
         own estimate, where nothing is known of the commanded pose)."""
-        m_f, v_f = estimate.frames_only()
+        m_f, v_f = self.estimate.frames_only()
+        aim, stop_var, sigma_frame = self.aim, self.stop_var, self.sigma_frame
         w_a = np.where(np.isfinite(aim[1]), 1 / aim[1], 0.0)
         w_f = np.where(np.isfinite(v_f), 1 / (v_f + stop_var), 0.0)
         if np.all(w_a + w_f > 0):
@@ -235,199 +440,48 @@ def run_stepwise_cycle(
         return mean, var, after
 
     def should_correct(
-        mean: NDArray[np.float64], sem: NDArray[np.float64], fixed: NDArray[np.float64], n: int
+        self,
+        mean: NDArray[np.float64],
+        sem: NDArray[np.float64],
+        fixed: NDArray[np.float64],
+        n: int,
     ) -> bool:
         """Correct now: it is expected to confirm convergence sooner than more frames (without
         DPM, averaged over where the FINE stops may land: `another_stop_sooner`); or neither
         can confirm (the workpiece not yet known well enough) and the error is surely there;
         or the cap of frames is reached (correct what is left)."""
-        if n >= settings.filter_length:
+        if n >= self.settings.filter_length:
             return True
-        wait = frames_to_confirm(mean, sem**2, sigma_frame, fixed, tol)
-        cost = cost_of_correcting(mean, sem, fixed)
-        if not dpm and np.isfinite(cost):
-            # A FINE stop lands anywhere in the arm's scatter: weigh where this one and the
-            # next may truly be, not one sigma of each. The next is aimed at the commanded
-            # pose's error (this stop's own error goes with it).
-            u = np.clip(aim_mean, -u_max, u_max)
-            stop_cost = frames_busy(u)
-            after = RestEstimate(sigma_frame)
-            after.prior, after.prior_var = aim_mean, aim_var
-            after.corrected(u, stop_sigma)
-            beside = after.prior_var - aim_var  # the move's execution and its stop's scatter
-            assert aim_after is not None  # set with the aim, without DPM
-
-            def landing_after(k: int) -> NDArray[np.float64]:
-                """The next landing's variance if k more frames first refine the aim."""
-                assert aim_after is not None
-                return aim_after(k) + beside
-
-            choice = another_stop_sooner(
-                mean, sem**2, after.prior_var, stop_cost, sigma_frame, fixed, tol, landing_after
-            )
+        wait = frames_to_confirm(mean, sem**2, self.sigma_frame, fixed, self.tol)
+        cost = self.cost_of_correcting(mean, sem, fixed)
+        if not self.dpm and np.isfinite(cost):
+            choice = self._another_stop(mean, sem, fixed)
             if choice is not None:
                 return choice
         if cost < wait:
             return True
         return bool(np.isinf(cost) and np.any(np.abs(mean) > CONFIDENCE * sem))
 
-    tracking = dpm_tracking(link, stream, io) if dpm else contextlib.nullcontext()
-    with ended_by_alarm_or_stop() as end, tracking:
-        # The workpiece as averaged while teaching, for as long as the frames agree with it;
-        # the frames queued since (the approach, the handshake) are read for it, not dropped.
-        centroid = np.zeros(3) if taught.workpiece_centroid is None else taught.workpiece_centroid
-        workpiece = StaticModelFilter(centroid, reference=taught.workpiece)
-        newest = stream.latest()
-        while True:
-            first = stream.next_frame()
-            if (W0 := first.pose("workpiece")) is not None:
-                workpiece.update(W0)
-            if newest is None or first.index >= newest.index:
-                break
-        t_start = first.t_delivery
-        frame_period = 1 / stream.rate
-        latency = first.t_delivery - first.t_exposure
-        estimate = RestEstimate(sigma_frame)
-        epoch = workpiece.epoch
-        sent: NDArray[np.float64] | None = None  # a correction being executed
-        e0: float | None = None  # the first estimate's size, in tolerances
-        total = np.zeros(6)  # the DPM offsets of this path so far (DPM cuts beyond per path)
-        t_ready = -np.inf  # frames exposed before this see the arm still moving
-        # A DPM correction's execution, modelled: the frames taken while it executes, and at
-        # rest after it, estimate the error it leaves (PR moves: frames at rest only).
-        moving: MovingEstimate | None = None
-        t_sent = -np.inf  # when the last correction was decided
-        tail: ServoTail | None = None  # a large PR move's servo decay, fitted from its frames
-        decide_now = False  # decide on the fit's value at the move's end
-        # Without DPM: the error of the commanded pose, as distinct from the arm's. A FINE
-        # stop's error is the arm's and the next move replaces it, so a correction aims at the
-        # commanded pose, estimated over every landing so far (each one the commanded error
-        # plus its stop's scatter) and moved exactly by each correction.
-        stop_var = np.repeat([stop_sigma**2, 0.0], 3)
-        aim: tuple[NDArray[np.float64], NDArray[np.float64]] = (np.zeros(6), np.full(6, np.inf))
-        aim_mean, aim_var = aim
-        aim_after: Callable[[int], NDArray[np.float64]] | None = None
-        # What a FINE move takes beside its motion (the calls, the in-position wait, the
-        # controller's settling, the poll that sees it done): the cell's figure until one
-        # move has measured it.
-        fine_overhead = fine_settle + frame_period
-        rate = ramp_lag / servo_tau  # DPM's rate limit per axis
-        still = SETTLED * np.repeat([float(tol[:3].min()), float(tol[3:].min())], 3)
-        for t, frame, T_C_T, T_C_W in timed_frames(stream, t_start, settings.timeout, log):
-            W = None if T_C_W is None else workpiece.update(T_C_W)  # at rest throughout
-            e = None if T_C_T is None or W is None else cycle_error(T_C_T, W, taught, R_C_U)
-            if workpiece.epoch != epoch:
-                # The workpiece moved, or left the taught average: what was measured
-                # against the old estimate of it no longer counts.
-                estimate, epoch = RestEstimate(sigma_frame), workpiece.epoch
-                if moving is not None:
-                    moving.clear(forget_prior=True)
-                tail = None
-                aim = (np.zeros(6), np.full(6, np.inf))
-            if sent is not None:
-                # Executing: poll once a frame; once done, wait out the settling, unless
-                # the model of the motion takes the frames.
-                done = link.dpm_consumed() if dpm else link.motion_done()
-                if moving is not None and not moving.as_modelled(frame.t_delivery, done):
-                    # Not executed as modelled (a joint at its speed limit, say): what
-                    # was known before it still holds; wait the motion out.
-                    estimate = RestEstimate(sigma_frame)
-                    estimate.prior, estimate.prior_var = moving.prior
-                    moving = None
-                if not done:
-                    if moving is not None and e is not None:
-                        moving.add(frame.t_exposure, e)
-                    if tail is not None and e is not None:
-                        tail.add(frame.t_exposure, e)
-                    continue
-                t_ready = frame.t_delivery + settle_time(sent)
-                if not dpm:  # what the move took beside its motion: calls, FINE, polling
-                    fine_overhead = max(frame.t_delivery - t_sent - move_time(sent), 0.0)
-                sent = None
-                if tail is not None:
-                    # Where the move ended but for the FINE stop's scatter, which the
-                    # frames at rest will measure: what they start from, and enough to
-                    # decide on now when another move is sure anyway.
-                    fitted = tail.value()
-                    tail = None
-                    if fitted is not None:
-                        aim = fitted  # the commanded pose's error: where the move ended
-                        estimate = RestEstimate(sigma_frame)
-                        estimate.prior, estimate.prior_var = fitted[0], fitted[1] + stop_var
-                        decide_now = True
-            if e is None:
-                continue  # no decision on a frame without both models
-            if decide_now:
-                decide_now = False
-                mean, sem = estimate.value()
-                var, n = sem**2, 0
-            elif moving is not None:
-                moving.add(frame.t_exposure, e)
-                if moving.n_known < MIN_FRAMES:
-                    continue  # part of the arm's remaining motion still unmodelled
-                mean, var = moving.value()
-                n = moving.n_known
-            else:
-                if frame.t_exposure < t_ready:
-                    continue  # no decision on a moving arm
-                estimate.add(e)
-                if estimate.frames < MIN_FRAMES:
-                    continue
-                mean, sem = estimate.value()
-                var, n = sem**2, estimate.frames
-            # Every sample shares the workpiece's averaged rotation: its error, through the
-            # lever to the TCP, does not average out over the samples.
-            w_sem = workpiece.rotation_sem()
-            sem = np.sqrt(var + np.repeat([lever_w * w_sem, w_sem], 3) ** 2)
-            aim_mean, aim_var, aim_after = mean, var, None
-            if not dpm:
-                aim_mean, aim_var, aim_after = commanded(aim, estimate, mean, var)
-            u = np.zeros(6)
-            # Where the tool truly is against where it was taught: the measured error and
-            # the taught relation's own error, which no frame of the cycle can see.
-            sigma_taught = taught.sigma(workpiece.holds_reference)
-            scaled = float((np.abs(mean) / tol).max())
-            e0 = scaled if e0 is None else e0
-            confirmed = np.all(np.abs(mean) + CONFIDENCE * np.hypot(sem, sigma_taught) <= tol)
-            t_in_tol = (t if t_in_tol is None else t_in_tol) if confirmed else None
-            if t_in_tol is not None:  # converged once confirmed inside for the dwell
-                if t - t_in_tol >= settings.dwell - 1e-9:
-                    reason = "converged"
-            elif scaled > settings.divergence * max(e0, 1.0):
-                reason = f"diverged: error grew to {scaled:.1f} tolerances"
-            elif should_correct(mean, sem, sigma_taught, n):
-                refuse_unreachable(link, log, mean)
-                u = np.clip(mean if dpm else aim_mean, -u_max, u_max)
-                applied = total.copy()  # the offsets on this path before this one
-                if dpm:  # within what DPM still allows on this path
-                    u = np.clip(u, -u_max - total, u_max - total)
-                    total += u
-                log.estimate(t, mean, u)  # recorded as estimated, before the correction
-                send(u)
-                # What is known now, moved by the correction and made uncertain by its
-                # execution, is what the frames after it start from.
-                estimate = RestEstimate(sigma_frame)
-                estimate.prior, estimate.prior_var = (mean, var) if dpm else (aim_mean, aim_var)
-                estimate.corrected(u, 0.0 if dpm else stop_sigma)
-                if not dpm:  # the commanded pose moved by the correction, to its execution
-                    aim = (estimate.prior, estimate.prior_var - stop_var)
-                sent, moving, t_sent = u, None, frame.t_delivery
-                if dpm:
-                    # Applied from the next interpolation period: a quarter period after
-                    # sending, give or take one (the write's transit, the period's phase;
-                    # a servo updated once a period leads a continuous one by up to one).
-                    t_begin = frame.t_delivery + itp / 4
-                    prior = (estimate.prior, estimate.prior_var)
-                    moving = begin(u, t_begin, prior, applied)
-                elif EXECUTION * np.linalg.norm(u[:3]) >= stop_sigma:
-                    # A move large enough that its execution error, not the FINE stop's
-                    # scatter, is what it leaves: its servo tail tells where it ends.
-                    # The profile ends its planned duration after the calls that start
-                    # it and the next period (two periods, late rather than early).
-                    t_end = frame.t_delivery + move_time(u) + 2 * itp
-                    tail = ServoTail(t_end, servo_tau, sigma_frame)
-                continue
-            log.estimate(t, mean, u)
-            if reason != "timeout":
-                break
-    return log.result(end.reason or reason, t_in_tol, mean)
+    def _another_stop(
+        self, mean: NDArray[np.float64], sem: NDArray[np.float64], fixed: NDArray[np.float64]
+    ) -> bool | None:
+        """A FINE stop lands anywhere in the arm's scatter: weigh where this one and the next
+        may truly be, not one sigma of each. The next is aimed at the commanded pose's error
+        (this stop's own error goes with it)."""
+        u = np.clip(self.aim_mean, -self.facts.u_max, self.facts.u_max)
+        stop_cost = self.frames_busy(u)
+        after = RestEstimate(self.sigma_frame)
+        after.prior, after.prior_var = self.aim_mean, self.aim_var
+        after.corrected(u, self.facts.stop_sigma)
+        beside = after.prior_var - self.aim_var  # the move's execution and its stop's scatter
+        aim_after = self.aim_after
+        assert aim_after is not None  # set with the aim, without DPM
+
+        def landing_after(k: int) -> NDArray[np.float64]:
+            """The next landing's variance if k more frames first refine the aim."""
+            return aim_after(k) + beside
+
+        return another_stop_sooner(
+            mean, sem**2, after.prior_var, stop_cost, self.sigma_frame, fixed, self.tol,
+            landing_after,
+        )  # fmt: skip

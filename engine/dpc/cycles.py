@@ -9,21 +9,29 @@ name: scripts, programs, experiments and the HMI all go through it.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
 
 from engine.cell.description import RP_PER_SIGMA, CellSpec, IoMap
-from engine.dpc.cycle_dpm import run_dpm_cycle
-from engine.dpc.cycle_pr import run_pr_cycle
-from engine.dpc.cycle_stepwise import run_stepwise_cycle
+from engine.dpc.actuation import Actuator, DpmActuator, PrActuator
+from engine.dpc.cycle_paper import PaperCycle
+from engine.dpc.cycle_stepwise import StepwiseCycle, StepwiseFacts
 from engine.dpc.error import TaughtPose
 from engine.dpc.loop import Observer, StopRequest
 from engine.dpc.result import CycleResult
+from engine.dpc.runner import CycleRunner, RunnerFacts
 from engine.dpc.settings import DpcSettings
+from engine.dpc.strategy import Cycle
 from engine.errors import InputError
 from engine.interfaces import RobotLink, TrackerStream
+
+# The envelope's margin over a cycle's first error, per axis: the corrections of a cycle
+# total its first error give or take the noise; a workpiece nudged by 1 mm and 1° during the
+# cycle moves the desired pose by up to 4 mm at the TCP of these cells (1° through a lever of
+# 180 mm) and is followed; a larger move is the operator's to approve (teach again).
+ENVELOPE_MARGIN = np.array([5e-3] * 3 + [np.radians(2.0)] * 3)  # [m, rad]
 
 
 @dataclass(frozen=True)
@@ -43,6 +51,8 @@ class CellFacts:
         move_limits: The controller's linear acceleration, rotation speed and acceleration
             (a PR move's duration).
         fine_settle: The controller's settling at the end of a FINE move [s].
+        call_time: What one call to the controller takes [s] (a call far longer stalled).
+        envelope_margin: The envelope's margin over a cycle's first error, per axis.
     """
 
     io: IoMap
@@ -56,6 +66,8 @@ class CellFacts:
     lever: float | None = None
     move_limits: tuple[float, float, float] | None = None
     fine_settle: float = 0.0
+    call_time: float = 0.0
+    envelope_margin: NDArray[np.float64] = field(default_factory=lambda: ENVELOPE_MARGIN)
 
     @classmethod
     def of(cls, spec: CellSpec, algorithm: str = "paper") -> CellFacts:
@@ -74,6 +86,7 @@ class CellFacts:
             lever=None if preset is None else preset.lever,
             move_limits=(ctl.linear_accel, ctl.rotation_speed, ctl.rotation_accel),
             fine_settle=ctl.settle_time,
+            call_time=ctl.pc_latency,
         )
 
     def per_correction_limit(self, settings: DpcSettings) -> NDArray[np.float64]:
@@ -107,6 +120,29 @@ class CellFacts:
             )
 
 
+def make_cycle(
+    taught: TaughtPose, R_C_U: NDArray[np.float64], settings: DpcSettings, facts: CellFacts
+) -> Cycle:
+    """The cycle ``settings`` name: the paper's (block-wise) or the stepwise."""
+    limit = facts.correction_limit(settings)
+    if settings.filter != "stepwise":
+        return PaperCycle(settings, taught, R_C_U, limit, facts.rate)
+    assert facts.frame_sigma is not None and facts.lever is not None  # check()
+    stepwise = StepwiseFacts(
+        u_max=limit,
+        sigma_frame=facts.frame_sigma,
+        servo_tau=facts.servo_tau,
+        lever=facts.lever,
+        ramp_lag=facts.dpm_per_itp / facts.itp * facts.servo_tau,
+        itp=facts.itp,
+        stop_sigma=facts.stop_sigma,
+        move_limits=facts.move_limits,
+        fine_settle=facts.fine_settle,
+        rate=facts.rate,
+    )
+    return StepwiseCycle(settings, taught, R_C_U, stepwise)
+
+
 def run_cycle(
     link: RobotLink,
     stream: TrackerStream,
@@ -118,34 +154,29 @@ def run_cycle(
     observer: Observer | None = None,
     stop: StopRequest | None = None,
 ) -> CycleResult:
-    """Run the cycle ``settings`` name (the paper's with or without DPM, or the stepwise);
-    ``stop``, once set, ends it at the next frame ("stopped by the operator")."""
+    """Run the cycle ``settings`` name (the paper's or the stepwise, with DPM or without)
+    through the one runner (`engine.dpc.runner.CycleRunner`); ``stop``, once set, ends it at
+    the next frame ("stopped by the operator"). Settings the cell cannot run are refused
+    before anything moves.
+
+    Raises:
+        InputError: Settings the cell cannot run, or a desired pose out of the robot's reach
+            (nothing sent).
+    """
     facts.check(settings)
-    limit = facts.correction_limit(settings)
-    if settings.filter == "stepwise":
-        assert facts.frame_sigma is not None and facts.lever is not None  # check()
-        return run_stepwise_cycle(
-            link,
-            stream,
-            taught,
-            R_C_U,
-            settings,
-            facts.io,
-            limit,
-            facts.frame_sigma,
-            settings.pr_settle,
-            facts.servo_tau,
-            facts.lever,
-            facts.dpm_per_itp / facts.itp * facts.servo_tau,
-            itp=facts.itp,
-            stop_sigma=facts.stop_sigma,
-            move_limits=facts.move_limits,
-            fine_settle=facts.fine_settle,
-            observer=observer,
-            stop=stop,
-        )
+    cycle = make_cycle(taught, R_C_U, settings, facts)
+    runner_facts = RunnerFacts(
+        rate=facts.rate,
+        call_time=facts.call_time,
+        per_path=facts.dpm_per_path,
+        margin=facts.envelope_margin,
+    )
+    runner = CycleRunner(
+        link, stream, taught, R_C_U, settings, runner_facts, observer=observer, stop=stop
+    )
+    actuator: Actuator
     if settings.mode == "dpm":
-        return run_dpm_cycle(
-            link, stream, taught, R_C_U, settings, facts.io, limit, observer=observer, stop=stop
-        )
-    return run_pr_cycle(link, stream, taught, R_C_U, settings, limit, observer=observer, stop=stop)
+        actuator = DpmActuator(runner.link, stream, facts.io)
+    else:
+        actuator = PrActuator(runner.link, stream, settings.pr_speed)
+    return runner.run(cycle, actuator)

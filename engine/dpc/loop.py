@@ -116,6 +116,11 @@ class CycleLog:
         self.max_offset = np.zeros(6)
         self.lost: str | None = None  # why the last frame had a model lost, if it had
 
+    def stopped(self) -> None:
+        """Raise `CycleStopped` once the operator's Stop is set."""
+        if self.stop is not None and self.stop.is_set():
+            raise CycleStopped("stopped by the operator")
+
     def seen(self, frame: TrackerFrame) -> None:
         """A frame was read: remember which model it lost, and why (for the result)."""
         lost = [

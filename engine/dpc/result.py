@@ -45,6 +45,17 @@ class CycleResult:
         final_error: The last measured error (x, y, z [m], w, p, r [rad]) in U.
         max_offset: Largest correction sent per axis.
         record: The time series.
+        bound: The confidence bound the verdict rests on, per axis (k·σ, in the units of
+            ``final_error``): "converged" means |error| + bound <= tolerance on every axis;
+            None where the cycle has none (the paper's: its estimate itself inside).
+        basis: What the verdict rests on, in words.
+        safe_state: Where the cycle left the robot ("at rest", or held after a fault, naming
+            any step of the safe end that failed).
+        frames: Frames the runner's guards kept from the cycle, by why (stale, not live,
+            invalid, frozen, outliers, jumps).
+        envelope: The bound on the total correction, per axis (None before the first
+            estimate).
+        cause: The error that ended the cycle, if one did (type and message).
     """
 
     converged: bool
@@ -54,3 +65,9 @@ class CycleResult:
     final_error: NDArray[np.float64]
     max_offset: NDArray[np.float64]
     record: CycleRecord
+    bound: NDArray[np.float64] | None = None
+    basis: str = ""
+    safe_state: str = "at rest"
+    frames: dict[str, int] = field(default_factory=dict)
+    envelope: NDArray[np.float64] | None = None
+    cause: str | None = None

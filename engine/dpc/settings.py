@@ -186,5 +186,5 @@ class DpcSettings:
             return SlidingAverage(self.filter_length)
         raise InputError(
             f"filter {self.filter!r} is not a pose filter: run it with "
-            f"engine.dpc.cycle_stepwise.run_stepwise_cycle"
+            f"engine.dpc.cycle_stepwise.StepwiseCycle"
         )

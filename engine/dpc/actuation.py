@@ -1,0 +1,235 @@
+"""How the runner's corrections reach the robot, and how a cycle leaves it safe.
+
+`GuardedLink` is every call the runner makes to the controller: a transient timeout of a call
+that can be repeated is retried within a budget, any other failure of the link (the OS's
+included) becomes a `LinkFault` with the original as its cause, and a refusal while the
+controller is in alarm becomes that alarm. `DpmActuator` (offsets through the TP program's
+DPM tracking) and `PrActuator` (a position register and ``L PR[i] FINE``) send corrections;
+`safe_end` brings the robot to the named safe state after any abnormal end: motion held, DPM
+off, the handshake cleared, each step attempted even when the link is down.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import TypeVar
+
+import numpy as np
+from numpy.typing import NDArray
+
+from engine.cell.description import IoMap
+from engine.errors import ControllerAlarm, DpcError, RobotError, TrackerTimeout
+from engine.geometry import apply_pose_error
+from engine.interfaces import RobotLink, TrackerStream
+
+R = TypeVar("R")
+
+PR_INDEX = 10  # the position register the TP program moves to
+# The TP program answers a handshake signal within a few interpolation periods; 2 s is far
+# beyond that and still short enough for an operator waiting on it.
+HANDSHAKE_TIMEOUT = 2.0
+# A transient timeout of a call that can be repeated is retried this many times, and no more
+# than RETRY_BUDGET times in one cycle: a link that keeps timing out is down.
+RETRIES = 2
+RETRY_BUDGET = 5
+# After an orderly end, a move already sent completes within its planned time; past this the
+# robot is held [s].
+FINISH_TIMEOUT = 10.0
+
+
+class LinkFault(DpcError):
+    """The link to the controller failed (dropped, timed out, or answered nonsense)."""
+
+
+class GuardedLink:
+    """The runner's calls to a `RobotLink`: retried, mapped to named faults, alarms first.
+
+    Args:
+        link: The robot link.
+    """
+
+    def __init__(self, link: RobotLink) -> None:
+        self.link = link
+        self.retries = 0  # transient timeouts retried in this cycle
+
+    def call(self, what: str, fn: Callable[[], R], *, repeatable: bool = True) -> R:
+        """``fn()`` (a call named ``what``); a call that is not ``repeatable`` (a DPM offset
+        is incremental, a move starts once) is never retried.
+
+        Raises:
+            ControllerAlarm: The controller is in alarm (raised by the call, or found after it
+                refused).
+            RobotError: The controller refused, without an alarm.
+            LinkFault: The link failed; the original error is the cause.
+        """
+        attempt = 0
+        while True:
+            try:
+                return fn()
+            except ControllerAlarm:
+                raise
+            except RobotError as refused:
+                alarm = self._alarm_after(refused)
+                if alarm is not None:
+                    raise alarm from refused
+                raise
+            except TimeoutError as exc:
+                attempt += 1
+                if repeatable and attempt <= RETRIES and self.retries < RETRY_BUDGET:
+                    self.retries += 1
+                    continue
+                raise LinkFault(f"{what}: timed out ({exc or 'no answer'})") from exc
+            except DpcError:
+                raise
+            except Exception as exc:  # the OS's (connection reset, broken pipe) or a driver's
+                raise LinkFault(f"{what}: {type(exc).__name__}: {exc}") from exc
+
+    def _alarm_after(self, refused: RobotError) -> ControllerAlarm | None:
+        """The alarm behind a refusal, if the controller is in one (best effort)."""
+        try:
+            return self.link.alarm()
+        except Exception:  # the link is down too: the refusal stands
+            return None
+
+    def alarm(self) -> ControllerAlarm | None:
+        return self.call("alarm", self.link.alarm)
+
+
+def wait_signal(
+    link: GuardedLink, stream: TrackerStream, n: int, value: bool, timeout: float
+) -> None:
+    """Poll DO[n] once per tracker frame until it reads ``value``, ``timeout`` seconds at
+    most on the stream's clock.
+
+    Raises:
+        ControllerAlarm: It did not, and the controller is in alarm (which stops its program).
+        RobotError: It did not within ``timeout`` seconds.
+    """
+    deadline = stream.now() + timeout
+    while link.call(f"DO[{n}]", lambda: link.link.get_do(n)) != value:
+        left = deadline - stream.now()
+        if left <= 0:
+            alarm = link.alarm()
+            if alarm is not None:  # an E-STOP, say: the TP program will never answer
+                raise alarm
+            raise RobotError(f"DO[{n}] did not become {value} within {timeout} s")
+        try:
+            stream.next_frame(timeout=left)
+        except TrackerTimeout:
+            pass  # the deadline is the handshake's: checked above
+
+
+class Actuator:
+    """How corrections reach the robot: `begin` before the first, `send` each, `done` polled
+    once a frame while one is in flight, `finish` at an orderly end."""
+
+    mode = ""
+
+    def __init__(self, link: GuardedLink, stream: TrackerStream) -> None:
+        self.link, self.stream = link, stream
+
+    def begin(self) -> None:
+        """Make the robot ready for corrections."""
+
+    def send(self, u: NDArray[np.float64]) -> None:
+        raise NotImplementedError
+
+    def done(self) -> bool:
+        raise NotImplementedError
+
+    def finish(self, in_flight: bool) -> None:
+        """An orderly end: let what was sent complete (``in_flight``), leave the robot at rest."""
+
+    def handshake(self) -> tuple[int, ...]:
+        """The DIs a safe end clears."""
+        return ()
+
+
+class DpmActuator(Actuator):
+    """Offsets through DPM, inside the TP program's tracking (DI start / DO ready, DI finish)."""
+
+    mode = "dpm"
+
+    def __init__(self, link: GuardedLink, stream: TrackerStream, io: IoMap) -> None:
+        super().__init__(link, stream)
+        self.io = io
+
+    def begin(self) -> None:
+        link, io = self.link, self.io
+        link.call(f"DI[{io.di_finish}]", lambda: link.link.set_di(io.di_finish, False))
+        link.call(f"DI[{io.di_start}]", lambda: link.link.set_di(io.di_start, True))
+        wait_signal(link, self.stream, io.do_ready, True, HANDSHAKE_TIMEOUT)
+
+    def send(self, u: NDArray[np.float64]) -> None:
+        self.link.call("DPM offset", lambda: self.link.link.dpm_write(u), repeatable=False)
+
+    def done(self) -> bool:
+        return self.link.call("DPM consumed", self.link.link.dpm_consumed)
+
+    def finish(self, in_flight: bool) -> None:
+        """DI finish: the TP program ends tracking once the offsets are consumed and the arm
+        is at rest (DO ready off); then both DIs cleared."""
+        link, io = self.link, self.io
+        link.call(f"DI[{io.di_finish}]", lambda: link.link.set_di(io.di_finish, True))
+        wait_signal(link, self.stream, io.do_ready, False, HANDSHAKE_TIMEOUT)
+        for n in (io.di_start, io.di_finish):
+            link.call(f"DI[{n}]", lambda n=n: link.link.set_di(n, False))  # type: ignore[misc]
+
+    def handshake(self) -> tuple[int, ...]:
+        return (self.io.di_start, self.io.di_finish)
+
+
+class PrActuator(Actuator):
+    """A corrected position register and ``L PR[i] speed FINE``."""
+
+    mode = "pr"
+
+    def __init__(self, link: GuardedLink, stream: TrackerStream, speed: float) -> None:
+        super().__init__(link, stream)
+        self.speed = speed  # [m/s]
+
+    def send(self, u: NDArray[np.float64]) -> None:
+        link = self.link
+        here = link.call("read pose", link.link.read_pose)
+        target = apply_pose_error(here, u, np.eye(3))
+        link.call(f"PR[{PR_INDEX}]", lambda: link.link.write_pr(PR_INDEX, target))
+        link.call(
+            f"L PR[{PR_INDEX}]", lambda: link.link.move_pr(PR_INDEX, self.speed), repeatable=False
+        )
+
+    def done(self) -> bool:
+        return self.link.call("motion done", self.link.link.motion_done)
+
+    def finish(self, in_flight: bool) -> None:
+        """A move already sent completes (within `FINISH_TIMEOUT`, else `RobotError`)."""
+        if not in_flight:
+            return
+        deadline = self.stream.now() + FINISH_TIMEOUT
+        while not self.done():
+            left = deadline - self.stream.now()
+            if left <= 0:
+                raise RobotError(f"the corrective move did not complete within {FINISH_TIMEOUT} s")
+            try:
+                self.stream.next_frame(timeout=left)
+            except TrackerTimeout:
+                pass
+
+
+def safe_end(link: RobotLink, handshake: tuple[int, ...]) -> str:
+    """Bring the robot to the safe state after an abnormal end: the handshake's DIs cleared,
+    motion held (HOLD), DPM tracking off — each step attempted whatever the others did
+    (the link may be down). Returns the state reached, in words, naming any step that failed."""
+    failed: list[str] = []
+    # The handshake first, so that the TP program cannot start tracking once the arm stops.
+    steps: list[tuple[str, Callable[[], None]]] = [
+        (f"DI[{n}] off", lambda n=n: link.set_di(n, False))  # type: ignore[misc]
+        for n in handshake
+    ]
+    steps += [("hold", link.hold), ("DPM off", link.dpm_disable)]
+    for what, fn in steps:
+        try:
+            fn()
+        except Exception as exc:  # every step is attempted; the failure is named
+            failed.append(f"{what} failed ({type(exc).__name__}: {exc})")
+    state = "held: motion stopped, DPM off" + (", handshake cleared" if handshake else "")
+    return state if not failed else f"{state} NOT reached: " + "; ".join(failed)
