@@ -5,9 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from engine.dpc.actuation import dpm_tracking
 from engine.dpc.cycles import CellFacts
 from engine.dpc.error import cycle_error, teach
-from engine.dpc.loop import dpm_tracking, move_pr_and_wait
+from engine.dpc.loop import move_pr_and_wait
 from engine.dpc.moving_estimate import MovingEstimate, _lagged
 from engine.dpc.rest_estimate import EXECUTION
 from engine.filters.static_model import StaticModelFilter
@@ -218,36 +219,46 @@ def test_in_the_simulated_cell_the_estimate_while_moving_agrees_with_the_arm_at_
 @pytest.mark.parametrize("robot", ["lrmate200ic", "m20ia"])
 def test_the_model_of_the_motion_is_the_simulated_controllers(robot: str) -> None:
     # The controller's own pose (its encoders through its model: no tracker noise, no
-    # kinematic error) fed as the frames, at the tracker's rate and an arbitrary phase: the
-    # final error found is zero to the model's bound, as soon as every axis counts.
+    # kinematic error) fed as the frames, at the tracker's rate, the offset sent at every
+    # phase of the interpolation period (1 ms apart): the final error found is zero to a few
+    # times the model's bound STILL, as soon as every axis counts. Measured over the 16 sends
+    # of each arm: worst 2.0 STILL on the LR Mate, 3.5 STILL on the M-20iA (8.8 µm, when the
+    # write lands in the first 2 ms of a period or at 5 ms), 0.1–0.8 STILL at 6–7 ms. So the
+    # model's timing prior (a quarter period after sending) leaves up to 3.5 times what it
+    # means to: a known limit, checked here so that it cannot grow unseen. (Two phases only,
+    # as this test had until the handshake's timing changed, saw at most 2.)
     from engine.geometry import apply_pose_error, pose_error
 
     cell = SimCell(robot, seed=0)
     link, ctl = SimRobotLink(cell), cell.spec.controller
     rate = ctl.dpm.per_itp / ctl.itp
     lever = CellFacts.of(cell.spec, "best").lever
-    for phase, u in [
-        (0.0, np.array([7e-3, -20e-3, 25e-3, 6 * DEG, -8 * DEG, 2 * DEG])),
-        (0.003, np.array([5e-3, 17e-3, -5e-3, -0.9 * DEG, -0.6 * DEG, -2 * DEG])),
-    ]:
+    worst = 0.0
+    for u in (
+        np.array([7e-3, -20e-3, 25e-3, 6 * DEG, -8 * DEG, 2 * DEG]),
+        np.array([5e-3, 17e-3, -5e-3, -0.9 * DEG, -0.6 * DEG, -2 * DEG]),
+    ):
         u = np.minimum(np.abs(u), 0.9 * ctl.dpm.per_path) * np.sign(u)
-        with dpm_tracking(link, SimTrackerStream(cell), ctl.io):
-            cell.advance(0.1 + phase)
-            start = cell.controller.current_pose().copy()
-            final = apply_pose_error(start, u, np.eye(3))
-            t_sent = cell.now
-            link.dpm_write(u)
-            est = MovingEstimate(
-                u, t_sent + ctl.itp / 4, ctl.itp, rate, ctl.servo_tau, lever, FLOOR, STILL
-            )
-            t = t_sent + 0.011
-            while est.n_known < 2 and t < t_sent + 3.0:
-                cell.advance_to(t)
-                est.add(t, pose_error(cell.controller.current_pose(), final, np.eye(3)))
-                t += 1 / 29
-            mean, _ = est.value()
-        assert est.n_known >= 2
-        assert np.all(np.abs(mean) <= 2 * STILL), mean / STILL
+        for phase in np.arange(8) * 1e-3:
+            with dpm_tracking(link, SimTrackerStream(cell), ctl.io):
+                cell.advance(0.1)
+                cell.advance_to(np.ceil(cell.now / ctl.itp) * ctl.itp + phase)
+                start = cell.controller.current_pose().copy()
+                final = apply_pose_error(start, u, np.eye(3))
+                t_sent = cell.now
+                link.dpm_write(u)
+                est = MovingEstimate(
+                    u, t_sent + ctl.itp / 4, ctl.itp, rate, ctl.servo_tau, lever, FLOOR, STILL
+                )
+                t = t_sent + 0.011
+                while est.n_known < 2 and t < t_sent + 3.0:
+                    cell.advance_to(t)
+                    est.add(t, pose_error(cell.controller.current_pose(), final, np.eye(3)))
+                    t += 1 / 29
+                mean, _ = est.value()
+            assert est.n_known >= 2
+            worst = max(worst, float((np.abs(mean) / STILL).max()))
+    assert worst <= 4.0, worst
 
 
 def test_a_servo_tail_gives_where_the_decay_ends_within_its_standard_error() -> None:

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from engine.dpc.cycle_paper import PairEstimate
 from engine.dpc.error import cycle_error, teach
-from engine.dpc.loop import PairEstimate
 from engine.dpc.rest_estimate import EXECUTION, RestEstimate, frames_to_confirm
 from engine.dpc.settings import DpcSettings
 from engine.filters.static_model import StaticModelFilter

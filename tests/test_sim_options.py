@@ -16,7 +16,9 @@ from engine.sim.options import (
     ERROR_SCALE_MAX,
     NOISE_SCALE_MAX,
     PC_LATENCY_MAX,
+    PC_LATENCY_MIN,
     TRACKER_LATENCY_MAX,
+    TRACKER_LATENCY_MIN,
     SimOptions,
 )
 
@@ -119,18 +121,25 @@ def test_latencies_replace_the_cell_files(lrmate_spec: CellSpec) -> None:
 
 
 @pytest.mark.parametrize(
-    ("field", "hi"),
+    ("field", "lo", "hi"),
     [
-        ("noise_scale", NOISE_SCALE_MAX),
-        ("error_scale", ERROR_SCALE_MAX),
-        ("tracker_latency", TRACKER_LATENCY_MAX),
-        ("pc_latency", PC_LATENCY_MAX),
+        ("noise_scale", 0.0, NOISE_SCALE_MAX),
+        ("error_scale", 0.0, ERROR_SCALE_MAX),
+        ("tracker_latency", TRACKER_LATENCY_MIN, TRACKER_LATENCY_MAX),
+        ("pc_latency", PC_LATENCY_MIN, PC_LATENCY_MAX),
     ],
 )
-def test_range_limits_are_inclusive(field: str, hi: float) -> None:
-    """0 and the maximum are accepted for every option."""
-    assert getattr(SimOptions(**{field: 0.0}), field) == 0.0
+def test_range_limits_are_inclusive(field: str, lo: float, hi: float) -> None:
+    """The least and the largest value are accepted for every option."""
+    assert getattr(SimOptions(**{field: lo}), field) == lo
     assert getattr(SimOptions(**{field: hi}), field) == hi
+
+
+@pytest.mark.parametrize("field", ["tracker_latency", "pc_latency"])
+def test_a_latency_of_zero_is_refused(field: str) -> None:
+    """A latency of zero never advances the simulated clock: a wait on the link would hang."""
+    with pytest.raises(InputError, match=f"^{field} \\[s\\] = 0.0 out of range"):
+        SimOptions(**{field: 0.0})
 
 
 @pytest.mark.parametrize("field", ["noise_scale", "error_scale", "tracker_latency", "pc_latency"])

@@ -11,7 +11,8 @@ off, the handshake cleared, each step attempted even when the link is down.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from typing import TypeVar
 
 import numpy as np
@@ -233,3 +234,20 @@ def safe_end(link: RobotLink, handshake: tuple[int, ...]) -> str:
             failed.append(f"{what} failed ({type(exc).__name__}: {exc})")
     state = "held: motion stopped, DPM off" + (", handshake cleared" if handshake else "")
     return state if not failed else f"{state} NOT reached: " + "; ".join(failed)
+
+
+@contextmanager
+def dpm_tracking(link: RobotLink, stream: TrackerStream, io: IoMap) -> Iterator[DpmActuator]:
+    """DPM tracking for the duration of the block, for a script or a test that writes its own
+    offsets: the handshake started, and at the end finished (or, if that fails, the safe
+    end)."""
+    actuator = DpmActuator(GuardedLink(link), stream, io)
+    actuator.begin()
+    try:
+        yield actuator
+    finally:
+        try:
+            actuator.finish(False)
+        except Exception:
+            safe_end(link, actuator.handshake())
+            raise

@@ -24,6 +24,29 @@ from engine.dpc.settings import DpcSettings
 from engine.dpc.strategy import Cycle, Estimate, Execution, Observation
 
 
+class PairEstimate:
+    """The filtered error from the tool and the workpiece, each through its own filter."""
+
+    def __init__(
+        self, settings: DpcSettings, taught: TaughtPose, R_C_U: NDArray[np.float64]
+    ) -> None:
+        self.tool, self.work = settings.make_filter(), settings.make_filter()
+        self.taught, self.R_C_U = taught, R_C_U
+
+    def reset(self) -> None:
+        self.tool.reset()
+        self.work.reset()
+
+    def update(
+        self, T_C_T: NDArray[np.float64], T_C_W: NDArray[np.float64]
+    ) -> NDArray[np.float64] | None:
+        """The error once both filters have an estimate (None before)."""
+        est_T, est_W = self.tool.update(T_C_T), self.work.update(T_C_W)
+        if est_T is None or est_W is None:
+            return None
+        return cycle_error(est_T, est_W, self.taught, self.R_C_U)
+
+
 class PaperCycle(Cycle):
     """The paper's cycle, with DPM or without (``settings.mode``).
 
@@ -42,12 +65,12 @@ class PaperCycle(Cycle):
         u_max: NDArray[np.float64],
         rate: float,
     ) -> None:
-        self.tool, self.work = settings.make_filter(), settings.make_filter()
-        self.taught, self.R_C_U = taught, R_C_U
+        self.pair = PairEstimate(settings, taught, R_C_U)
         self.pid = Pid(settings.gains, u_max)
         self.dpm = settings.mode == "dpm"
         self.settle = 0.0 if self.dpm else settings.pr_settle  # [s] after the FINE stop
         self.first_dt = 1.0 / rate if self.dpm else 1.0  # [s] the PID's first step
+        self.t = 0.0  # [s] the last estimate's
         self.t_prev: float | None = None
         self.fresh_from = -np.inf  # frames exposed before this see the arm still moving
         self.basis = (
@@ -56,8 +79,7 @@ class PaperCycle(Cycle):
         )
 
     def restart(self) -> None:
-        self.tool.reset()
-        self.work.reset()
+        self.pair.reset()
 
     def step(self, obs: Observation, execution: Execution | None) -> Estimate | None:
         if execution is not None:
@@ -70,10 +92,9 @@ class PaperCycle(Cycle):
             return None
         if obs.frame.t_exposure < self.fresh_from:
             return None
-        est_T, est_W = self.tool.update(obs.T_C_T), self.work.update(obs.T_C_W)
-        if est_T is None or est_W is None:
+        e = self.pair.update(obs.T_C_T, obs.T_C_W)
+        if e is None:
             return None
-        e = cycle_error(est_T, est_W, self.taught, self.R_C_U)
         self.t = obs.t
         return Estimate(e, None, obs.frame.t_exposure, self.basis)
 

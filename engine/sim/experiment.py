@@ -17,7 +17,7 @@ from engine.cell.description import CellSpec
 from engine.control import PidGains
 from engine.dpc.cycles import CellFacts, run_cycle
 from engine.dpc.error import TaughtPose, cycle_error, teach
-from engine.dpc.loop import Observer, StopRequest
+from engine.dpc.loop import Observer, StopRequest, wait_motion
 from engine.dpc.program import run_program
 from engine.dpc.records import TO_MM_DEG
 from engine.dpc.result import CycleResult
@@ -157,8 +157,7 @@ class Experiment:
         start = displaced(link.read_pose(), error_mmdeg * np.array([MM] * 3 + [DEG] * 3))
         link.write_pr(1, start)
         link.move_pr(1, speed)
-        while not link.motion_done():
-            pass
+        wait_motion(link, lambda: self.cell.now)
 
     def correct(
         self,

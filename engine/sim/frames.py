@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from engine.dpc.loop import pause
+from engine.dpc.loop import pause, wait_motion
 from engine.errors import TrackerError
 from engine.filters.average import average_poses
 from engine.geometry import (
@@ -215,16 +215,14 @@ def pivot_tcp(link: RobotLink, stream: TrackerStream, *, register: int = 9) -> P
         for R in tilts:
             link.write_pr(register, T0 @ make_transform(R, np.zeros(3)))
             link.move_pr(register, PIVOT_SPEED)
-            while not link.motion_done():
-                pass
+            wait_motion(link, stream.now)
             pause(stream, PIVOT_SETTLE)
             measured.append(average_tracked(stream, "tool", PIVOT_FRAMES))
     finally:
         if link.alarm() is None:
             link.write_pr(register, T0)
             link.move_pr(register, PIVOT_SPEED)
-            while not link.motion_done():
-                pass
+            wait_motion(link, stream.now)
     fit = tcp_from_pivot(measured)
     return PivotTcp(
         fit.t_flange_tip, fit.rms_residual, float(np.radians(fit.max_rotation_deg)), len(tilts)

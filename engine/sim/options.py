@@ -7,6 +7,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, replace
 
+from engine.cell import ranges
 from engine.cell.description import CellSpec
 from engine.errors import InputError
 
@@ -15,6 +16,10 @@ ERROR_SCALE_MAX = 5.0  # [-] a cap: 5× the cell file's errors, several millimet
 TRACKER_LATENCY_MAX = 0.5  # [s] the C-Track delivers within tens of milliseconds
 FLOOR_SCALE_MIN = 0.01  # [-] a noise-free tracker's floor: 1 % of the real one, 0.3 µm
 PC_LATENCY_MAX = 0.1  # [s] a PC link call answered later than this is a broken network
+# Latencies are never zero (a call or a frame that takes no time never advances the clock):
+# the cell file's lower bounds [s].
+PC_LATENCY_MIN = ranges.PC_LATENCY.lo
+TRACKER_LATENCY_MIN = ranges.TRACKER_LATENCY.lo
 
 
 @dataclass(frozen=True)
@@ -36,11 +41,11 @@ class SimOptions:
     pc_latency: float | None = None
 
     def __post_init__(self) -> None:
-        for name, value, hi in (
-            ("noise_scale", self.noise_scale, NOISE_SCALE_MAX),
-            ("error_scale", self.error_scale, ERROR_SCALE_MAX),
-            ("tracker_latency [s]", self.tracker_latency, TRACKER_LATENCY_MAX),
-            ("pc_latency [s]", self.pc_latency, PC_LATENCY_MAX),
+        for name, value, lo, hi in (
+            ("noise_scale", self.noise_scale, 0.0, NOISE_SCALE_MAX),
+            ("error_scale", self.error_scale, 0.0, ERROR_SCALE_MAX),
+            ("tracker_latency [s]", self.tracker_latency, TRACKER_LATENCY_MIN, TRACKER_LATENCY_MAX),
+            ("pc_latency [s]", self.pc_latency, PC_LATENCY_MIN, PC_LATENCY_MAX),
         ):
             if value is None and "latency" in name:
                 continue
@@ -48,9 +53,9 @@ class SimOptions:
                 isinstance(value, bool)
                 or not isinstance(value, int | float)
                 or not math.isfinite(value)
-                or not 0.0 <= value <= hi
+                or not lo <= value <= hi
             ):
-                raise InputError(f"{name} = {value!r} out of range; allowed 0 to {hi:g}")
+                raise InputError(f"{name} = {value!r} out of range; allowed {lo:g} to {hi:g}")
 
     def apply(self, spec: CellSpec) -> CellSpec:
         """The cell description with these settings applied."""

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from engine.dpc.loop import wait_motion
 from engine.geometry import apply_pose_error, invert_transform, make_transform, pose_error, rot_x
 from engine.sim.cell import SimCell
 from engine.sim.links import SimRobotLink
@@ -47,8 +48,7 @@ def jog_to(
             break
         link.write_pr(2, apply_pose_error(link.read_pose(), e, np.eye(3)))
         link.move_pr(2, speed)
-        while not link.motion_done():
-            pass
+        wait_motion(link, lambda: cell.now)
     e = pose_error(cell.true_tool_pose(), T_B_T, R_U)
     return float(np.linalg.norm(e[:3]))
 
@@ -103,6 +103,5 @@ def insert_and_extract(cell: SimCell, link: SimRobotLink, *, speed: float = 0.01
     for target in (start @ down, start):
         link.write_pr(3, target)
         link.move_pr(3, speed)
-        while not link.motion_done():
-            pass
+        wait_motion(link, lambda: cell.now)
     return fit
