@@ -1,10 +1,10 @@
 """02 — One correction cycle, step by step through the engine API.
 
 A cell is built, the desired pose taught where the robot stands, the robot moved away by the
-paper's Table 1 error, and a correction cycle with DPM brings it back (the paper's algorithm,
-or the project's with ``best``); the TriCal reads the ground truth.
+paper's Table 1 error, and a correction cycle with DPM brings it back (the project's cycle by
+default, the paper's with ``paper``); the TriCal reads the ground truth.
 
-Run: python examples/02_correction_cycle.py [paper|best]
+Run: python examples/02_correction_cycle.py [best|paper]
 """
 
 from __future__ import annotations
@@ -16,12 +16,14 @@ import numpy as np
 from engine import SimCell, SimRobotLink, SimTrackerStream
 from engine.dpc.cycles import CellFacts, run_cycle
 from engine.dpc.error import teach
+from engine.dpc.loop import wait_motion
+from engine.dpc.settings import DEFAULT_ALGORITHM
 from engine.sim.experiment import displaced, preset
 
 MM, DEG = 1e-3, np.pi / 180
 
 
-def main(seed: int = 1, algorithm: str = "paper") -> dict:
+def main(seed: int = 1, algorithm: str = DEFAULT_ALGORITHM) -> dict:
     cell = SimCell("lrmate200ic", seed=seed)
     robot, tracker = SimRobotLink(cell), SimTrackerStream(cell)
     taught = teach(tracker)  # the tool-to-workpiece relation, 300 frames averaged
@@ -30,8 +32,7 @@ def main(seed: int = 1, algorithm: str = "paper") -> dict:
     error = np.array([10.5, 17.5, -5.5, -0.9, -0.6, -2.0]) * np.array([MM] * 3 + [DEG] * 3)
     robot.write_pr(1, displaced(robot.read_pose(), error))
     robot.move_pr(1, speed=0.1)
-    while not robot.motion_done():
-        pass
+    wait_motion(robot, tracker.now)  # each poll takes the link's latency; 300 s at most
 
     settings = preset(cell.spec, algorithm, "dpm")  # the cell file's [dpc.<algorithm>]
     R_C_U = (cell.tracker.T_C_B @ cell.T_B_U_true)[:3, :3]  # the user frame, probed in C
@@ -45,4 +46,4 @@ def main(seed: int = 1, algorithm: str = "paper") -> dict:
 
 
 if __name__ == "__main__":
-    main(algorithm=sys.argv[1] if len(sys.argv) > 1 else "paper")
+    main(algorithm=sys.argv[1] if len(sys.argv) > 1 else DEFAULT_ALGORITHM)

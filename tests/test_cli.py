@@ -74,10 +74,16 @@ def test_run_json(tmp_path, capsys: pytest.CaptureFixture[str]) -> None:
     assert run["seed"] == 3 and {"t_s", "error_x_mm", "truth_x_mm", "pose_z_mm"} <= set(cols)
     # The record keeps what produced it: the cycle's settings (the cell file's preset) and
     # how long the pose was taught.
-    assert run["settings"]["mode"] == "pr" and run["settings"]["filter"] == "block_rms"
+    # The default algorithm is the project's: no gains recorded as if it used them.
+    assert out["algorithm"] == "best"
+    assert run["settings"]["mode"] == "pr" and run["settings"]["filter"] == "stepwise"
     assert run["settings"]["tolerance_mm"] == pytest.approx(0.05)
-    assert run["settings"]["pr_speed_mm_s"] == pytest.approx(20.0)  # [dpc.paper] of the cell
+    assert run["settings"]["pr_speed_mm_s"] == pytest.approx(100.0)  # [dpc.best] of the cell
+    assert "kp" not in run["settings"] and run["settings"]["gains"].startswith("none")
     assert run["teach_frames"] == 300
+    # What the verdict rests on, and where the robot was left.
+    assert out["verdict_basis"].startswith("|error| + 3σ") and len(out["verdict_bound"]) == 6
+    assert out["safe_state"] == "at rest" and out["cause"] is None
 
 
 @pytest.mark.parametrize("bad", ["1,2,3", "1,2,3,4,5,nan", "500,0,0,0,0,0", "a,b,c,d,e,f"])

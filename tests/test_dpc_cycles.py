@@ -61,7 +61,7 @@ def test_time_series_recorded() -> None:
 
 
 def test_dpm_offsets_stay_within_the_limits() -> None:
-    r = run_experiment("lrmate200ic", initial_error_mmdeg=TABLE_1, seed=3)
+    r = run_experiment("lrmate200ic", algorithm="paper", initial_error_mmdeg=TABLE_1, seed=3)
     cell = SimCell("lrmate200ic")
     limit = per_correction_limit(cell, DpcSettings()) * np.array([1e3] * 3 + [180 / np.pi] * 3)
     assert np.all(np.array(r["max_offset"]) <= limit + 1e-3)  # reported to 4 decimals

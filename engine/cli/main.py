@@ -15,6 +15,7 @@ from importlib.metadata import entry_points
 from pathlib import Path
 
 from engine.cell.description import CELLS
+from engine.dpc.settings import DEFAULT_ALGORITHM
 from engine.errors import DpcError, InputError
 
 
@@ -129,7 +130,20 @@ def _bench(args: argparse.Namespace) -> dict:
         from engine.bench.sim import bench_sim
 
         return bench_sim(args.robot, seconds=args.seconds, repeats=args.repeats, seed=args.seed)
+    if args.item == "faults":
+        from engine.bench.faults import run_from_arguments
+
+        return run_from_arguments(args)
     raise AssertionError(args.item)
+
+
+def _show_bench(result: dict) -> None:
+    if result.get("item") == "bench faults":
+        from engine.bench.faults import print_table
+
+        print_table(result)
+    else:
+        print(json.dumps(result, indent=2))
 
 
 def cell_argument(value: str) -> str:
@@ -199,7 +213,11 @@ def build_parser(argv: Sequence[str] = ()) -> argparse.ArgumentParser:
         default="dpm",
         help="with DPM (streamed offsets) or without (position register)",
     )
-    run.add_argument("--algorithm", default="paper", help="a preset of the cell file (paper, best)")
+    run.add_argument(
+        "--algorithm",
+        default=DEFAULT_ALGORITHM,
+        help=f"a preset of the cell file (paper, best; default {DEFAULT_ALGORITHM})",
+    )
     run.add_argument(
         "--initial-error",
         type=initial_error,
@@ -232,7 +250,7 @@ def build_parser(argv: Sequence[str] = ()) -> argparse.ArgumentParser:
     # `dpc bench hmi`): a function of the parsed arguments that returns the figures.
     plugins = {e.name: e for e in entry_points(group="dpc.benchmarks")}
     bench.add_argument(
-        "item", choices=["sim", "dpc", "calibration", *plugins], help="which benchmark"
+        "item", choices=["sim", "dpc", "calibration", "faults", *plugins], help="which benchmark"
     )
     add_cell_arguments(bench)
     bench.add_argument(
@@ -248,10 +266,22 @@ def build_parser(argv: Sequence[str] = ()) -> argparse.ArgumentParser:
         default=200,
         help="Monte Carlo trials per row (dpc)",
     )
+    # dpc bench faults: the fault suite's filters (each default: all), its workers, and its
+    # own defaults for --robot and --trials (both robots, trials for 2000 fault runs).
+    bench.add_argument("--mode", choices=["dpm", "pr"], default=None, help="faults: one mode")
+    bench.add_argument(
+        "--algorithm", choices=["paper", "best"], default=None, help="faults: one algorithm"
+    )
+    bench.add_argument("--fault", default=None, help="faults: one fault class (e.g. stall)")
+    bench.add_argument(
+        "--workers", type=positive(int, 64), default=2, help="faults: processes (default 2)"
+    )
+    if "bench" in argv and "faults" in argv:
+        bench.set_defaults(robot=None, trials=None)
     bench.add_argument("--json", action="store_true", help="print one JSON object")
     bench.set_defaults(
         run=lambda a: plugins[a.item].load()(a) if a.item in plugins else _bench(a),
-        show=lambda r: print(json.dumps(r, indent=2)),
+        show=_show_bench,
     )
 
     # Other layers add their subcommands (the HMI adds `dpc hmi`) through the entry-point group

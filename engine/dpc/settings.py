@@ -95,13 +95,16 @@ class DpcSettings:
     def as_record(self) -> dict:
         """The settings as a run record keeps them (JSON; mm, degrees, seconds)."""
         kp, ki, kd = self.gains.arrays()
+        gains = (
+            {"kp": kp.tolist(), "ki_per_s": ki.tolist(), "kd_s": kd.tolist()}
+            if self.uses_gains
+            else {"gains": "none: the stepwise cycle corrects the whole estimated error"}
+        )
         return {
             "mode": self.mode,
             "filter": self.filter,
             "filter_length": self.filter_length,
-            "kp": kp.tolist(),
-            "ki_per_s": ki.tolist(),
-            "kd_s": kd.tolist(),
+            **gains,
             "tolerance_mm": self.tolerance_pos * 1e3,
             "tolerance_deg": math.degrees(self.tolerance_rot),
             "dwell_s": self.dwell,

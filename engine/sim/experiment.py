@@ -21,7 +21,7 @@ from engine.dpc.loop import Observer, StopRequest, wait_motion
 from engine.dpc.program import run_program
 from engine.dpc.records import TO_MM_DEG
 from engine.dpc.result import CycleResult
-from engine.dpc.settings import MODES, DpcSettings, FilterKind, Mode
+from engine.dpc.settings import DEFAULT_ALGORITHM, MODES, DpcSettings, FilterKind, Mode
 from engine.errors import ControllerAlarm, InputError, RobotError
 from engine.filters.static_model import StaticModelFilter
 from engine.geometry import (
@@ -231,12 +231,29 @@ class Experiment:
             "final_error_true": (final_true * TO_MM_DEG).round(4).tolist(),
             "trical_mm": trical,
             "max_offset": (result.max_offset * TO_MM_DEG).round(4).tolist(),
+            **verdict_record(result),
             "insertion": insertion,
             "robot_seed": self.robot_seed,
             "teach_frames": self.taught.frames,
             "settings": settings.as_record(),
             "record": result.record,
         }
+
+
+def verdict_record(result: CycleResult) -> dict:
+    """What a verdict rests on and how the cycle ended, as a report keeps it (mm, degrees)."""
+
+    def mm_deg(v: NDArray[np.float64] | None) -> list[float] | None:
+        return None if v is None else (v * TO_MM_DEG).round(4).tolist()
+
+    return {
+        "verdict_bound": mm_deg(result.bound),
+        "verdict_basis": result.basis,
+        "safe_state": result.safe_state,
+        "frames_kept_out": result.frames,
+        "envelope": mm_deg(result.envelope),
+        "cause": result.cause,
+    }
 
 
 def check_initial_error(spec: CellSpec, initial_error_mmdeg: ArrayLike) -> NDArray[np.float64]:
@@ -276,7 +293,7 @@ def run_experiment(
     robot: str | CellSpec,
     *,
     mode: str = "dpm",
-    algorithm: str = "paper",
+    algorithm: str = DEFAULT_ALGORITHM,
     initial_error_mmdeg: ArrayLike = TABLE1_INITIAL_ERROR,
     seed: int = 0,
     robot_seed: int | None = None,
@@ -308,7 +325,7 @@ def run_cube_test(
     cube_moves_mmdeg: ArrayLike,
     *,
     mode: str = "dpm",
-    algorithm: str = "paper",
+    algorithm: str = DEFAULT_ALGORITHM,
     seed: int = 0,
 ) -> dict:
     """The paper's M-20iA test: teach the pin over the hole, then for each configuration of
