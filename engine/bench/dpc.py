@@ -12,6 +12,7 @@ from __future__ import annotations
 import os
 import time
 from concurrent.futures import ProcessPoolExecutor
+from dataclasses import replace
 from itertools import product
 
 import numpy as np
@@ -20,8 +21,10 @@ from engine.cell.description import load_cell
 from engine.control import Pid
 from engine.dpc.cycles import CellFacts
 from engine.dpc.error import cycle_error, teach
+from engine.dpc.guards import FrameGuard
 from engine.dpc.moving_estimate import MovingEstimate
 from engine.dpc.rest_estimate import RestEstimate, frames_to_confirm
+from engine.dpc.runner import MODELS
 from engine.dpc.settings import DpcSettings
 from engine.filters.static_model import StaticModelFilter
 from engine.reproduce.tables import TABLE_1, TABLE_3
@@ -52,8 +55,8 @@ def _trial(args: tuple[str, str, str, int]) -> tuple[bool, bool, float | None]:
 
 def iteration_time_us(robot: str = "lrmate200ic", n: int = 2000) -> dict[str, float]:
     """Median compute time of one control iteration [µs], for each algorithm: both models
-    registered from their targets (a tracker frame), the filter, the error (eq. 6–14), and the
-    control law (the paper's: block RMS and the PID; the project's: the workpiece held as
+    registered from their targets (a tracker frame), the runner's guards on it, the filter,
+    the error (eq. 6–14), and the control law (the paper's: block RMS and the PID; the project's: the workpiece held as
     taught, the estimate at rest and the one of a DPM correction's frames, and the decision
     between confirming and correcting)."""
     cell = SimCell(robot, seed=0)
@@ -79,12 +82,19 @@ def iteration_time_us(robot: str = "lrmate200ic", n: int = 2000) -> dict[str, fl
         return MovingEstimate(u, -1.0, ctl.itp, rate, ctl.servo_tau, lever, floor, still)
 
     moving = begin()
+    guard = FrameGuard(cell.spec.tracker.rate)
     paper, best = [], []
     for k in range(n):
         t0 = time.perf_counter()
         frame = cell._expose(k / 29.0)  # registration of every model's visible targets
         T_C_T, T_C_W = frame.pose("tool"), frame.pose("workpiece")
         assert T_C_T is not None and T_C_W is not None  # the home pose sees every target
+        # The runner's guards, the same for every cycle: liveness, content, the raw error's
+        # consistency with the last frame's.
+        frame = replace(frame, index=k + 1, t_exposure=k / 29.0, t_delivery=k / 29.0)
+        guard.live(frame, frame.t_delivery)
+        guard.content(frame, MODELS)
+        guard.consistent(cycle_error(T_C_T, T_C_W, taught, R_C_U), None)
         t1 = time.perf_counter()
         f_tool.update(T_C_T)
         f_work.update(T_C_W)

@@ -49,6 +49,7 @@ OUTLIER_LIMIT = 20
 INITIAL_NOISE = np.array([0.3e-3] * 3 + [np.radians(0.1)] * 3)
 NOISE_WINDOW = 29  # frame-to-frame differences at rest the noise is taken from (1 s)
 MIN_NOISE_SAMPLES = 5
+NOISE_REFRESH = 8
 # median |d| of a normal difference d of two frames, in units of one frame's σ: 0.6745·√2
 MEDIAN_ABS_DIFF = 0.6745 * np.sqrt(2.0)
 
@@ -111,6 +112,8 @@ class FrameGuard:
     _ref: NDArray[np.float64] | None = None  # the last accepted error
     _rejected: list[NDArray[np.float64]] = field(default_factory=list)
     _diffs: deque[NDArray[np.float64]] = field(default_factory=lambda: deque(maxlen=NOISE_WINDOW))
+    _noise: NDArray[np.float64] | None = None
+    _fresh: int = 0  # differences since the noise was taken
 
     def live(self, frame: TrackerFrame, now: float) -> Check:
         """Liveness and freshness of a frame just read at ``now`` [s].
@@ -171,11 +174,15 @@ class FrameGuard:
         return Check.ACCEPT
 
     def noise(self) -> NDArray[np.float64]:
-        """One frame's noise of the raw error per axis, as the stream has shown it at rest."""
+        """One frame's noise of the raw error per axis, as the stream has shown it at rest
+        (taken afresh every `NOISE_REFRESH` differences: a median is the guard's costliest
+        step, and the noise does not change from frame to frame)."""
         if len(self._diffs) < MIN_NOISE_SAMPLES:
             return INITIAL_NOISE
-        sd: NDArray[np.float64] = np.median(np.abs(np.array(self._diffs)), axis=0)
-        return sd / MEDIAN_ABS_DIFF
+        if self._noise is None or self._fresh >= NOISE_REFRESH:
+            median = np.median(np.abs(np.array(self._diffs)), axis=0)
+            self._noise, self._fresh = median / MEDIAN_ABS_DIFF, 0
+        return self._noise
 
     def consistent(self, e: NDArray[np.float64], in_flight: NDArray[np.float64] | None) -> Check:
         """Whether the raw error ``e`` of a frame is consistent with the last accepted one:
@@ -194,6 +201,7 @@ class FrameGuard:
         if np.all(np.abs(d) <= gate + moving):
             if in_flight is None:
                 self._diffs.append(d)
+                self._fresh += 1
             self._ref, self._rejected = e, []
             return Check.ACCEPT
         self.counts.outliers += 1
