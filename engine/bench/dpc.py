@@ -56,9 +56,9 @@ def _trial(args: tuple[str, str, str, int]) -> tuple[bool, bool, float | None]:
 def iteration_time_us(robot: str = "lrmate200ic", n: int = 2000) -> dict[str, float]:
     """Median compute time of one control iteration [µs], for each algorithm: both models
     registered from their targets (a tracker frame), the runner's guards on it, the filter,
-    the error (eq. 6–14), and the control law (the paper's: block RMS and the PID; the project's: the workpiece held as
-    taught, the estimate at rest and the one of a DPM correction's frames, and the decision
-    between confirming and correcting)."""
+    the error (eq. 6–14), and the control law (the paper's: block RMS and the PID; the
+    project's: the workpiece held as taught, the estimate at rest and the one of a DPM
+    correction's frames, and the decision between confirming and correcting)."""
     cell = SimCell(robot, seed=0)
     stream = SimTrackerStream(cell)
     taught = teach(stream, workpiece_centroid=workpiece_centroid(cell))
