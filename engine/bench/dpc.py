@@ -94,7 +94,7 @@ def iteration_time_us(robot: str = "lrmate200ic", n: int = 2000) -> dict[str, fl
         frame = replace(frame, index=k + 1, t_exposure=k / 29.0, t_delivery=k / 29.0)
         guard.live(frame, frame.t_delivery)
         guard.content(frame, MODELS)
-        guard.consistent(cycle_error(T_C_T, T_C_W, taught, R_C_U), None)
+        guard.consistent(cycle_error(T_C_T, T_C_W, taught, R_C_U), k / 29.0)
         t1 = time.perf_counter()
         f_tool.update(T_C_T)
         f_work.update(T_C_W)

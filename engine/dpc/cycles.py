@@ -95,6 +95,15 @@ class CellFacts:
         periods = frames / self.rate / self.itp
         return np.minimum(self.dpm_per_itp * periods, self.dpm_per_path)
 
+    def motion_rate(self, settings: DpcSettings) -> NDArray[np.float64]:
+        """The fastest a correction moves the tool, per axis [m/s, rad/s]: DPM's per-period
+        limits over the period, or a corrective move's linear speed and the controller's
+        rotation speed."""
+        if settings.mode == "dpm":
+            return np.asarray(self.dpm_per_itp / self.itp, dtype=np.float64)
+        rot = np.inf if self.move_limits is None else self.move_limits[1]
+        return np.array([settings.pr_speed] * 3 + [rot] * 3)
+
     def correction_limit(self, settings: DpcSettings) -> NDArray[np.float64]:
         """The largest single correction: for the block-wise cycles with DPM, what DPM applies
         between two estimates; otherwise (a PR move, the stepwise cycle's one full offset)
@@ -170,6 +179,8 @@ def run_cycle(
         call_time=facts.call_time,
         per_path=facts.dpm_per_path,
         margin=facts.envelope_margin,
+        servo_tau=facts.servo_tau,
+        motion_rate=facts.motion_rate(settings),
     )
     runner = CycleRunner(
         link, stream, taught, R_C_U, settings, runner_facts, observer=observer, stop=stop

@@ -11,8 +11,9 @@ ends the cycle by name (`StreamEnded`). Each is a fact of a real tracker, not a 
 - *finiteness*: NaN or inf in a pose is no measurement;
 - *frozen content*: a tracker never measures the same noisy pose twice: a pose repeated bit for
   bit is a stream re-sending its last frame;
-- *outliers*: between two frames the error moves by its noise, plus at most the correction in
-  flight; a frame beyond that is rejected and counted, and only a jump that the following
+- *outliers*: between two frames the error moves by its noise, plus at most what the
+  correction in flight can move the arm in the time between them; a frame beyond that is
+  rejected and counted, and only a jump that the following
   frames confirm (a workpiece bumped) is accepted, as a discontinuity the estimates restart at.
 """
 
@@ -47,8 +48,12 @@ OUTLIER_LIMIT = 20
 # error: 0.02–0.14 mm and 0.02–0.04° per axis on the two cells): generous, so that the
 # first frames are never taken for outliers.
 INITIAL_NOISE = np.array([0.3e-3] * 3 + [np.radians(0.1)] * 3)
-NOISE_WINDOW = 29  # frame-to-frame differences at rest the noise is taken from (1 s)
-MIN_NOISE_SAMPLES = 5
+# The noise is the median of the last NOISE_WINDOW frame-to-frame differences at rest (3 s),
+# once there are MIN_NOISE_SAMPLES of them (1 s; INITIAL_NOISE before): the median of 29 is
+# within ±20 % of the truth (one standard deviation), of 87 within ±12 %, so the gate is
+# rarely below 4.5 σ of a difference (4e-6 per axis and frame for Gaussian noise).
+NOISE_WINDOW = 87
+MIN_NOISE_SAMPLES = 29
 NOISE_REFRESH = 8
 # median |d| of a normal difference d of two frames, in units of one frame's σ: 0.6745·√2
 MEDIAN_ABS_DIFF = 0.6745 * np.sqrt(2.0)
@@ -110,6 +115,7 @@ class FrameGuard:
     _invalid: _Run = field(default_factory=_Run)
     _poses: tuple[NDArray[np.float64] | None, ...] = ()
     _ref: NDArray[np.float64] | None = None  # the last accepted error
+    _t_ref: float = 0.0  # its exposure [s]
     _rejected: list[NDArray[np.float64]] = field(default_factory=list)
     _diffs: deque[NDArray[np.float64]] = field(default_factory=lambda: deque(maxlen=NOISE_WINDOW))
     _noise: NDArray[np.float64] | None = None
@@ -184,25 +190,32 @@ class FrameGuard:
             self._noise, self._fresh = median / MEDIAN_ABS_DIFF, 0
         return self._noise
 
-    def consistent(self, e: NDArray[np.float64], in_flight: NDArray[np.float64] | None) -> Check:
-        """Whether the raw error ``e`` of a frame is consistent with the last accepted one:
-        within the noise gate, plus the correction ``in_flight`` (its whole size: it may all
-        happen between two frames; None when the arm is at rest).
+    def consistent(
+        self, e: NDArray[np.float64], t: float, motion: NDArray[np.float64] | None = None
+    ) -> Check:
+        """Whether the raw error ``e`` of a frame exposed at ``t`` [s] is consistent with the
+        last accepted one: within the noise gate, plus what the arm can have moved since
+        (``motion``: per axis, signed as the error moves under the correction in flight, the
+        most it can have moved over that time [m, rad]; None when it is at rest). A
+        correction moves each axis one way only (DPM's ramps and the servo's first-order lag
+        never overshoot; a linear move neither), so the gate widens on that side only.
 
         Raises:
             StreamEnded: `OUTLIER_LIMIT` frames in a row rejected without agreeing on a jump.
         """
         if self._ref is None:
-            self._ref = e
+            self._ref, self._t_ref = e, t
             return Check.ACCEPT
         gate = OUTLIER_SIGMAS * self.noise()
-        moving = np.zeros(6) if in_flight is None else np.abs(in_flight)
         d = e - self._ref
-        if np.all(np.abs(d) <= gate + moving):
-            if in_flight is None:
+        lo, hi = -gate, gate.copy()
+        if motion is not None:
+            lo, hi = lo + np.minimum(motion, 0.0), hi + np.maximum(motion, 0.0)
+        if np.all((lo <= d) & (d <= hi)):
+            if motion is None:
                 self._diffs.append(d)
                 self._fresh += 1
-            self._ref, self._rejected = e, []
+            self._ref, self._t_ref, self._rejected = e, t, []
             return Check.ACCEPT
         self.counts.outliers += 1
         self._rejected.append(e)
@@ -210,10 +223,10 @@ class FrameGuard:
         if len(tail) == JUMP_CONFIRM and np.all(np.abs(tail - np.median(tail, axis=0)) <= gate):
             self.counts.jumps += 1
             self.counts.outliers -= JUMP_CONFIRM
-            self._ref, self._rejected = e, []
+            self._ref, self._t_ref, self._rejected = e, t, []
             return Check.JUMP
         if len(self._rejected) >= OUTLIER_LIMIT:
-            worst = np.abs(d) / (gate + moving)
+            worst = np.maximum(d / hi, d / lo)
             axis = "XYZWPR"[int(np.argmax(worst))]
             raise StreamEnded(
                 f"tracker outliers: {len(self._rejected)} frames in a row inconsistent with "
@@ -221,6 +234,6 @@ class FrameGuard:
             )
         return Check.REJECT
 
-    def forget(self) -> None:
-        """A model was lost (or the workpiece moved): the next frame starts the comparison."""
-        self._ref, self._rejected = None, []
+    def since(self, t: float) -> float:
+        """Time from the last accepted frame's exposure to ``t`` [s]."""
+        return t - self._t_ref

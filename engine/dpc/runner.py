@@ -43,6 +43,10 @@ SILENCE_LIMIT = 1.0
 # A call that takes this many times the link's usual time, and at least a frame period
 # longer, stalled: when the controller acted on it is unknown within its duration.
 STALL_FACTOR = 4.0
+# After a correction is executed the arm still lags its command through the servo; frames
+# may move by up to the correction for this many servo time constants more (e^-10 of the
+# lag is left after them).
+SETTLE_TAUS = 10.0
 
 
 @dataclass(frozen=True)
@@ -54,12 +58,17 @@ class RunnerFacts:
         call_time: What one call to the controller takes [s].
         per_path: DPM's largest offset per path, per axis: no cycle's total goes beyond.
         margin: The envelope's margin over the first estimate's size, per axis.
+        servo_tau: The arm's servo time constant [s].
+        motion_rate: The fastest a correction moves the tool, per axis [m/s, rad/s] (DPM's
+            per-period limits, or a corrective move's speeds).
     """
 
     rate: float
     call_time: float
     per_path: NDArray[np.float64]
     margin: NDArray[np.float64]
+    servo_tau: float
+    motion_rate: NDArray[np.float64]
 
 
 class Judge:
@@ -174,6 +183,9 @@ class CycleRunner:
         # Frames exposed before this cannot reflect the last correction: its send, plus the
         # call's time to reach the controller; after a stalled send, when it was seen done.
         self.t_fresh = -np.inf
+        # The last correction while the arm may still move by it (until t_still).
+        self.moving_u: NDArray[np.float64] | None = None
+        self.t_still = -np.inf
         self.estimate: Estimate | None = None
         self.t_start = 0.0
         self.deadline = np.inf
@@ -285,13 +297,22 @@ class CycleRunner:
             self.log.seen(frame)
             if T_C_T is not None and T_C_W is not None:
                 e = cycle_error(T_C_T, T_C_W, self.taught, self.R_C_U)
-                u = None if self.in_flight is None else self.in_flight.u
-                check = self.guard.consistent(e, u)
+                check = self.guard.consistent(e, frame.t_exposure, self._motion(frame))
                 if check is Check.REJECT:
                     continue
                 if check is Check.JUMP:
                     self._restart()
             return Observation(frame.t_delivery - self.t_start, frame, T_C_T, T_C_W)
+
+    def _motion(self, frame: TrackerFrame) -> NDArray[np.float64] | None:
+        """How the error can have moved since the last accepted frame, per axis: against the
+        last correction, at its fastest rate, at most all of it (None at rest)."""
+        resting = self.in_flight is None and frame.t_exposure >= self.t_still
+        if self.moving_u is None or resting:
+            return None
+        dt = max(self.guard.since(frame.t_exposure), 0.0)
+        u = self.moving_u
+        return -np.sign(u) * np.minimum(np.abs(u), self.facts.motion_rate * dt)
 
     def _restart(self) -> None:
         """A jump the frames confirmed: the verdict and the cycle's estimates start again."""
@@ -314,8 +335,10 @@ class CycleRunner:
         """Once a frame while a correction is in flight: is it executed?"""
         assert self.in_flight is not None
         if actuator.done():
+            now = self.stream.now()
             if not self.in_flight.timed:
-                self.t_fresh = self.stream.now()
+                self.t_fresh = now
+            self.t_still = now + SETTLE_TAUS * self.facts.servo_tau
             self.in_flight = Execution(
                 self.in_flight.u, self.in_flight.t_sent, self.in_flight.timed, True
             )
@@ -358,6 +381,7 @@ class CycleRunner:
         self.log.correction(u)
         self.judge.reset()
         self.in_flight = Execution(np.asarray(u, dtype=np.float64), t0, timed, False)
+        self.moving_u = self.in_flight.u
         cycle.sent(self.in_flight)
 
     def _refuse_unreachable(self, error: NDArray[np.float64]) -> None:
