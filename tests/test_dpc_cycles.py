@@ -436,7 +436,8 @@ def test_the_servo_decay_after_a_small_dpm_step_is_as_the_stepwise_cycle_models_
 def test_a_cycle_whose_corrections_make_it_worse_aborts(algorithm: str) -> None:
     # The user frame given to the cycle is turned 180° about its z axis (a wrongly probed
     # frame): every X and Y correction goes the wrong way, the error grows, and the cycle
-    # ends "diverged" instead of driving the tool away until the timeout.
+    # ends "diverged", or at its envelope (the first error plus 5 mm), whichever comes first,
+    # instead of driving the tool away until the timeout.
     from engine.dpc.cycles import CellFacts, run_cycle
     from engine.geometry import rot_z
     from engine.sim.experiment import preset
@@ -445,8 +446,10 @@ def test_a_cycle_whose_corrections_make_it_worse_aborts(algorithm: str) -> None:
     wrong = R_C_U @ rot_z(np.pi)
     settings = preset(cell.spec, algorithm, "dpm")
     result = run_cycle(link, stream, taught, wrong, settings, CellFacts.of(cell.spec, algorithm))
-    assert result.reason.startswith("diverged"), result.reason
+    assert result.reason.startswith(("diverged", "envelope")), result.reason
     assert not cell.controller.dpm.enabled
+    assert result.envelope is not None
+    assert np.all(result.max_offset <= result.envelope + 1e-9)
 
 
 @pytest.mark.parametrize(

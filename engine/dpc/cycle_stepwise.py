@@ -39,10 +39,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from engine.dpc.error import TaughtPose, cycle_error
-from engine.dpc.moving_estimate import MovingEstimate, ServoTail, known_after
+from engine.dpc.moving_estimate import MoveModel, MovingEstimate, ServoTail, known_after
 from engine.dpc.rest_estimate import (
     CONFIDENCE,
     EXECUTION,
+    ROTATION_LEVER,
     RestEstimate,
     another_stop_sooner,
     frames_to_confirm,
@@ -60,6 +61,10 @@ MIN_TEACH_FRAMES = 10  # a taught pose's standard error needs a scatter to come 
 # tolerance (2.5 µm of 0.050 mm): what is left biases the mean of the next frames by less than
 # a quarter of the finest standard error a cycle reaches (0.01 mm).
 SETTLED = 0.05
+# How far a frame during a DPM correction may be from the modelled path, as a share of the
+# correction: its execution (1 %, `EXECUTION`) and W, P, R composed by DPM rather than added
+# (0.1° over 8°, about 1 %).
+PATH_SHARE = 0.02
 
 Aim = tuple[NDArray[np.float64], NDArray[np.float64]]
 
@@ -88,6 +93,7 @@ class StepwiseFacts:
         fine_settle: The controller's settling after a FINE move reaches its position [s]:
             the first guess of a move's time beyond its motion, until one is measured.
         rate: The tracker's frame rate [Hz].
+        call_time: What one call to the controller takes [s].
     """
 
     u_max: NDArray[np.float64]
@@ -100,6 +106,7 @@ class StepwiseFacts:
     move_limits: tuple[float, float, float] | None
     fine_settle: float
     rate: float
+    call_time: float = 0.0
 
 
 class StepwiseCycle(Cycle):
@@ -167,6 +174,10 @@ class StepwiseCycle(Cycle):
         self.sigma_taught = np.full(6, np.inf)
         self.n = 0
         self.u: NDArray[np.float64] | None = None  # the correction decided, to be sent
+        # A correction's path: the error and variance it was decided on, the correction,
+        # and the commanded pose's error it aimed at.
+        self.path: tuple[NDArray[np.float64], ...] | None = None
+        self.move: MoveModel | None = None  # a PR move's execution, modelled
         self.basis = (
             f"|error| + {CONFIDENCE:g}σ inside the tolerance on every axis (σ: the estimate's "
             f"standard error and the taught pose's)"
@@ -236,7 +247,7 @@ class StepwiseCycle(Cycle):
             # what was known before it still holds; wait the motion out.
             self.estimate = RestEstimate(self.sigma_frame)
             self.estimate.prior, self.estimate.prior_var = self.moving.prior
-            self.moving = None
+            self.moving, self.path = None, None
         if not done:
             if e is not None:
                 if self.moving is not None:
@@ -299,6 +310,34 @@ class StepwiseCycle(Cycle):
         self.mean = mean
         return Estimate(mean, np.hypot(self.sem, self.sigma_taught), frame.t_exposure, self.basis)
 
+    def expected(self, t: float) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
+        """While a correction executes, where its frames should be.
+
+        With DPM: the error it leaves plus the modelled motion still to come (what the
+        decision knew, less the correction, plus `MovingEstimate.remaining`), within the
+        start's timing (a period either way, at the schedule's rate). Without: the error less
+        the share of the move executed (`MoveModel`: the profile through the servo), the old
+        stop's error going with it, within the start's window and four stops' scatter. Both
+        within what the decision's estimate was unsure of (3σ) and 2 % of the correction
+        (its execution, W, P, R composed rather than added, a rotation's lever)."""
+        path = self.path
+        if path is None or (self.dpm and self.moving is None):
+            return None
+        mean, var, u, aim = path
+        size = np.repeat([np.linalg.norm(u[:3]), np.linalg.norm(u[3:])], 3)
+        width = CONFIDENCE * np.sqrt(var) + PATH_SHARE * size
+        width[:3] += ROTATION_LEVER * size[3]  # a rotation moves the TCP through the tool frame
+        if self.moving is not None:
+            width += 2 * self.dpm_rate * self.facts.itp
+            return mean - u + self.moving.remaining(t), width
+        if self.move is None:
+            return None
+        share, slack = self.move.done(t)
+        step = u + mean - aim  # this stop's own error goes with the move
+        width += np.abs(step) * slack
+        width[:3] += 4 * self.facts.stop_sigma
+        return mean - step * share, width
+
     # -- the decision ---------------------------------------------------------------------
 
     def decide(self, estimate: Estimate, inside: bool) -> NDArray[np.float64] | None:
@@ -324,7 +363,16 @@ class StepwiseCycle(Cycle):
         self.estimate.corrected(u, 0.0 if self.dpm else facts.stop_sigma)
         if not self.dpm:  # the commanded pose moved by the correction, to its execution
             self.aim = (self.estimate.prior, self.estimate.prior_var - self.stop_var)
-        self.moving = None
+        self.moving, self.move = None, None
+        self.path = (self.mean, self.var, u, self.aim_mean)
+        if not self.dpm and facts.move_limits is not None:
+            # The move starts once the PR is written and L PR[i] reaches the controller (two
+            # calls and a half after the first, read_pose), at its next period or a bit later.
+            t0 = execution.t_sent + 2.5 * facts.call_time
+            window = 2 * facts.itp + facts.call_time
+            self.move = MoveModel(
+                u, t0, window, self.settings.pr_speed, facts.move_limits, facts.servo_tau, facts.itp
+            )
         if self.dpm:
             # Applied from the next interpolation period: a quarter period after sending,
             # give or take one (the write's transit, the period's phase; a servo updated once

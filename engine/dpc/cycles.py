@@ -148,6 +148,7 @@ def make_cycle(
         move_limits=facts.move_limits,
         fine_settle=facts.fine_settle,
         rate=facts.rate,
+        call_time=facts.call_time,
     )
     return StepwiseCycle(settings, taught, R_C_U, stepwise)
 

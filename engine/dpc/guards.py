@@ -191,14 +191,20 @@ class FrameGuard:
         return self._noise
 
     def consistent(
-        self, e: NDArray[np.float64], t: float, motion: NDArray[np.float64] | None = None
+        self,
+        e: NDArray[np.float64],
+        t: float,
+        motion: NDArray[np.float64] | None = None,
+        expected: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None,
     ) -> Check:
         """Whether the raw error ``e`` of a frame exposed at ``t`` [s] is consistent with the
         last accepted one: within the noise gate, plus what the arm can have moved since
         (``motion``: per axis, signed as the error moves under the correction in flight, the
         most it can have moved over that time [m, rad]; None when it is at rest). A
         correction moves each axis one way only (DPM's ramps and the servo's first-order lag
-        never overshoot; a linear move neither), so the gate widens on that side only.
+        never overshoot; a linear move neither), so the gate widens on that side only. With
+        the cycle's model of the motion (``expected``: a center and a width per axis), the
+        frame is judged against it instead.
 
         Raises:
             StreamEnded: `OUTLIER_LIMIT` frames in a row rejected without agreeing on a jump.
@@ -209,10 +215,13 @@ class FrameGuard:
         gate = OUTLIER_SIGMAS * self.noise()
         d = e - self._ref
         lo, hi = -gate, gate.copy()
-        if motion is not None:
+        if expected is not None:
+            center, width = expected
+            lo, hi = center - self._ref - gate - width, center - self._ref + gate + width
+        elif motion is not None:
             lo, hi = lo + np.minimum(motion, 0.0), hi + np.maximum(motion, 0.0)
         if np.all((lo <= d) & (d <= hi)):
-            if motion is None:
+            if motion is None and expected is None:
                 self._diffs.append(d)
                 self._fresh += 1
             self._ref, self._t_ref, self._rejected = e, t, []

@@ -32,6 +32,7 @@ from numpy.typing import NDArray
 
 from engine.dpc.rest_estimate import EXECUTION, ROTATION_LEVER
 from engine.geometry import matrix_to_wpr, wpr_to_matrix
+from engine.robot.motion import Trapezoid
 
 # Beyond this many frames on an axis its residuals' scatter is trusted over the known noise,
 # if larger (as `RestEstimate` trusts a sample's scatter from three frames on).
@@ -333,3 +334,52 @@ class ServoTail:
         coef = XtX_inv @ X.T @ np.array(self._y)
         a: NDArray[np.float64] = coef[0]
         return a, XtX_inv[0, 0] * self.floor**2
+
+
+class MoveModel:
+    """Where a linear move (``L PR[i] FINE``) of ``u`` puts the error as it executes: the
+    controller's common trapezoidal profile (translation and rotation on one path parameter,
+    the slower leading, as `engine.robot.motion.LinearPath` plans it) through the arm's
+    first-order servo, sampled once an interpolation period; its start known within a window.
+
+    Args:
+        u: The correction (x, y, z [m], w, p, r [rad]).
+        t_start: The earliest the profile can start [s], and ``window`` how much later [s].
+        speed: The move's linear speed [m/s]; ``limits``: the controller's linear
+            acceleration [m/s²], rotation speed [rad/s] and rotation acceleration [rad/s²].
+        servo_tau, itp: The servo's time constant and the interpolation period [s].
+    """
+
+    def __init__(
+        self,
+        u: NDArray[np.float64],
+        t_start: float,
+        window: float,
+        speed: float,
+        limits: tuple[float, float, float],
+        servo_tau: float,
+        itp: float,
+    ) -> None:
+        accel, rot_speed, rot_accel = limits
+        lin = Trapezoid.plan(float(np.linalg.norm(u[:3])), speed, accel)
+        rot = Trapezoid.plan(float(np.linalg.norm(u[3:])), rot_speed, rot_accel)
+        lead = lin if lin.duration >= rot.duration else rot
+        self.u, self.t_start, self.window = np.asarray(u, dtype=np.float64), t_start, window
+        steps = int(np.ceil((lead.duration + 12 * servo_tau) / itp)) + 1
+        self.t = np.arange(steps) * itp
+        s = np.array([lead.fraction(t) if lead.length > 0 else 1.0 for t in self.t])
+        alpha = 1.0 - np.exp(-itp / servo_tau) if servo_tau > 0 else 1.0
+        y = np.empty_like(s)
+        acc = 0.0
+        for k, target in enumerate(s):  # the servo follows its command once a period
+            acc += alpha * (target - acc)
+            y[k] = acc
+        self.y = y
+        self.speed = float(np.max(np.abs(np.diff(y)), initial=0.0)) / itp  # [1/s] at most
+
+    def done(self, t: float) -> tuple[float, float]:
+        """The share of ``u`` executed at ``t`` [s], and how far it may be off from it (the
+        start's window at the fastest the share changes)."""
+        mid = t - self.t_start - self.window / 2
+        share = float(np.interp(mid, self.t, self.y, left=0.0, right=1.0))
+        return share, min(self.speed * self.window / 2, 1.0)

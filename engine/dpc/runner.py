@@ -297,7 +297,12 @@ class CycleRunner:
             self.log.seen(frame)
             if T_C_T is not None and T_C_W is not None:
                 e = cycle_error(T_C_T, T_C_W, self.taught, self.R_C_U)
-                check = self.guard.consistent(e, frame.t_exposure, self._motion(frame))
+                motion = self._motion(frame)
+                expected = None
+                if motion is not None:
+                    assert self.cycle is not None  # set by run()
+                    expected = self.cycle.expected(frame.t_exposure)
+                check = self.guard.consistent(e, frame.t_exposure, motion, expected)
                 if check is Check.REJECT:
                     continue
                 if check is Check.JUMP:

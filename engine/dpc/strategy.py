@@ -98,6 +98,13 @@ class Cycle(abc.ABC):
     def sent(self, execution: Execution) -> None:
         """The correction `decide` returned was sent (and is now in flight)."""
 
+    def expected(self, t: float) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
+        """Where the error should be at ``t`` [s] while a correction moves the arm, and how
+        far from it a frame may honestly be beyond the tracker's noise, per axis (the
+        runner's outlier gate); None where the cycle has no model of the motion (the gate is
+        then what the fastest rate allows)."""
+        return None
+
     def restart(self) -> None:  # noqa: B027 (optional hook)
         """A discontinuity (a jump the frames confirmed): what was measured before no longer
         counts."""
