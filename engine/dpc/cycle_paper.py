@@ -72,7 +72,7 @@ class PaperCycle(Cycle):
         self.first_dt = 1.0 / rate if self.dpm else 1.0  # [s] the PID's first step
         self.t = 0.0  # [s] the last estimate's
         self.t_prev: float | None = None
-        self.fresh_from = -np.inf  # frames exposed before this see the arm still moving
+        self.fresh_from = -np.inf  # frames exposed before this, and at it, see the arm moving
         self.basis = (
             f"the RMS of {settings.filter_length} frames inside the tolerance "
             f"(the paper's verdict: no confidence bound)"
@@ -90,7 +90,7 @@ class PaperCycle(Cycle):
         if obs.T_C_T is None or obs.T_C_W is None:
             self.restart()  # hold: no decision on a lost model
             return None
-        if obs.frame.t_exposure < self.fresh_from:
+        if obs.frame.t_exposure <= self.fresh_from:
             return None
         e = self.pair.update(obs.T_C_T, obs.T_C_W)
         if e is None:
