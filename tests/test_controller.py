@@ -405,3 +405,49 @@ def test_speed_must_be_a_number(speed: object) -> None:
     ctl = _cell().controller
     with pytest.raises(RobotError, match="speed"):
         ctl.move_linear(ctl.current_pose(), speed)  # type: ignore[arg-type]
+
+
+def _tracking(cell: SimCell) -> bool:
+    io = cell.spec.controller.io
+    return cell.controller.dpm.enabled and bool(cell.controller.do.get(io.do_ready, False))
+
+
+def test_the_tp_programs_watchdog_ends_tracking_when_the_pc_falls_silent() -> None:
+    # The PC starts tracking and then dies (no heartbeat): after the cell's timeout (3 s) the
+    # TP program ends tracking (DPM off, DO ready off) and does not start again while
+    # DI[start] stays on; a toggled heartbeat keeps it tracking as long as it goes on.
+    cell = SimCell("lrmate200ic", seed=0)
+    ctl, io = cell.controller, cell.spec.controller.io
+    timeout = cell.spec.controller.heartbeat_timeout
+    assert timeout == pytest.approx(3.0)
+    ctl.di[io.di_start] = True
+    cell.advance(0.05)
+    assert _tracking(cell)
+    beat = False
+    for _ in range(int(2 * timeout / 0.03)):  # 6 s of a PC alive: a toggle every 30 ms
+        beat = not beat
+        ctl.di[io.di_heartbeat] = beat
+        cell.advance(0.03)
+        assert _tracking(cell)
+    cell.advance(timeout - 0.05)  # silent, just short of the timeout
+    assert _tracking(cell)
+    cell.advance(0.1)
+    assert not ctl.dpm.enabled and not ctl.do.get(io.do_ready, False)
+    cell.advance(5.0)  # DI[start] still on: the program waits for it to drop first
+    assert not _tracking(cell)
+    ctl.di[io.di_start] = False
+    cell.advance(0.05)
+    ctl.di[io.di_start] = True
+    cell.advance(0.05)
+    assert _tracking(cell)  # a fresh start is answered
+
+
+def test_a_hold_while_tracking_waits_for_the_start_signal_to_drop() -> None:
+    cell = SimCell("lrmate200ic", seed=0)
+    ctl, io = cell.controller, cell.spec.controller.io
+    ctl.di[io.di_start] = True
+    cell.advance(0.05)
+    assert _tracking(cell)
+    ctl.hold()
+    cell.advance(0.5)
+    assert not _tracking(cell) and not ctl.moving

@@ -175,11 +175,53 @@ def test_a_dropped_link_ends_in_the_safe_state_with_its_cause(mode: str) -> None
     result = _run(exp, "best", mode, link=Dropping(exp.cell))
     assert not result.converged and result.reason.startswith("link fault")
     assert result.cause is not None and result.cause.startswith("ConnectionResetError")
-    # The DIs could not be cleared over the dropped link: the safe state says so.
+    # The DIs could not be cleared over the dropped link: the safe state says so (HOLD and
+    # DPM off got through in this test's link; the TP program waits for DI[start] to drop).
     if mode == "dpm":
         assert "NOT reached: DI[101] off failed (ConnectionResetError" in result.safe_state
     ctl = exp.cell.controller
     assert not ctl.moving and not ctl.dpm.enabled
+
+
+def test_a_link_back_after_a_drop_lets_the_safe_end_finish() -> None:
+    # The link drops for 1.5 s mid-cycle: the cycle ends "link fault", and the safe end, tried
+    # again once a frame, reaches the whole safe state once the link is back.
+    exp = _setup()
+    window = (exp.cell.now + 0.6, exp.cell.now + 2.1)
+
+    class Dropping(SimRobotLink):
+        def _call(self, fn):  # type: ignore[no-untyped-def]
+            if window[0] <= self.cell.now < window[1]:
+                self.cell.advance(self.latency)  # a refused call still costs a round trip
+                raise ConnectionResetError(104, "Connection reset by peer")
+            return super()._call(fn)
+
+    result = _run(exp, "best", "dpm", link=Dropping(exp.cell))
+    assert result.reason.startswith("link fault") and "NOT" not in result.safe_state
+    _safe(exp)
+
+
+def test_a_dead_pc_leaves_no_tracking_on() -> None:
+    # The link drops for good: the PC cannot end tracking, the TP program's watchdog does
+    # (the heartbeat stopped with the link).
+    exp = _setup()
+    t_drop = exp.cell.now + 0.6
+
+    class Dead(SimRobotLink):
+        def _call(self, fn):  # type: ignore[no-untyped-def]
+            if self.cell.now >= t_drop:
+                self.cell.advance(self.latency)
+                raise ConnectionResetError(104, "Connection reset by peer")
+            return super()._call(fn)
+
+    result = _run(exp, "best", "dpm", link=Dead(exp.cell))
+    assert result.reason.startswith("link fault") and "NOT reached" in result.safe_state
+    # Within the safe end's 10 s the watchdog's 3 s ran out: tracking ended on the robot's
+    # side, and it stays ended although the dead PC's DI[start] is still on.
+    ctl, io = exp.cell.controller, exp.cell.spec.controller.io
+    for _ in range(2):
+        assert not ctl.moving and not ctl.dpm.enabled and not ctl.do.get(io.do_ready, False)
+        exp.cell.advance(5.0)
 
 
 def test_a_transient_timeout_is_retried() -> None:

@@ -75,6 +75,7 @@ class IoMap:
     di_finish: int
     do_ready: int
     do_done: int
+    di_heartbeat: int  # PC -> robot: toggled while the PC drives DPM tracking
 
 
 @dataclass(frozen=True)
@@ -90,6 +91,7 @@ class ControllerSpec:
     inpos_tolerance: float  # [rad]
     settle_time: float  # [s]
     pc_latency: float  # [s]
+    heartbeat_timeout: float  # [s] the TP program ends DPM tracking when the PC falls silent
     joint_speed_fraction: float
     dpm: DpmLimits
     io: IoMap
@@ -355,12 +357,14 @@ def _io(io: Table) -> IoMap:
     sig = IoMap(
         *(
             io.integer(k, ranges.SIGNAL_MIN, ranges.SIGNAL_MAX)
-            for k in ("di_start", "di_finish", "do_ready", "do_done")
+            for k in ("di_start", "di_finish", "do_ready", "do_done", "di_heartbeat")
         )
     )
     for key, first, second in (
         ("di_finish", sig.di_start, sig.di_finish),
         ("do_done", sig.do_ready, sig.do_done),
+        ("di_heartbeat", sig.di_start, sig.di_heartbeat),
+        ("di_heartbeat", sig.di_finish, sig.di_heartbeat),
     ):
         if first == second:
             raise io.fail(key, f"= {second} is the same signal as its pair; they must differ")
@@ -379,6 +383,7 @@ def _controller(ctl: Table) -> ControllerSpec:
         inpos_tolerance=ctl.number("inpos_tolerance_deg", ranges.INPOS_TOLERANCE) * DEG,
         settle_time=ctl.number("settle_time_s", ranges.SETTLE_TIME),
         pc_latency=ctl.number("pc_latency_s", ranges.PC_LATENCY),
+        heartbeat_timeout=ctl.number("pc_heartbeat_timeout_s", ranges.HEARTBEAT_TIMEOUT),
         joint_speed_fraction=ctl.number("max_joint_speed_fraction", ranges.JOINT_SPEED_FRACTION),
         dpm=_dpm(ctl.table("dpm")),
         io=_io(ctl.table("io")),

@@ -66,6 +66,10 @@ SETTLE_TIME = Range(0.0, 5.0, "s")
 # and never zero, or a wait on the link never advances the simulated clock; a reply later
 # than 2 s comes from a dead link.
 PC_LATENCY = Range(1e-4, 2.0, "s")
+# The TP program's watchdog on the PC's heartbeat (a WAIT ... TIMEOUT): longer than an ITP
+# and than a PC's call, short enough that a dead PC's DPM tracking ends before anyone reaches
+# the cell; a minute is the longest a cell would leave tracking on unattended.
+HEARTBEAT_TIMEOUT = Range(0.1, 60.0, "s")
 # Of the URDF's joint velocity limits: above 0 (the arm moves) and at most all of them.
 JOINT_SPEED_FRACTION = Range(0.0, 1.0, lo_open=True)
 # DPM (R739) limits, the integrator's safety settings: above 0 (a channel of limit 0 cannot

@@ -11,6 +11,8 @@ off, the handshake cleared, each step attempted even when the link is down.
 
 from __future__ import annotations
 
+import contextlib
+import functools
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from typing import TypeVar
@@ -36,6 +38,9 @@ RETRY_BUDGET = 5
 # After an orderly end, a move already sent completes within its planned time; past this the
 # robot is held [s].
 FINISH_TIMEOUT = 10.0
+# How long a safe end keeps trying the steps that failed (a link that drops comes back within
+# seconds or not at all: the fault suite's drops last 0.2-5 s) [s].
+SAFE_END_TIMEOUT = 10.0
 
 
 class LinkFault(DpcError):
@@ -145,6 +150,9 @@ class Actuator:
         """The DIs a safe end clears."""
         return ()
 
+    def heartbeat(self) -> None:
+        """Once a frame: tell the robot the PC is alive (where its program watches)."""
+
 
 class DpmActuator(Actuator):
     """Offsets through DPM, inside the TP program's tracking (DI start / DO ready, DI finish)."""
@@ -154,6 +162,13 @@ class DpmActuator(Actuator):
     def __init__(self, link: GuardedLink, stream: TrackerStream, io: IoMap) -> None:
         super().__init__(link, stream)
         self.io = io
+        self.beat = False
+
+    def heartbeat(self) -> None:
+        """Toggle DI[heartbeat]: the TP program ends tracking if it stops (its watchdog)."""
+        self.beat = not self.beat
+        n, beat = self.io.di_heartbeat, self.beat
+        self.link.call(f"DI[{n}]", lambda: self.link.link.set_di(n, beat))
 
     def begin(self) -> None:
         link, io = self.link, self.io
@@ -177,7 +192,7 @@ class DpmActuator(Actuator):
             link.call(f"DI[{n}]", lambda n=n: link.link.set_di(n, False))  # type: ignore[misc]
 
     def handshake(self) -> tuple[int, ...]:
-        return (self.io.di_start, self.io.di_finish)
+        return (self.io.di_start, self.io.di_finish, self.io.di_heartbeat)
 
 
 class PrActuator(Actuator):
@@ -216,24 +231,46 @@ class PrActuator(Actuator):
                 pass
 
 
-def safe_end(link: RobotLink, handshake: tuple[int, ...]) -> str:
+def safe_end(
+    link: RobotLink,
+    handshake: tuple[int, ...],
+    stream: TrackerStream | None = None,
+    timeout: float = SAFE_END_TIMEOUT,
+) -> str:
     """Bring the robot to the safe state after an abnormal end: the handshake's DIs cleared,
-    motion held (HOLD), DPM tracking off — each step attempted whatever the others did
-    (the link may be down). Returns the state reached, in words, naming any step that failed."""
-    failed: list[str] = []
+    motion held (HOLD), DPM tracking off — each step attempted whatever the others did, and
+    the ones that failed (a link down for a while) tried again once a frame for ``timeout``
+    seconds on the ``stream``'s clock. Returns the state reached, in words, naming any step
+    that still failed (the TP program's watchdog then ends tracking on the robot's side)."""
     # The handshake first, so that the TP program cannot start tracking once the arm stops.
-    steps: list[tuple[str, Callable[[], None]]] = [
-        (f"DI[{n}] off", lambda n=n: link.set_di(n, False))  # type: ignore[misc]
-        for n in handshake
-    ]
-    steps += [("hold", link.hold), ("DPM off", link.dpm_disable)]
-    for what, fn in steps:
+    steps: dict[str, Callable[[], None]] = {
+        f"DI[{n}] off": functools.partial(link.set_di, n, False) for n in handshake
+    }
+    steps |= {"hold": link.hold, "DPM off": link.dpm_disable}
+    failed = _attempt(steps)
+    deadline = None if stream is None else stream.now() + timeout
+    while failed and stream is not None and deadline is not None:
+        left = deadline - stream.now()
+        if left <= 0:
+            break
+        with contextlib.suppress(TrackerTimeout):
+            stream.next_frame(timeout=left)
+        failed = _attempt({what: steps[what] for what in failed})
+    state = "held: motion stopped, DPM off" + (", handshake cleared" if handshake else "")
+    if not failed:
+        return state
+    return f"{state} NOT reached: " + "; ".join(f"{w} failed ({e})" for w, e in failed.items())
+
+
+def _attempt(steps: dict[str, Callable[[], None]]) -> dict[str, str]:
+    """Each step tried once, in order; those that failed, with why."""
+    failed: dict[str, str] = {}
+    for what, fn in steps.items():
         try:
             fn()
         except Exception as exc:  # every step is attempted; the failure is named
-            failed.append(f"{what} failed ({type(exc).__name__}: {exc})")
-    state = "held: motion stopped, DPM off" + (", handshake cleared" if handshake else "")
-    return state if not failed else f"{state} NOT reached: " + "; ".join(failed)
+            failed[what] = f"{type(exc).__name__}: {exc}"
+    return failed
 
 
 @contextmanager
@@ -249,5 +286,5 @@ def dpm_tracking(link: RobotLink, stream: TrackerStream, io: IoMap) -> Iterator[
         try:
             actuator.finish(False)
         except Exception:
-            safe_end(link, actuator.handshake())
+            safe_end(link, actuator.handshake(), stream)
             raise

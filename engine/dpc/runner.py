@@ -232,7 +232,7 @@ class CycleRunner:
                     reason = f"alarm {alarm.code}: {alarm.message}"
             except Exception as exc:  # the orderly end failed: hold
                 reason = f"{reason}; ending failed: {exc}"
-        return safe_end(self.raw_link, actuator.handshake()), reason
+        return safe_end(self.raw_link, actuator.handshake(), self.stream), reason
 
     def _loop(self, cycle: Cycle, actuator: Actuator) -> str:
         """Frames until a verdict or an end; returns the reason."""
@@ -241,6 +241,7 @@ class CycleRunner:
             obs = self._next()
             if obs is None:
                 return "timeout"
+            actuator.heartbeat()
             if self.in_flight is not None:
                 self._poll(actuator)
             est = cycle.step(obs, self.in_flight)

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from engine.cell.description import RP_PER_SIGMA, ControllerSpec
+from engine.cell.description import RP_PER_SIGMA, ControllerSpec, IoMap
 from engine.errors import ControllerAlarm, DpmRefused, GeometryError, RobotError
 from engine.geometry import apply_pose_error, check_transform, invert_transform
 from engine.robot.dpm import DpmChannel
@@ -119,6 +119,11 @@ class SimController:
         self._base_B_T = self._tool_in_world(self.q_cmd)
         self._servo_busy = False  # the servos still move toward q_cmd
         self._tp_tracking = False  # the TP program's DPM tracking is on
+        # The TP program's watchdog on the PC's heartbeat: the DI's last state, and how long
+        # it has not changed while tracking [s].
+        self._beat = False
+        self._silent = 0.0
+        self._tp_latched = False  # held while tracking: waits for DI[start] to drop
 
     # -- frames -------------------------------------------------------------------------
 
@@ -398,7 +403,9 @@ class SimController:
     def hold(self) -> None:
         """HOLD from the PC (a controlled stop, no alarm): the motion in progress stops where
         the motors are, a DPM offset not yet applied is dropped and tracking ends, the TP
-        program's handshake is answered no more (DO ready off). Nothing moves afterwards."""
+        program's handshake is answered no more (DO ready off) and it starts again only once
+        DI[start] has dropped (its last line waits for it). Nothing moves afterwards."""
+        self._tp_latched = self._tp_tracking or self._tp_latched
         self._path = None
         self.q_cmd = self.q_servo.copy()
         self.dpm.disable()
@@ -418,11 +425,19 @@ class SimController:
         io = self.spec.io
         if self.alarm is not None:
             return
-        if not self._tp_tracking and self.di.get(io.di_start, False) and not self.moving:
+        if self._tp_tracking and self._heartbeat_lost(io):
+            self.hold()  # the PC fell silent: tracking ends where the arm is
+            return
+        start = self.di.get(io.di_start, False)
+        if self._tp_latched:  # held while tracking: wait for DI[start] to drop first
+            self._tp_latched = start
+            return
+        if not self._tp_tracking and start and not self.moving:
             if not self.di.get(io.di_finish, False):
                 if not self.dpm.enabled:  # already tracking (enabled directly): just report it
                     self.dpm_enable()
                 self._tp_tracking = True
+                self._beat, self._silent = self.di.get(io.di_heartbeat, False), 0.0
                 self.do[io.do_ready] = True
         elif (
             self._tp_tracking
@@ -434,11 +449,35 @@ class SimController:
             self._tp_tracking = False
             self.do[io.do_ready] = False
 
+    def _heartbeat_lost(self, io: IoMap) -> bool:
+        """The TP program's watchdog: DI[heartbeat] unchanged for the timeout while
+        tracking (counted in periods, those skipped at rest included: `rest`)."""
+        beat = self.di.get(io.di_heartbeat, False)
+        if beat != self._beat:
+            self._beat, self._silent = beat, 0.0
+            return False
+        self._silent += self.spec.itp
+        return self._silent >= self.spec.heartbeat_timeout
+
+    def rest(self, periods: int) -> None:
+        """``periods`` interpolation periods went by at rest (skipped: nothing moved); the
+        watchdog counts them."""
+        if self._tp_tracking:
+            self._silent += periods * self.spec.itp
+
     def _tp_waiting(self) -> bool:
         """The TP program would act at the next period."""
         io = self.spec.io
         start, finish = self.di.get(io.di_start, False), self.di.get(io.di_finish, False)
-        return (not self._tp_tracking and start and not finish) or (self._tp_tracking and finish)
+        if self._tp_tracking and (
+            finish
+            or self.di.get(io.di_heartbeat, False) != self._beat
+            or self._silent + self.spec.itp >= self.spec.heartbeat_timeout
+        ):
+            return True  # tracking ends, the heartbeat is seen, or the watchdog runs out
+        if self._tp_latched:
+            return not start  # DI[start] dropped: the program goes back to waiting
+        return not self._tp_tracking and start and not finish
 
     def step(self) -> None:
         """Advance one interpolation period."""

@@ -166,7 +166,9 @@ class SimCell:
                     t_stop = min(
                         t_exp, t, self._in_flight[0].t_delivery if self._in_flight else np.inf
                     )
-                    self._ticks = max(self._ticks + 1, int(t_stop / itp + 1e-9))
+                    ticks = max(self._ticks + 1, int(t_stop / itp + 1e-9))
+                    self.controller.rest(ticks - self._ticks)
+                    self._ticks = ticks
                 else:
                     self.controller.step()
                     self._ticks += 1
