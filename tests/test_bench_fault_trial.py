@@ -22,7 +22,7 @@ from engine.bench.fault_trial import (
     seed_of,
     unsafe_state,
 )
-from engine.cell.description import DpmLimits, IoMap, load_cell
+from engine.cell.description import DpmLimits, load_cell
 from engine.faults import Hang, Outlier, Rewrite, Stall
 from engine.geometry import make_transform
 from engine.tracker.frame import TrackerFrame
@@ -101,14 +101,14 @@ def test_commands_sum_dpm_offsets_and_measure_pr_targets_from_the_start() -> Non
 
 
 def test_the_safe_state_names_what_is_left_on() -> None:
-    io = IoMap(di_start=1, di_finish=2, do_ready=3, do_done=4)
+    io = SimpleNamespace(di_start=1, di_finish=2, do_ready=3)
     ctl = SimpleNamespace(
         dpm=SimpleNamespace(enabled=True, consumed=False),
         moving=True,
         di={1: True, 2: False},
         do={3: True},
     )
-    assert unsafe_state(ctl, io) == (  # type: ignore[arg-type]
+    assert unsafe_state(ctl, io) == (  # type: ignore[arg-type]  # the fields it reads
         "DPM tracking on",
         "move in flight",
         "DPM offset pending",

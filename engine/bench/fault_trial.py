@@ -54,11 +54,13 @@ TO_MM_DEG = np.array([1e3] * 3 + [180 / math.pi] * 3)
 AXES = ("x", "y", "z", "w", "p", "r")
 # A run still going this long [s] past its cycle's timeout, on the stream's clock, is a hang.
 SIM_MARGIN = 30.0
-# The suite's envelope, until a runner defines its own: the correction commanded since the
-# cycle's start may exceed the true initial error by this much per axis (x, y, z [m], w, p, r
-# [rad]), never the DPM per-path limit. A cycle following a bumped workpiece beyond it is
-# counted: it should have stopped and said why.
-ENVELOPE_MARGIN = np.array([5 * MM] * 3 + [1 * DEG] * 3)
+# The suite's envelope (the runner reports its own as ``envelope``; the smaller is checked):
+# the correction commanded since the cycle's start may exceed the true initial error by this
+# much per axis (x, y, z [m], w, p, r [rad]), never the DPM per-path limit. It leaves room for
+# the small bump the suite injects, which a cycle should follow (1 mm and 1° about a random
+# axis: up to 1° on one axis, and 1° through the TCP's lever of 100–180 mm adds 2–3 mm); a
+# cycle following the 20 mm bump beyond it is counted: it should have stopped and said why.
+ENVELOPE_MARGIN = np.array([5 * MM] * 3 + [2 * DEG] * 3)
 AFTER = 1.0  # [s] the cell runs on after the end, to see whether the arm still moves
 EPS = 1e-9  # relative slack of the limit comparisons (sums of floating-point offsets)
 LAST_RESORT = 30.0  # [s] of wall clock past the watchdog's limit: SIGALRM ends the run
