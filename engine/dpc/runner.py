@@ -268,7 +268,10 @@ class CycleRunner:
             catch_up(stream)
         else:
             while True:
-                frame = stream.next_frame(timeout=SILENCE_LIMIT)
+                try:
+                    frame = stream.next_frame(timeout=SILENCE_LIMIT)
+                except TrackerTimeout:
+                    raise StreamEnded(self._silent()) from None
                 if self.guard.content(frame, MODELS) is Check.ACCEPT:
                     backlog.append(frame)
                 if frame.index >= newest.index:
@@ -335,7 +338,11 @@ class CycleRunner:
         except TrackerTimeout:
             if self.stream.now() >= self.deadline:
                 return None
-            raise StreamEnded(f"tracker stream silent: no frame for {SILENCE_LIMIT:g} s") from None
+            raise StreamEnded(self._silent()) from None
+
+    @staticmethod
+    def _silent() -> str:
+        return f"tracker stream silent: no frame for {SILENCE_LIMIT:g} s"
 
     def _poll(self, actuator: Actuator) -> None:
         """Once a frame while a correction is in flight: is it executed?"""
