@@ -32,7 +32,7 @@ from engine.dpc.cycles import CellFacts
 from engine.dpc.error import TaughtPose, cycle_error
 from engine.dpc.loop import move_pr_and_wait, pause
 from engine.dpc.records import TO_MM_DEG, write_run
-from engine.dpc.settings import MODES, DpcSettings
+from engine.dpc.settings import DEFAULT_ALGORITHM, MODES, DpcSettings
 from engine.errors import DpcError, InputError
 from engine.geometry import pose_from_xyzwpr_mmdeg
 from engine.session.history import RunHistory, verdict
@@ -133,7 +133,8 @@ class Session:
         robot: Cell name or file path (or description).
         seed: The run's seed (`SimCell`).
         options: Simulation settings (noise, latencies, robot error level).
-        algorithm: The preset the control settings start from (``paper`` or ``best``).
+        algorithm: The preset the control settings start from (``paper`` or ``best``, the
+            default: `DEFAULT_ALGORITHM`).
         mode: ``dpm`` or ``pr``.
         initial_error_mmdeg: Where the robot is left from the pose taught at set-up (the
             paper's Table 1 by default), so that the first cycle has a real error to correct.
@@ -150,7 +151,7 @@ class Session:
         *,
         seed: int = 0,
         options: SimOptions | None = None,
-        algorithm: str = "paper",
+        algorithm: str = DEFAULT_ALGORITHM,
         mode: str = "dpm",
         initial_error_mmdeg: ArrayLike = TABLE1_INITIAL_ERROR,
         over_hole: bool = False,
@@ -396,7 +397,7 @@ class Session:
             same = [
                 n for n, p in self.exp.cell.spec.dpc.items() if p.filter == self._settings.filter
             ]
-            algorithm = same[0] if same else "paper"
+            algorithm = same[0] if same else DEFAULT_ALGORITHM
         mode = self._settings.mode if mode is None else mode
         e0 = self._initial_error if initial_error_mmdeg is None else initial_error_mmdeg
         spec = robot if isinstance(robot, CellSpec) else load_cell(robot)  # raises ConfigError
