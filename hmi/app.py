@@ -9,24 +9,32 @@ from __future__ import annotations
 
 import faulthandler
 import signal
+import socket
+import sys
 import threading
 import time
-from collections.abc import Callable
+import traceback
+from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import viser
 
-from engine.errors import DpcError
+from engine.errors import DpcError, InputError
 from engine.geometry import invert_transform, make_transform, xyzwpr_mmdeg_from_pose
 from engine.session import Session, Snapshot
 from engine.tracker.visibility import TargetState
 from hmi.control_token import ControlToken
+from hmi.markdown import plain
 from hmi.metrology_panels import CalibrationPanel, RepeatabilityPanel
 from hmi.panels import CellPanel, ControlPanel, FramesPanel, ResultPanel, TeachPanel
 from hmi.plots import LivePlots
 from hmi.scene import CellScene, wxyz
+from hmi.wire_guard import WireGuard
+
+if TYPE_CHECKING:
+    from hmi.fields import Field
 
 PERIOD = 0.04  # [s] the presentation loop: the scene at 25 Hz
 PLOT_EVERY = 2  # loop ticks per plot update (12.5 Hz)
@@ -41,8 +49,12 @@ class Hmi:
     def __init__(self, server: viser.ViserServer, session: Session) -> None:
         self.server, self.session = server, session
         self.token = ControlToken()
+        self.guard = WireGuard(server, self.notify)  # before any widget can be sent to
         self._values: dict[int, Any] = {}  # accepted widget values, to revert refused edits
+        self.fields: dict[str, Field] = {}  # the numeric fields, by label
+        self.errors: list[str] = []  # what callbacks raised unexpectedly (bugs), the last few
         self._client_md: dict[int, Any] = {}
+        self._tick_errors: set[str] = set()  # the presentation loop's errors, each told once
         snap = session.snapshot()
         gui = server.gui
         gui.configure_theme(titlebar_content=None, show_share_button=False, control_width="large")
@@ -51,11 +63,11 @@ class Hmi:
         self._build_scene(snap)
         self.status = gui.add_markdown("", order=0)
         self.take = gui.add_button("Take control", order=1)
-        self.take.on_click(self._take)
+        self.listen(self.take.on_click, self._take)
         self.estop = gui.add_button("E-STOP", color="red", order=2, hint="Stops motion at once")
-        self.estop.on_click(lambda _e: session.estop())  # from every browser
+        self.listen(self.estop.on_click, lambda _e: session.estop())  # from every browser
         self.alarm_reset = gui.add_button("Reset alarm", order=3, visible=False)
-        self.alarm_reset.on_click(self.on(session.reset_alarm))
+        self.listen(self.alarm_reset.on_click, self.on(session.reset_alarm))
         tabs = gui.add_tab_group(order=4)
         with tabs.add_tab("Cell"):
             self.cell = CellPanel(self)
@@ -76,35 +88,56 @@ class Hmi:
         self.gizmo = server.scene.add_transform_controls(
             "/gizmo", scale=0.15, disable_sliders=True, visible=False
         )
-        self.gizmo.on_update(self._gizmo_moved)
+        self.listen(self.gizmo.on_update, self._gizmo_moved)
         self._events_seen = snap.events[-1].number if snap.events else 0
         self._shown = self._plotted = -1  # the snapshots the scene and the plots show
         self._ticks = 0
-        server.on_client_connect(self._connect)
-        server.on_client_disconnect(self._disconnect)
+        self.listen(server.on_client_connect, self._connect)
+        self.listen(server.on_client_disconnect, self._disconnect)
 
-    # -- commands and their guards ------------------------------------------------------
+    # -- callbacks, commands and their guards -------------------------------------------
+
+    def listen(self, register: Callable[[Callable[[Any], None]], Any], fn: Callable) -> None:
+        """Register ``fn`` (a widget's, the gizmo's or a connection's callback) through
+        ``register``, so that whatever it raises becomes a notification to the browser it
+        served (and a traceback on stderr), never a lost callback or a disconnect."""
+
+        def guarded(event: Any) -> None:
+            try:
+                fn(event)
+            except Exception as e:
+                traceback.print_exc(file=sys.stderr)
+                self.errors[:] = [*self.errors[-9:], f"{type(e).__name__}: {e}"]
+                client = getattr(event, "client", event)  # a connection's callback: the client
+                if hasattr(client, "add_notification"):
+                    self.notify(client, "Error", f"{type(e).__name__}: {e}", "red")
+
+        register(guarded)
 
     def notify(self, client: Any, title: str, body: str, color: str = "blue") -> None:
         client.add_notification(
             title, body, auto_close_seconds=NOTIFY_SECONDS, color=color, with_close_button=True
         )
 
-    def _refuse_watcher(self, client: Any) -> None:
+    def refuse_watcher(self, client: Any) -> None:
         holder = self.token.holder
         who = "no one" if holder is None else f"browser {holder}"
         self.notify(
             client, "Watching only", f"{who} has control; press Take control to command", "yellow"
         )
 
-    def command(self, event: Any, fn: Callable[[], Any]) -> bool:
-        """Run ``fn`` for the browser of ``event`` if it holds control; a refusal of the engine
-        (bad input, busy cell) is shown to that browser. True if the engine took it."""
+    def command(self, event: Any, fn: Callable[[], Any], reads: Sequence[Field] = ()) -> bool:
+        """Run ``fn`` for the browser of ``event`` if it holds control, once the fields it
+        ``reads`` are committed (what they show is what it uses); a refusal (a field's, or
+        the engine's: bad input, a busy cell) is shown to that browser. True if the engine
+        took it."""
         client = event.client
         if client is None:
             return False
         if not self.token.holds(event.client_id):
-            self._refuse_watcher(client)
+            self.refuse_watcher(client)
+            return False
+        if not all([f.commit(client) for f in reads]):  # every field told, not the first
             return False
         try:
             fn()
@@ -113,32 +146,32 @@ class Hmi:
             return False
         return True
 
-    def on(self, fn: Callable[[], Any]) -> Callable[[Any], None]:
+    def on(self, fn: Callable[[], Any], reads: Sequence[Field] = ()) -> Callable[[Any], None]:
         """A button's callback: `command` ``fn``."""
 
         def callback(event: Any) -> None:
-            self.command(event, fn)
+            self.command(event, fn, reads)
 
         return callback
 
     def editable(self, handle: Any, apply: Callable[[], None]) -> None:
-        """Route every update of ``handle`` through `edit`."""
+        """Route every update of ``handle`` (a dropdown, a checkbox) through `edit`."""
         self._values[id(handle)] = handle.value
-        handle.on_update(lambda e: self.edit(e, handle, apply))
+        self.listen(handle.on_update, lambda e: self.edit(e, handle, apply))
 
-    def watch_only(self, handle: Any, *, allow_all: bool = False) -> None:
-        """An input that commands nothing by itself: only the holder may change it (a
-        watcher's edit is reverted), unless ``allow_all``."""
+    def watch_only(self, handle: Any) -> None:
+        """An input (a dropdown, a checkbox, a name) that commands nothing by itself: only the
+        holder may change it (a watcher's edit is reverted)."""
         self._values[id(handle)] = handle.value
 
         def changed(event: Any) -> None:
-            if event.client is None or allow_all or self.token.holds(event.client_id):
+            if event.client is None or self.token.holds(event.client_id):
                 self._values[id(handle)] = handle.value
                 return
-            self._refuse_watcher(event.client)
+            self.refuse_watcher(event.client)
             handle.value = self._values[id(handle)]
 
-        handle.on_update(changed)
+        self.listen(handle.on_update, changed)
 
     def edit(self, event: Any, handle: Any, apply: Callable[[], None]) -> None:
         """An input that commands the engine: ``apply`` for the holder; reverted otherwise, or
@@ -222,13 +255,16 @@ class Hmi:
         cam = self.server.initial_camera
         cam.look_at, cam.position = tuple(look_at), tuple(position)
         for client in self.server.get_clients().values():
-            client.camera.look_at, client.camera.position = tuple(look_at), tuple(position)
+            try:  # a browser's camera is what that browser last reported
+                client.camera.look_at, client.camera.position = tuple(look_at), tuple(position)
+            except (TypeError, ValueError):
+                pass
 
     def _status(self, snap: Snapshot) -> str:
-        state = f"**Busy:** {snap.busy}" if snap.busy else "**Ready**"
+        state = f"**Busy:** {plain(snap.busy)}" if snap.busy else "**Ready**"
         if snap.alarm:
-            state = f"**ALARM {snap.alarm}**"
-        lost = [f"**{m.name} LOST** ({m.lost})" for m in snap.models if m.lost]
+            state = f"**ALARM {plain(snap.alarm)}**"
+        lost = [f"**{plain(m.name)} LOST** ({plain(m.lost)})" for m in snap.models if m.lost]
         seen = sum(int((m.states == TargetState.VISIBLE).sum()) for m in snap.models)
         total = sum(len(m.states) for m in snap.models)
         if snap.error is None:
@@ -240,7 +276,7 @@ class Hmi:
                 f"W {e[3]:+.3f} P {e[4]:+.3f} R {e[5]:+.3f}°"
             )
         return (
-            f"**{snap.robot_model}** · seed {snap.seed} · t {snap.t:.2f} s · {state}\n\n"
+            f"**{plain(snap.robot_model)}** · seed {snap.seed} · t {snap.t:.2f} s · {state}\n\n"
             f"{err}\n\ntargets seen {seen}/{total}" + ("" if not lost else " · " + " · ".join(lost))
         )
 
@@ -278,8 +314,27 @@ class Hmi:
         t_end = None if duration is None else time.monotonic() + duration
         while not stop.is_set() and (t_end is None or time.monotonic() < t_end):
             t0 = time.monotonic()
-            self.refresh()
+            try:
+                self.refresh()
+            except Exception as e:  # a bug shown on stderr (once), not a dead HMI
+                key = f"{type(e).__name__}: {e}"
+                if key not in self._tick_errors:
+                    self._tick_errors.add(key)
+                    traceback.print_exc(file=sys.stderr)
             stop.wait(max(0.0, PERIOD - (time.monotonic() - t0)))
+
+
+def check_bindable(host: str) -> None:
+    """Refuse a host this machine cannot listen on: viser would try 1000 ports on it, then
+    wait for ever for a server that never started."""
+    try:
+        family, kind, _, _, address = socket.getaddrinfo(host, 0, type=socket.SOCK_STREAM)[0]
+        with socket.socket(family, kind) as probe:
+            probe.bind(address)  # port 0: any, to see that the address is this machine's
+    except OSError as e:
+        raise InputError(
+            f"cannot serve on host {host!r} ({e}); allowed: an address of this machine"
+        ) from None
 
 
 def serve(
@@ -291,7 +346,12 @@ def serve(
     duration: float | None = None,
     record_dir: str | Path | None = "runs",
 ) -> None:
-    """Start the session and the server; run until interrupted (or for ``duration`` s)."""
+    """Start the session and the server; run until interrupted (or for ``duration`` s).
+
+    Raises:
+        InputError: ``host`` is no address of this machine.
+    """
+    check_bindable(host)
     session = Session(robot, seed=seed, record_dir=record_dir)
     server = viser.ViserServer(host=host, port=port, verbose=False)
     stop = threading.Event()
@@ -302,7 +362,7 @@ def serve(
     try:
         hmi = Hmi(server, session)
         actual = server.get_port()
-        if actual != port:
+        if actual != port and port != 0:
             print(f"dpc hmi: port {port} is taken; serving on {actual}", flush=True)
         print(f"dpc hmi: http://{host}:{actual}  (Ctrl-C to stop)", flush=True)
         hmi.run(stop, duration)

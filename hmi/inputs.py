@@ -1,8 +1,10 @@
-"""Operator input turned into engine values, checked before anything reaches the engine.
+"""Operator input turned into engine values: one strict parser for every numeric field.
 
-Everything here is plain Python (no viser): the panels hand it what the widgets hold, and a
-malformed value raises `InputError` with a message naming what is allowed, which the HMI
-shows as a notification.
+Everything here is plain Python (no viser). A field holds text; `parse` reads exactly that
+text (Python's ``float()`` of it, after a grammar that lets nothing else through: no ``nan``,
+``inf``, ``1_0``, hex or non-ASCII digits) and checks it against the field's `Spec`, whose
+limits are the engine's own, imported. A refusal is an `InputError` naming the field, what
+was typed and what is allowed, which the HMI shows as a notification.
 """
 
 from __future__ import annotations
@@ -12,11 +14,18 @@ import re
 from dataclasses import dataclass, replace
 from typing import cast
 
+from engine.calibration.measure import MAX_FRAMES
 from engine.control import PidGains
 from engine.control.pid import KD_MAX, KI_MAX, KP_MAX
 from engine.dpc.settings import FILTERS, MODES, DpcSettings, FilterKind, Mode
 from engine.errors import InputError
-from engine.session.session import AXES, WORKPIECE_MOVE_MAX_DEG, WORKPIECE_MOVE_MAX_MM
+from engine.session.metrology import MAX_CANDIDATES, MAX_VISITS, MIN_SELECTED, MIN_VISITS
+from engine.session.session import (
+    JOG_STEP_MAX_DEG,
+    JOG_STEP_MAX_MM,
+    WORKPIECE_MOVE_MAX_DEG,
+    WORKPIECE_MOVE_MAX_MM,
+)
 from engine.sim.options import (
     ERROR_SCALE_MAX,
     NOISE_SCALE_MAX,
@@ -26,70 +35,157 @@ from engine.sim.options import (
 )
 
 MODE_LABELS = {"dpm": "With DPM", "pr": "Without DPM (PR)"}
-TOLERANCE_MM = (0.001, 10.0)  # [mm] as DpcSettings allows (1e-6 to 10e-3 m)
-TOLERANCE_DEG = (0.001, 5.0)  # [deg] as DpcSettings allows
+TEXT_MAX = 200  # characters a text field takes (the wire guard refuses longer text)
+SEED_MAX = 2**31 - 1  # the HMI's seeds: any a script would type, none that overflow a record
+_NUMBER = re.compile(r"[+-]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")
+_INTEGER = re.compile(r"[+-]?[0-9]+")
+_SEPARATOR = re.compile(r"\s*[,;]\s*|\s+")
 
 
-def number(value: object, what: str, lo: float, hi: float, unit: str = "") -> float:
-    """``value`` as a finite float within ``lo``..``hi``."""
-    try:
-        x = float(value)  # type: ignore[arg-type]
-    except (TypeError, ValueError):
-        x = math.nan
-    suffix = f" {unit}" if unit else ""
-    if isinstance(value, bool) or not math.isfinite(x) or not lo <= x <= hi:
-        raise InputError(f"{what} = {value!r} invalid; allowed {lo:g} to {hi:g}{suffix}")
+@dataclass(frozen=True)
+class Spec:
+    """What a numeric field accepts.
+
+    Attributes:
+        label: The field's label (what a refusal names).
+        lo, hi: The range (None: unbounded there; the engine checks it when applied).
+        unit: Of the range, as the operator reads it (mm, deg, ms).
+        whole: Whole numbers only ("2.5" is refused, "10" and "1e3" are whole).
+        lo_open: ``lo`` itself is refused (a step must be more than 0).
+        count: How many numbers the field holds (3: a vector; 6: six axes).
+        per_axis: One number for all six axes, or six (X, Y, Z, W, P, R).
+    """
+
+    label: str
+    lo: float | None = None
+    hi: float | None = None
+    unit: str = ""
+    whole: bool = False
+    lo_open: bool = False
+    count: int = 1
+    per_axis: bool = False
+
+    def allowed(self) -> str:
+        """What the field allows, in words."""
+        kind = "a whole number" if self.whole else "a number"
+        lo, hi = self._show(self.lo), self._show(self.hi)
+        if self.lo is not None and self.hi is not None:
+            kind += f" > {lo} and <= {hi}" if self.lo_open else f" {lo} to {hi}"
+        elif self.lo is not None:
+            kind += f" {'>' if self.lo_open else '>='} {lo}"
+        kind += f" {self.unit}" if self.unit else ""
+        if self.per_axis:
+            return f"{kind} for all six axes, or six (X, Y, Z, W, P, R)"
+        return kind if self.count == 1 else f"{self.count} values, each {kind}"
+
+    def _show(self, bound: float | None) -> str:
+        if bound is None:
+            return ""
+        return str(int(bound)) if self.whole else f"{bound:g}"
+
+
+def _refuse(spec: Spec, text: str, reason: str) -> InputError:
+    typed = text if len(text) <= 40 else text[:40] + "…"
+    return InputError(f"{spec.label}: {typed!r} refused: {reason}; allowed {spec.allowed()}")
+
+
+def _one(spec: Spec, part: str, text: str) -> float | int:
+    if not _NUMBER.fullmatch(part):
+        raise _refuse(spec, text, f"{part!r} is not a number")
+    x = float(part)
+    if not math.isfinite(x):
+        raise _refuse(spec, text, f"{part} is beyond any range")
+    if spec.whole and not x.is_integer():
+        raise _refuse(spec, text, f"{part} is not a whole number")
+    below = spec.lo is not None and (x <= spec.lo if spec.lo_open else x < spec.lo)
+    if below or (spec.hi is not None and x > spec.hi):
+        raise _refuse(spec, text, f"{x:g} is out of range")
+    if spec.whole:
+        return int(part) if _INTEGER.fullmatch(part) else int(x)  # exact, within range
     return x
 
 
-def whole(value: object, what: str, lo: int, hi: int) -> int:
-    """``value`` as a whole number within ``lo``..``hi`` (10.0 is 10; 10.5 is refused)."""
-    try:
-        x = float(value)  # type: ignore[arg-type]
-    except (TypeError, ValueError):
-        x = math.nan
-    if isinstance(value, bool) or not math.isfinite(x) or not x.is_integer():
-        raise InputError(f"{what} = {value!r} invalid; allowed a whole number {lo} to {hi}")
-    return int(number(x, what, lo, hi))
+def parse(spec: Spec, text: object) -> float | int | tuple[float, ...]:
+    """The value ``text`` holds under ``spec``: a number, or a tuple of ``spec.count`` numbers
+    (six for ``per_axis``, one typed for all six repeated).
+
+    Raises:
+        InputError: Naming the field, what was typed and what is allowed.
+    """
+    if not isinstance(text, str):
+        raise _refuse(spec, repr(text), f"a {type(text).__name__} is not text")
+    if len(text) > TEXT_MAX:
+        raise _refuse(spec, text, f"longer than {TEXT_MAX} characters")
+    body = text.strip()
+    if not body:
+        raise _refuse(spec, text, "empty")
+    several = spec.count > 1 or spec.per_axis
+    parts = _SEPARATOR.split(body) if several else [body]
+    counts = (1, 6) if spec.per_axis else (spec.count,)
+    if len(parts) not in counts:
+        raise _refuse(spec, text, f"{len(parts)} values")
+    values = [_one(spec, p, text) for p in parts]
+    if not several:
+        return values[0]
+    return tuple(float(v) for v in (values * 6 if len(values) == 1 else values))
 
 
-def axes(text: str, what: str, lo: float, hi: float) -> list[float]:
-    """Six numbers (X, Y, Z, W, P, R) from ``text``: one number for all six, or six
-    separated by commas or spaces."""
-    parts = [p for p in re.split(r"[,\s;]+", str(text).strip()) if p]
-    if len(parts) not in (1, 6):
-        raise InputError(
-            f"{what}: {text!r} has {len(parts)} values; give one for all axes or six "
-            "(X, Y, Z, W, P, R)"
-        )
-    values = [
-        number(p, f"{what} {AXES[k] if len(parts) == 6 else ''}".strip(), lo, hi)
-        for k, p in enumerate(parts)
-    ]
-    return values * 6 if len(values) == 1 else values
+def format_value(value: object, *, per_axis: bool = False) -> str:
+    """A value as its field shows it (12 significant digits; ``per_axis`` values typed once
+    when all six are equal)."""
+    if isinstance(value, tuple | list):
+        items = list(value)
+        if per_axis and len(items) == 6 and all(v == items[0] for v in items):
+            items = items[:1]
+        return ", ".join(format_value(v) for v in items)
+    if isinstance(value, int) and not isinstance(value, bool):
+        return str(value)
+    return f"{float(value):.12g}"  # type: ignore[arg-type]
 
 
-def format_axes(values: object) -> str:
-    """Six gains as the form shows them (12 significant digits: read back, the same gains)."""
-    return ", ".join(f"{float(v):.12g}" for v in values)  # type: ignore[attr-defined]
+# The fields, with the engine's limits. Those the engine checks only when applied (the filter
+# length, the tolerances, the start error) are bounded here by what makes sense to type.
+SEED = Spec("Seed", 0, SEED_MAX, whole=True)
+NOISE = Spec("Noise ×", 0.0, NOISE_SCALE_MAX, "× the cell file's")
+ERRORS = Spec("Robot error ×", 0.0, ERROR_SCALE_MAX, "× the cell file's")
+TRACKER_LATENCY = Spec("Tracker latency [ms]", 0.0, TRACKER_LATENCY_MAX * 1e3, "ms")
+PC_LATENCY = Spec("PC link latency [ms]", 0.0, PC_LATENCY_MAX * 1e3, "ms")
+START_ERROR = Spec("Start error (mm, °)", count=6)
+MOVE_MM = Spec("Move X, Y, Z [mm]", -WORKPIECE_MOVE_MAX_MM, WORKPIECE_MOVE_MAX_MM, "mm", count=3)
+TURN_DEG = Spec(
+    "Turn W, P, R [deg]", -WORKPIECE_MOVE_MAX_DEG, WORKPIECE_MOVE_MAX_DEG, "deg", count=3
+)
+STEP_MM = Spec("Step [mm]", 0.0, JOG_STEP_MAX_MM, "mm", lo_open=True)
+STEP_DEG = Spec("Step [deg]", 0.0, JOG_STEP_MAX_DEG, "deg", lo_open=True)
+FILTER_LENGTH = Spec("Filter length [frames]", 1, whole=True)
+KP = Spec("Kp (X…R)", 0.0, KP_MAX, per_axis=True)
+KI = Spec("Ki [1/s] (X…R)", 0.0, KI_MAX, "1/s", per_axis=True)
+KD = Spec("Kd [s] (X…R)", 0.0, KD_MAX, "s", per_axis=True)
+TOLERANCE_MM = Spec("Tolerance [mm]", 0.0, unit="mm", lo_open=True)
+TOLERANCE_DEG = Spec("Tolerance [deg]", 0.0, unit="deg", lo_open=True)
+RUN = Spec("Run #", 1, whole=True)
+VISITS = Spec("Visits / cycles", MIN_VISITS, MAX_VISITS, whole=True)
+CANDIDATES = Spec("Configurations", MIN_SELECTED + 1, MAX_CANDIDATES, whole=True)
+SELECTED = Spec("Identify from", MIN_SELECTED, MAX_CANDIDATES, whole=True)
+FRAMES = Spec("Frames per pose", 1, MAX_FRAMES, whole=True)
 
 
 @dataclass(frozen=True)
 class ControlForm:
-    """What the Control panel's widgets hold."""
+    """What the Control panel's widgets hold, parsed (gains per axis; mm and degrees)."""
 
     mode_label: str
     filter: str
-    filter_length: object
-    kp: str
-    ki: str
-    kd: str
-    tolerance_mm: object
-    tolerance_deg: object
+    filter_length: int
+    kp: tuple[float, ...]
+    ki: tuple[float, ...]
+    kd: tuple[float, ...]
+    tolerance_mm: float
+    tolerance_deg: float
 
 
 def settings_from_form(form: ControlForm, base: DpcSettings) -> DpcSettings:
-    """The settings the form describes (the rest from ``base``)."""
+    """The settings the form describes (the rest from ``base``); the engine checks them."""
     modes = {label: mode for mode, label in MODE_LABELS.items()}
     if form.mode_label not in modes:
         raise InputError(f"mode {form.mode_label!r} invalid; allowed: {', '.join(modes)}")
@@ -97,65 +193,24 @@ def settings_from_form(form: ControlForm, base: DpcSettings) -> DpcSettings:
     assert mode in MODES
     if form.filter not in FILTERS:
         raise InputError(f"filter {form.filter!r} invalid; allowed: {', '.join(FILTERS)}")
-    length = whole(form.filter_length, "filter length [frames]", 1, 1000)
-    gains = PidGains(
-        kp=axes(form.kp, "Kp", 0.0, KP_MAX),
-        ki=axes(form.ki, "Ki [1/s]", 0.0, KI_MAX),
-        kd=axes(form.kd, "Kd [s]", 0.0, KD_MAX),
-    )
-    tol_mm = number(form.tolerance_mm, "position tolerance", *TOLERANCE_MM, "mm")
-    tol_deg = number(form.tolerance_deg, "orientation tolerance", *TOLERANCE_DEG, "deg")
     return replace(
         base,
         mode=cast(Mode, mode),
         filter=cast(FilterKind, form.filter),
-        filter_length=int(length),
-        gains=gains,
-        tolerance_pos=tol_mm * 1e-3,
-        tolerance_rot=math.radians(tol_deg),
+        filter_length=form.filter_length,
+        gains=PidGains(kp=list(form.kp), ki=list(form.ki), kd=list(form.kd)),
+        tolerance_pos=form.tolerance_mm * 1e-3,
+        tolerance_rot=math.radians(form.tolerance_deg),
     )
 
 
 def options_from_form(
-    noise_scale: object, error_scale: object, tracker_latency_ms: object, pc_latency_ms: object
+    noise_scale: float, error_scale: float, tracker_latency_ms: float, pc_latency_ms: float
 ) -> SimOptions:
-    """Simulation settings from the Cell panel (latencies in ms)."""
+    """Simulation settings from the Cell panel's fields (latencies in ms)."""
     return SimOptions(
-        noise_scale=number(noise_scale, "noise", 0.0, NOISE_SCALE_MAX, "× the cell file's"),
-        error_scale=number(error_scale, "robot error", 0.0, ERROR_SCALE_MAX, "× the cell file's"),
-        tracker_latency=number(
-            tracker_latency_ms, "tracker latency", 0.0, TRACKER_LATENCY_MAX * 1e3, "ms"
-        )
-        / 1e3,
-        pc_latency=number(pc_latency_ms, "PC link latency", 0.0, PC_LATENCY_MAX * 1e3, "ms") / 1e3,
+        noise_scale=noise_scale,
+        error_scale=error_scale,
+        tracker_latency=tracker_latency_ms / 1e3,
+        pc_latency=pc_latency_ms / 1e3,
     )
-
-
-def seed_from(value: object) -> int:
-    """A run seed: a whole number 0 .. 2**31 - 1."""
-    return whole(value, "seed", 0, 2**31 - 1)
-
-
-def move_from(xyz_mm: object, wpr_deg: object) -> list[float]:
-    """A workpiece move (x, y, z [mm], w, p, r [deg]) from two vectors."""
-    out = []
-    limits = (
-        (xyz_mm, "XYZ", WORKPIECE_MOVE_MAX_MM, "mm"),
-        (wpr_deg, "WPR", WORKPIECE_MOVE_MAX_DEG, "deg"),
-    )
-    for vec, names, hi, unit in limits:
-        values = list(vec)  # type: ignore[call-overload]
-        if len(values) != 3:
-            raise InputError(f"cube move {names} needs 3 values, got {values!r}")
-        for name, v in zip(names, values, strict=True):
-            out.append(number(v, f"cube move {name}", -hi, hi, unit))
-    return out
-
-
-def initial_error_from(text: str) -> list[float]:
-    """Where a reset leaves the robot from the taught pose: six numbers (x, y, z [mm], w, p,
-    r [deg]); the engine checks them against what one DPM path may correct."""
-    parts = [p for p in re.split(r"[,\s;]+", str(text).strip()) if p]
-    if len(parts) != 6:
-        raise InputError(f"initial error: {text!r} must be six numbers (x, y, z mm, w, p, r deg)")
-    return [number(v, f"initial error {AXES[k]}", -1e3, 1e3) for k, v in enumerate(parts)]

@@ -9,11 +9,11 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from engine.calibration.measure import FILTERS, MAX_FRAMES
+from engine.calibration.measure import FILTERS
 from engine.session import Snapshot
-from engine.session.metrology import MAX_CANDIDATES, MAX_VISITS, MIN_SELECTED, MIN_VISITS
 from engine.session.session import CALIBRATION, REPEATABILITY
-from hmi.inputs import whole
+from hmi import inputs
+from hmi.fields import Field
 from hmi.panels import Mirror
 
 if TYPE_CHECKING:
@@ -49,24 +49,22 @@ class RepeatabilityPanel:
         self.kind = gui.add_dropdown(
             "Test", tuple(TEST_LABELS.values()), initial_value=TEST_LABELS["paper"]
         )
-        self.count = gui.add_number("Visits / cycles", 30.0, step=1.0)
+        self.count = Field(app, inputs.VISITS, 30)
         self.fast = gui.add_checkbox("Simulate at full speed", False)
         self.start = gui.add_button("Start test", color="green")
-        self.start.on_click(app.on(self._start))
+        app.listen(self.start.on_click, app.on(self._start, reads=(self.count,)))
         self.stop = gui.add_button("Stop", color="orange")
-        self.stop.on_click(app.on(app.session.stop))
+        app.listen(self.stop.on_click, app.on(app.session.stop))
         self.label = gui.add_markdown("", visible=False)
         self.bar = gui.add_progress_bar(0.0, animated=True, visible=False)
         self.result = gui.add_markdown("_No test run yet._")
-        for h in (self.kind, self.count, self.fast):
-            app.watch_only(h)
+        app.watch_only(self.kind)
+        app.watch_only(self.fast)
 
     def _start(self) -> None:
         kinds = {label: kind for kind, label in TEST_LABELS.items()}
         self.app.session.run_repeatability(
-            kinds[self.kind.value],
-            whole(self.count.value, "visits / cycles", MIN_VISITS, MAX_VISITS),
-            full_speed=bool(self.fast.value),
+            kinds[self.kind.value], self.count.value, full_speed=bool(self.fast.value)
         )
 
     def refresh(self, snap: Snapshot) -> None:
@@ -102,20 +100,21 @@ class CalibrationPanel:
     def __init__(self, app: Hmi) -> None:
         gui = app.server.gui
         self.app = app
-        self.candidates = gui.add_number("Configurations", 800.0, step=10.0)
-        self.selected = gui.add_number("Identify from", 100.0, step=10.0)
+        self.candidates = Field(app, inputs.CANDIDATES, 800)
+        self.selected = Field(app, inputs.SELECTED, 100)
         self.filter = gui.add_dropdown("Filter of the frames", FILTERS, initial_value="rms")
-        self.frames = gui.add_number("Frames per pose", 80.0, step=10.0)
+        self.frames = Field(app, inputs.FRAMES, 80)
         self.compliance = gui.add_checkbox("With J2, J3 compliance", False)
         self.fast = gui.add_checkbox(
             "Simulate at full speed", True, hint="800 poses take 50 min in real time"
         )
         self.start = gui.add_button("Start / continue calibration", color="green")
-        self.start.on_click(app.on(self._start))
+        reads = (self.candidates, self.selected, self.frames)
+        app.listen(self.start.on_click, app.on(self._start, reads=reads))
         self.stop = gui.add_button("Stop (keeps what was measured)", color="orange")
-        self.stop.on_click(app.on(app.session.stop))
+        app.listen(self.stop.on_click, app.on(app.session.stop))
         self.identify = gui.add_button("Identify from what was measured")
-        self.identify.on_click(app.on(self._identify))
+        app.listen(self.identify.on_click, app.on(self._identify, reads=(self.selected,)))
         self.use = gui.add_checkbox("Controller uses the calibrated model", False)
         app.editable(self.use, self._use)
         self.label = gui.add_markdown("", visible=False)
@@ -145,32 +144,24 @@ class CalibrationPanel:
             scales={"x": {"time": False, "auto": True}},
             **common,
         )
-        for h in (
-            self.candidates,
-            self.selected,
-            self.filter,
-            self.frames,
-            self.compliance,
-            self.fast,
-        ):
+        for h in (self.filter, self.compliance, self.fast):
             app.watch_only(h)
         self._plotted: Any = None
         self.mirror = Mirror()
 
     def _start(self) -> None:
         self.app.session.run_calibration(
-            whole(self.candidates.value, "configurations", MIN_SELECTED + 1, MAX_CANDIDATES),
-            whole(self.selected.value, "poses to identify from", MIN_SELECTED, MAX_CANDIDATES),
+            self.candidates.value,
+            self.selected.value,
             filter=self.filter.value,
-            frames=whole(self.frames.value, "frames per pose", 1, MAX_FRAMES),
+            frames=self.frames.value,
             compliance=bool(self.compliance.value),
             full_speed=bool(self.fast.value),
         )
 
     def _identify(self) -> None:
         self.app.session.identify_calibration(
-            whole(self.selected.value, "poses to identify from", MIN_SELECTED, MAX_CANDIDATES),
-            compliance=bool(self.compliance.value),
+            self.selected.value, compliance=bool(self.compliance.value)
         )
 
     def _use(self) -> None:

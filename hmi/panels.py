@@ -12,18 +12,11 @@ from engine.cell.description import cell_path, load_cell
 from engine.errors import InputError
 from engine.session import Snapshot
 from engine.session.session import AXES, JOG_FRAMES, WORKPIECE_METHODS
-from engine.sim.experiment import TABLE1_INITIAL_ERROR
-from engine.sim.options import ERROR_SCALE_MAX, NOISE_SCALE_MAX
-from hmi.inputs import (
-    MODE_LABELS,
-    ControlForm,
-    format_axes,
-    initial_error_from,
-    move_from,
-    options_from_form,
-    seed_from,
-    settings_from_form,
-)
+from engine.sim.experiment import TABLE1_INITIAL_ERROR, check_initial_error
+from hmi import inputs
+from hmi.fields import Field
+from hmi.inputs import MODE_LABELS, ControlForm, options_from_form, settings_from_form
+from hmi.markdown import plain
 
 if TYPE_CHECKING:
     from hmi.app import Hmi
@@ -74,35 +67,37 @@ class CellPanel:
         self.app = app
         opts, spec = snap.options, snap.spec
         self.robot = gui.add_dropdown("Robot", cell_names(), initial_value=snap.robot)
-        self.seed = gui.add_number("Seed", snap.seed, min=0, step=1)
-        self.noise = gui.add_slider("Noise ×", 0.0, NOISE_SCALE_MAX, 0.1, opts.noise_scale)
-        self.errors = gui.add_slider("Robot error ×", 0.0, ERROR_SCALE_MAX, 0.1, opts.error_scale)
-        self.tracker_latency = gui.add_number(
-            "Tracker latency [ms]", round(spec.tracker.latency * 1e3, 3), step=1.0
-        )
-        self.pc_latency = gui.add_number(
-            "PC link latency [ms]", round(spec.controller.pc_latency * 1e3, 3), step=1.0
-        )
-        self.initial = gui.add_text(
-            "Start error (mm, °)", format_axes(TABLE1_INITIAL_ERROR), hint="X, Y, Z, W, P, R"
+        self.seed = Field(app, inputs.SEED, snap.seed)
+        self.noise = Field(app, inputs.NOISE, opts.noise_scale)
+        self.errors = Field(app, inputs.ERRORS, opts.error_scale)
+        self.tracker_latency = Field(app, inputs.TRACKER_LATENCY, _ms(spec.tracker.latency))
+        self.pc_latency = Field(app, inputs.PC_LATENCY, _ms(spec.controller.pc_latency))
+        self.initial = Field(
+            app,
+            inputs.START_ERROR,
+            tuple(float(v) for v in TABLE1_INITIAL_ERROR),
+            on_commit=self._check_initial,
+            hint="X, Y, Z [mm], W, P, R [°] from the pose taught at a reset",
         )
         self.over_hole = gui.add_checkbox(
             "Teach over the hole", False, hint="Set up for the insertion task (dpc run --insert)"
         )
         self.reset = gui.add_button("Reset cell", hint="A new cell, set up as at the start")
-        self.reset.on_click(app.on(self._reset))
+        read = (self.seed, self.noise, self.errors, self.tracker_latency, self.pc_latency)
+        app.listen(self.reset.on_click, app.on(self._reset, reads=(*read, self.initial)))
         with gui.add_folder("Workpiece (cube)"):
-            self.move_xyz = gui.add_vector3("Move [mm]", (0.0, 0.0, 0.0), step=1.0)
-            self.move_wpr = gui.add_vector3("Turn [deg]", (0.0, 0.0, 0.0), step=0.5)
+            self.move_xyz = Field(app, inputs.MOVE_MM, (0.0, 0.0, 0.0))
+            self.move_wpr = Field(app, inputs.TURN_DEG, (0.0, 0.0, 0.0))
             self.move = gui.add_button("Move cube")
-            self.move.on_click(app.on(self._move))
+            app.listen(self.move.on_click, app.on(self._move, reads=(self.move_xyz, self.move_wpr)))
             self.gizmo_on = gui.add_checkbox("Move with the gizmo", False)
             app.editable(self.gizmo_on, self._gizmo)
-        inputs: tuple[Any, ...] = (self.robot, self.seed, self.noise, self.errors, self.initial)
-        for h in (*inputs, self.tracker_latency, self.pc_latency, self.move_xyz, self.move_wpr):
-            app.watch_only(h)
+        app.watch_only(self.robot)
         app.watch_only(self.over_hole)
         self.mirror = Mirror()
+
+    def _check_initial(self) -> None:
+        check_initial_error(self.app.session.snapshot().spec, self.initial.value)
 
     def _reset(self) -> None:
         robot = self.robot.value
@@ -115,27 +110,27 @@ class CellPanel:
             options = replace(options, pc_latency=None)
         self.app.session.reset(
             robot,
-            seed=seed_from(self.seed.value),
+            seed=self.seed.value,
             options=options,
-            initial_error_mmdeg=initial_error_from(self.initial.value),
+            initial_error_mmdeg=list(self.initial.value),
             over_hole=bool(self.over_hole.value),
         )
 
     def _move(self) -> None:
-        self.app.session.move_workpiece(move_from(self.move_xyz.value, self.move_wpr.value))
+        self.app.session.move_workpiece([*self.move_xyz.value, *self.move_wpr.value])
 
     def _gizmo(self) -> None:
         self.app.show_gizmo(bool(self.gizmo_on.value))
 
     def refresh(self, snap: Snapshot) -> None:
         """Show the cell as it is (after a reset: its robot, seed, settings, latencies)."""
-        m, spec = self.mirror, snap.spec
-        m.show(self.robot, snap.robot)
-        m.show(self.seed, snap.seed)
-        m.show(self.noise, snap.options.noise_scale)
-        m.show(self.errors, snap.options.error_scale)
-        m.show(self.tracker_latency, round(spec.tracker.latency * 1e3, 3))
-        m.show(self.pc_latency, round(spec.controller.pc_latency * 1e3, 3))
+        spec = snap.spec
+        self.mirror.show(self.robot, snap.robot)
+        self.seed.show(snap.seed)
+        self.noise.show(snap.options.noise_scale)
+        self.errors.show(snap.options.error_scale)
+        self.tracker_latency.show(_ms(spec.tracker.latency))
+        self.pc_latency.show(_ms(spec.controller.pc_latency))
 
 
 class FramesPanel:
@@ -149,15 +144,16 @@ class FramesPanel:
             "cube's faces: four on the top (plane), three along a side (line), one on the end."
         )
         self.user = gui.add_button("Probe user frame (U)")
-        self.user.on_click(app.on(app.session.probe_user_frame))
+        app.listen(self.user.on_click, app.on(app.session.probe_user_frame))
         self.method = gui.add_dropdown("Workpiece by", WORKPIECE_METHODS, initial_value="3-2-1")
         app.watch_only(self.method)
         self.workpiece = gui.add_button("Probe workpiece frame (W)")
-        self.workpiece.on_click(
-            app.on(lambda: app.session.probe_workpiece_frame(self.method.value))
+        app.listen(
+            self.workpiece.on_click,
+            app.on(lambda: app.session.probe_workpiece_frame(self.method.value)),
         )
         self.tcp = gui.add_button("TCP by pivoting")
-        self.tcp.on_click(app.on(app.session.pivot_tcp))
+        app.listen(self.tcp.on_click, app.on(app.session.pivot_tcp))
         self.report = gui.add_markdown("_Nothing probed yet._")
 
     def refresh(self, snap: Snapshot) -> None:
@@ -191,34 +187,32 @@ class TeachPanel:
         self.app = app
         self.pendant = gui.add_markdown("")
         self.frame = gui.add_dropdown("Jog frame", JOG_FRAMES, initial_value="user")
-        self.step_mm = gui.add_number("Step [mm]", 1.0, step=0.1)
-        self.step_deg = gui.add_number("Step [deg]", 0.5, step=0.1)
+        self.step_mm = Field(app, inputs.STEP_MM, 1.0)
+        self.step_deg = Field(app, inputs.STEP_DEG, 0.5)
         self.plus = gui.add_button_group("Jog +", AXES)
         self.minus = gui.add_button_group("Jog −", AXES)
-        self.plus.on_click(lambda e: app.on(lambda: self._jog(e.target.value, +1))(e))
-        self.minus.on_click(lambda e: app.on(lambda: self._jog(e.target.value, -1))(e))
+        app.listen(self.plus.on_click, lambda e: self._jog(e, +1))
+        app.listen(self.minus.on_click, lambda e: self._jog(e, -1))
         self.hole = gui.add_button("Jog over the hole", hint="The insertion task's start")
-        self.hole.on_click(app.on(app.session.jog_over_hole))
-        self.name = gui.add_text("Pose name", "")
+        app.listen(self.hole.on_click, app.on(app.session.jog_over_hole))
+        self.name = gui.add_text("Pose name", "", hint="Plain text, 1 to 32 characters")
         self.teach = gui.add_button("Teach desired pose", color="blue")
-        self.teach.on_click(app.on(self._teach))
+        app.listen(self.teach.on_click, app.on(self._teach))
         self.poses = gui.add_dropdown("Taught poses", ["P1"], initial_value="P1")
-        self.poses.on_update(lambda e: app.edit(e, self.poses, self._select))
+        app.listen(self.poses.on_update, lambda e: app.edit(e, self.poses, self._select))
         self.goto = gui.add_button("Move to selected pose")
-        self.goto.on_click(app.on(app.session.move_to_taught))
+        app.listen(self.goto.on_click, app.on(app.session.move_to_taught))
         self.list = gui.add_markdown("")
-        for h in (self.frame, self.step_mm, self.step_deg, self.name):
-            app.watch_only(h)
+        app.watch_only(self.frame)
+        app.watch_only(self.name)
         self.mirror = Mirror()
 
-    def _jog(self, axis: str, sign: int) -> None:
-        k = AXES.index(axis)
-        step = self.step_mm.value if k < 3 else self.step_deg.value
-        try:
-            step = float(step)
-        except (TypeError, ValueError):
-            raise InputError(f"jog step {step!r} is not a number") from None
-        self.app.session.jog(self.frame.value, axis, sign * step)
+    def _jog(self, event: Any, sign: int) -> None:
+        """One jog along the button's axis, by the step the field shows (committed first)."""
+        axis = event.target.value
+        step = self.step_mm if AXES.index(axis) < 3 else self.step_deg
+        jog = lambda: self.app.session.jog(self.frame.value, axis, sign * step.value)  # noqa: E731
+        self.app.command(event, jog, reads=(step,))
 
     def _teach(self) -> None:
         name = self.name.value.strip() or None
@@ -247,10 +241,16 @@ class TeachPanel:
             mark = "**>**" if k == snap.selected else ""
             x = t.xyzwpr_W
             rows += (
-                f"| {mark} | {t.name} | {x[0]:.3f}, {x[1]:.3f}, {x[2]:.3f} | "
+                f"| {mark} | {plain(t.name)} | {x[0]:.3f}, {x[1]:.3f}, {x[2]:.3f} | "
                 f"{x[3]:.3f}, {x[4]:.3f}, {x[5]:.3f} | {t.frames} | {t.standard_error_mm:.4f} |\n"
             )
         self.list.content = rows
+
+
+GAINS_UNUSED = (
+    "_Kp, Ki, Kd: not used by the stepwise cycle, which averages frames at rest until the "
+    "error is known well enough (at most the filter length), then corrects all of it at once._"
+)
 
 
 class ControlPanel:
@@ -269,26 +269,25 @@ class ControlPanel:
         self.filter = gui.add_dropdown(
             "Filter", ("block_rms", "sliding", "stepwise"), initial_value=s.filter
         )
-        # A float widget: an int one would truncate 10.5 to 10 before the check sees it.
-        self.length = gui.add_number("Filter length [frames]", float(s.filter_length), step=1.0)
         kp, ki, kd = s.gains.arrays()
-        self.kp = gui.add_text("Kp (X…R)", format_axes(kp))
-        self.ki = gui.add_text("Ki [1/s] (X…R)", format_axes(ki))
-        self.kd = gui.add_text("Kd [s] (X…R)", format_axes(kd))
-        self.tol_mm = gui.add_number("Tolerance [mm]", round(s.tolerance_pos * 1e3, 6), step=0.005)
-        self.tol_deg = gui.add_number(
-            "Tolerance [deg]", round(math.degrees(s.tolerance_rot), 6), step=0.005
-        )
+        apply = self._apply
+        self.length = Field(app, inputs.FILTER_LENGTH, s.filter_length, on_commit=apply)
+        self.kp = Field(app, inputs.KP, _axes(kp), on_commit=apply)
+        self.ki = Field(app, inputs.KI, _axes(ki), on_commit=apply)
+        self.kd = Field(app, inputs.KD, _axes(kd), on_commit=apply)
+        self.gains_note = gui.add_markdown("")
+        self.tol_mm = Field(app, inputs.TOLERANCE_MM, _tol_mm(s.tolerance_pos), on_commit=apply)
+        self.tol_deg = Field(app, inputs.TOLERANCE_DEG, _tol_deg(s.tolerance_rot), on_commit=apply)
+        self.fields = (self.length, self.kp, self.ki, self.kd, self.tol_mm, self.tol_deg)
         self.insert = gui.add_checkbox("Insert after convergence", snap.insert)
         self.start = gui.add_button("Start DPC", color="green")
-        self.start.on_click(app.on(app.session.start_cycle))
+        app.listen(self.start.on_click, app.on(app.session.start_cycle, reads=self.fields))
         self.stop = gui.add_button("Stop", color="orange")
-        self.stop.on_click(app.on(app.session.stop))
-        self.preset.on_update(lambda e: app.edit(e, self.preset, self._preset))
+        app.listen(self.stop.on_click, app.on(app.session.stop))
+        app.listen(self.preset.on_update, lambda e: app.edit(e, self.preset, self._preset))
         app.editable(self.insert, self._insert)
-        widgets: tuple[Any, ...] = (self.mode, self.filter, self.length, self.kp, self.ki)
-        for h in (*widgets, self.kd, self.tol_mm, self.tol_deg):
-            app.editable(h, self._apply)
+        app.editable(self.mode, self._apply)
+        app.editable(self.filter, self._apply)
         self.mirror = Mirror()
 
     def _insert(self) -> None:
@@ -300,6 +299,7 @@ class ControlPanel:
             self.app.session.load_preset(self.preset.value, modes.get(self.mode.value))
 
     def _apply(self) -> None:
+        """The settings the widgets hold (the fields' values in force) to the engine."""
         form = ControlForm(
             self.mode.value,
             self.filter.value,
@@ -321,17 +321,22 @@ class ControlPanel:
         """Show the engine's settings (all of them with ``force``: after a refused edit)."""
         if force:
             self.mirror.forget()
+            for f in self.fields:
+                f.forget()
         s, m = snap.settings, self.mirror
         kp, ki, kd = s.gains.arrays()
         m.show(self.preset, snap.algorithm)
         m.show(self.mode, MODE_LABELS[s.mode])
         m.show(self.filter, s.filter)
-        m.show(self.length, float(s.filter_length))
-        m.show(self.kp, format_axes(kp))
-        m.show(self.ki, format_axes(ki))
-        m.show(self.kd, format_axes(kd))
-        m.show(self.tol_mm, round(s.tolerance_pos * 1e3, 6))
-        m.show(self.tol_deg, round(math.degrees(s.tolerance_rot), 6))
+        self.length.show(s.filter_length)
+        self.kp.show(_axes(kp))
+        self.ki.show(_axes(ki))
+        self.kd.show(_axes(kd))
+        self.tol_mm.show(_tol_mm(s.tolerance_pos))
+        self.tol_deg.show(_tol_deg(s.tolerance_rot))
+        for f in (self.kp, self.ki, self.kd):  # what the cycle does not use is not offered
+            f.handle.disabled = not s.uses_gains
+        self.gains_note.content = "" if s.uses_gains else GAINS_UNUSED
         m.show(self.insert, snap.insert)
         running = snap.busy == "Correction cycle"
         self.start.disabled = snap.busy is not None or snap.alarm is not None
@@ -346,18 +351,17 @@ class ResultPanel:
         self.app = app
         self.state = gui.add_markdown("**No run yet.** Take control, then Start DPC.")
         self.history = gui.add_markdown("")
-        self.run = gui.add_number("Run #", 1, min=1, step=1)
+        self.run = Field(app, inputs.RUN, 1, anyone=True)  # any browser may download
         self.download = gui.add_button("Download run record")
-        self.download.on_click(self._download)
-        app.watch_only(self.run, allow_all=True)
+        app.listen(self.download.on_click, self._download)
 
     def _download(self, event: Any) -> None:
         client = event.client
-        if client is None:
+        if client is None or not self.run.commit(client):
             return
         try:
-            run = self.app.session.history.get(int(self.run.value))
-        except (InputError, TypeError, ValueError) as e:
+            run = self.app.session.history.get(self.run.value)
+        except InputError as e:
             self.app.notify(client, "Download refused", str(e), "red")
             return
         client.send_file_download(run.filename(), run.archive())
@@ -366,13 +370,13 @@ class ResultPanel:
         r = snap.last_run
         if r is not None:
             verdict = "PASS" if r["passed"] else "FAIL"
-            head = "Converged" if r["converged"] else f"Not converged — {r['reason']}"
+            head = "Converged" if r["converged"] else f"Not converged — {plain(r['reason'])}"
             t = r["time_to_tolerance_s"]
             trical = r["trical_mm"]
             self.state.content = (
                 f"## {head}\n\n### {verdict}\n\n"
-                f"Run {r['number']} · {r['robot']} · {MODE_LABELS[r['mode']]} · "
-                f"{r['algorithm']} · pose {r['taught']}\n\n"
+                f"Run {r['number']} · {plain(r['robot'])} · {MODE_LABELS[r['mode']]} · "
+                f"{plain(r['algorithm'])} · pose {plain(r['taught'])}\n\n"
                 f"**Time to tolerance:** {'–' if t is None else f'{t:.2f} s'} · "
                 f"**corrections:** {r['corrections']}\n\n"
                 + _error_table(
@@ -388,8 +392,24 @@ class ResultPanel:
             t = run["time_to_tolerance_s"]
             result = ("PASS" if run["passed"] else "FAIL") if run["converged"] else run["reason"]
             rows += (
-                f"| {run['number']} | {run['mode']} | {result} | "
+                f"| {run['number']} | {run['mode']} | {plain(result)} | "
                 f"{'–' if t is None else f'{t:.2f}'} | {run['true_pos_mm']:.4f} | "
                 f"{run['true_rot_deg']:.4f} |\n"
             )
         self.history.content = f"**Runs** ({len(snap.runs)})\n\n" + rows
+
+
+def _ms(seconds: float) -> float:
+    return round(seconds * 1e3, 3)
+
+
+def _axes(values: Any) -> tuple[float, ...]:
+    return tuple(float(v) for v in values)
+
+
+def _tol_mm(metres: float) -> float:
+    return round(metres * 1e3, 6)
+
+
+def _tol_deg(radians: float) -> float:
+    return round(math.degrees(radians), 6)

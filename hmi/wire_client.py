@@ -115,6 +115,19 @@ class WireClient:
         uuid = self.gui(label)["uuid"]
         self.send("GuiUpdateMessage", uuid=uuid, updates={"value": value})
 
+    def enter(self, label: str, text: str) -> None:
+        """Type ``text`` into the field labelled ``label`` and press Enter (its form's
+        submit, as the browser sends it)."""
+        field = self.gui(label, "GuiTextMessage")
+        self.send("GuiUpdateMessage", uuid=field["uuid"], updates={"value": text})
+        self.send("GuiFormSubmitMessage", uuid=field["container_uuid"])
+
+    def value_of(self, label: str) -> Any:
+        """The value the widget labelled ``label`` shows now (its creation, then updates)."""
+        created = self.gui(label)
+        updates = self.updates_of(created["uuid"], "value")
+        return updates[-1][1] if updates else created["value"]
+
     def updates_of(self, uuid: str, prop: str) -> list[tuple[float, Any]]:
         """Every update of ``prop`` of the GUI element ``uuid`` received, with its time."""
         with self.lock:

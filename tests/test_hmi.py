@@ -4,16 +4,18 @@ wire as a browser drives it (no browser: `hmi.wire_client`)."""
 from __future__ import annotations
 
 import threading
-from collections.abc import Iterator
+import time
+from collections.abc import Callable, Iterator
 
 import numpy as np
 import pytest
 import viser
 
+from engine.dpc.settings import DEFAULT_ALGORITHM
 from engine.session import Session
 from engine.sim.experiment import run_experiment
 from hmi.app import Hmi
-from hmi.inputs import ControlForm, axes, settings_from_form
+from hmi.markdown import plain
 from hmi.wire_client import WireClient
 
 COMPARED = (
@@ -43,7 +45,25 @@ def hmi() -> Iterator[Hmi]:
 
 
 def _client(app: Hmi) -> WireClient:
-    return WireClient(app.server.get_port())
+    """A browser stand-in, once the HMI counts it as connected (its own status line)."""
+    c = WireClient(app.server.get_port())
+    c.markdown_containing("Browser ")
+    return c
+
+
+def _in_control(app: Hmi) -> WireClient:
+    c = _client(app)
+    c.click("Take control")
+    _notified(c, "You have control")
+    return c
+
+
+def _until(condition: Callable[[], bool], timeout: float = 10.0) -> None:
+    """Wait until ``condition()`` (a state the HMI reaches after a message)."""
+    t_end = time.monotonic() + timeout
+    while not condition():
+        assert time.monotonic() < t_end, "condition not reached"
+        threading.Event().wait(0.01)
 
 
 def _notified(client: WireClient, title: str, timeout: float = 10.0) -> dict:
@@ -67,17 +87,16 @@ def test_a_watcher_cannot_command(hmi: Hmi) -> None:
 
 def test_start_from_the_hmi_equals_dpc_run(hmi: Hmi) -> None:
     """Take control, Start DPC: the result shows Converged, and equals `dpc run`'s with the
-    same seed and settings (the paper's cycle with DPM)."""
-    c = _client(hmi)
+    same seed and settings (the default cycle, the project's, with DPM)."""
+    assert hmi.session.snapshot().algorithm == DEFAULT_ALGORITHM == "best"
+    c = _in_control(hmi)
     try:
-        c.click("Take control")
-        _notified(c, "You have control")
         c.click("Start DPC")
         content = c.markdown_containing("## Converged")
         assert "PASS" in content or "FAIL" in content
         assert hmi.session.wait_idle()
         report = hmi.session.history.entries()[-1].report
-        reference = run_experiment("lrmate200ic", seed=5, mode="dpm", algorithm="paper")
+        reference = run_experiment("lrmate200ic", seed=5, mode="dpm", algorithm=DEFAULT_ALGORITHM)
         for key in COMPARED:
             assert report[key] == reference[key], key
     finally:
@@ -101,8 +120,11 @@ def test_control_passes_and_estop_works_from_every_browser(hmi: Hmi) -> None:
         _notified(b, "E-STOP")
         assert hmi.session.snapshot().alarm is not None
         assert "SRVO-001" in str(hmi.session.snapshot().alarm)
+        _until(lambda: hmi.alarm_reset.visible)  # as the browsers show it
+        seen = len(_notices(a))
         a.click("Reset alarm")
-        _notified(a, "Watching only")
+        _until(lambda: len(_notices(a)) > seen)
+        assert _notices(a)[seen]["props"]["title"] == "Watching only"
         b.click("Reset alarm")
         _notified(b, "Alarm reset")
         assert hmi.session.snapshot().alarm is None
@@ -112,47 +134,182 @@ def test_control_passes_and_estop_works_from_every_browser(hmi: Hmi) -> None:
 
 
 @pytest.mark.parametrize(
-    ("label", "value", "allowed"),
+    ("label", "text", "allowed"),
     [
-        ("Kp (X…R)", "nan, 0.8, 0.8, 0.8, 0.8, 0.8", "allowed 0 to 1.9"),
-        ("Ki [1/s] (X…R)", "-0.1", "allowed 0 to 50"),
-        ("Tolerance [mm]", 50.0, "allowed 0.001 to 10 mm"),
-        ("Tolerance [deg]", float("nan"), "allowed 0.001 to 5 deg"),
+        (
+            "Kp (X…R)",
+            "nan, 0.8, 0.8, 0.8, 0.8, 0.8",
+            "'nan' is not a number; allowed a number 0 to 1.9",
+        ),
+        ("Ki [1/s] (X…R)", "-0.1", "-0.1 is out of range; allowed a number 0 to 50"),
+        ("Tolerance [mm]", "50", "tolerance_pos [m] = 0.05 out of range; allowed 1e-06 to 0.01"),
+        ("Tolerance [deg]", "NaN", "'NaN' is not a number"),
+        ("Filter length [frames]", "2.5", "2.5 is not a whole number"),
+        ("Filter length [frames]", "2000", "filter length 2000 invalid; allowed 1..1000"),
     ],
 )
 def test_bad_input_is_refused_before_the_engine(
-    hmi: Hmi, label: str, value: object, allowed: str
+    hmi: Hmi, label: str, text: str, allowed: str
 ) -> None:
-    """A NaN, a negative gain or an out-of-range tolerance gets a notification naming what
-    is allowed; the session's settings are unchanged and the widget shows them again."""
+    """A NaN, a negative gain, a fraction in a whole-number field or an out-of-range value
+    (the engine's range) gets a notification naming the field, what was typed and what is
+    allowed; the session's settings are unchanged and the field shows them again."""
+    hmi.session.load_preset("paper")  # a cycle that uses the gains: they are editable
+    assert hmi.session.wait_idle()
     before = hmi.session.snapshot().settings
-    c = _client(hmi)
+    c = _in_control(hmi)
+    field = hmi.fields[label]
     try:
-        c.click("Take control")
-        _notified(c, "You have control")
-        c.set_value(label, value)
+        c.enter(label, text)
         body = _notified(c, "Refused")["props"]["body"]
-        assert allowed in body
+        assert body.startswith(f"{label}: {text!r} refused: ") and allowed in body
         assert hmi.session.snapshot().settings.as_record() == before.as_record()
+        _until(lambda: c.value_of(label) == field.text != text)  # the value in force
     finally:
         c.close()
 
 
 def test_a_valid_edit_reaches_the_engine(hmi: Hmi) -> None:
-    """Kp per axis typed by the holder becomes the session's gains (preset: custom)."""
-    c = _client(hmi)
+    """Kp per axis typed by the holder (Enter) becomes the session's gains (preset: custom)."""
+    hmi.session.load_preset("paper")
+    assert hmi.session.wait_idle()
+    c = _in_control(hmi)
     try:
-        c.click("Take control")
-        _notified(c, "You have control")
-        c.set_value("Kp (X…R)", "0.5, 0.6, 0.7, 0.8, 0.9, 1.0")
-        for _ in range(500):
-            snap = hmi.session.snapshot()
-            if snap.algorithm == "custom":
-                break
-            threading.Event().wait(0.01)
+        c.enter("Kp (X…R)", "0.5, 0.6, 0.7, 0.8, 0.9, 1.0")
+        _until(lambda: hmi.session.snapshot().algorithm == "custom")
+        snap = hmi.session.snapshot()
         np.testing.assert_allclose(snap.settings.gains.arrays()[0], [0.5, 0.6, 0.7, 0.8, 0.9, 1.0])
     finally:
         c.close()
+
+
+def test_the_step_field_is_strict_and_the_jog_is_what_it_shows(hmi: Hmi) -> None:
+    """In Step [mm], "1e9", "", "abc", "NaN", "-1" are each refused with a notification naming
+    the field, the text and the range; the field shows the value in force (1 mm) again and
+    nothing moved; Jog +X then moves exactly 1 mm."""
+    c = _in_control(hmi)
+    try:
+        p0 = hmi.session.snapshot().pendant_mmdeg.copy()
+        for k, text in enumerate(("1e9", "", "abc", "NaN", "-1")):
+            c.enter("Step [mm]", text)
+            _until(lambda k=k: len(_bodies(c, "Step [mm]")) == k + 1)
+            assert _bodies(c, "Step [mm]")[-1].startswith(f"Step [mm]: {text!r} refused: ")
+            assert "allowed a number > 0 and <= 50 mm" in _bodies(c, "Step [mm]")[-1]
+            _until(lambda: c.value_of("Step [mm]") == "1")
+        assert hmi.teach.step_mm.value == 1.0 and hmi.session.busy is None
+        np.testing.assert_array_equal(hmi.session.snapshot().pendant_mmdeg, p0)
+        _jog_plus_x(c)
+        _until(lambda: hmi.session.snapshot().pendant_mmdeg[0] - p0[0] > 0.5)
+        assert hmi.session.wait_idle()
+        moved = hmi.session.snapshot().pendant_mmdeg - p0
+        assert moved[0] == pytest.approx(1.0, abs=0.05) and np.abs(moved[1:3]).max() < 0.05
+    finally:
+        c.close()
+
+
+def test_a_command_commits_the_field_it_reads(hmi: Hmi) -> None:
+    """A step typed without Enter is what Jog uses (what the field shows); a bad one typed
+    without Enter refuses the jog, and nothing moves."""
+    c = _in_control(hmi)
+    try:
+        uuid = c.gui("Step [mm]", "GuiTextMessage")["uuid"]
+        c.send("GuiUpdateMessage", uuid=uuid, updates={"value": "abc"})
+        p0 = hmi.session.snapshot().pendant_mmdeg.copy()
+        _jog_plus_x(c)
+        _until(lambda: len(_bodies(c, "Step [mm]")) == 1)
+        assert hmi.session.wait_idle()
+        np.testing.assert_array_equal(hmi.session.snapshot().pendant_mmdeg, p0)
+        c.send("GuiUpdateMessage", uuid=uuid, updates={"value": "2"})
+        _jog_plus_x(c)
+        _until(lambda: hmi.session.snapshot().pendant_mmdeg[0] - p0[0] > 1.5)
+        assert hmi.session.wait_idle()
+        assert hmi.session.snapshot().pendant_mmdeg[0] - p0[0] == pytest.approx(2.0, abs=0.05)
+        assert hmi.teach.step_mm.value == 2.0
+    finally:
+        c.close()
+
+
+def test_a_watcher_cannot_edit_a_field(hmi: Hmi) -> None:
+    """A browser without control that types and enters a step is refused; the value in force
+    stays and every browser's field shows it."""
+    holder, watcher = _in_control(hmi), _client(hmi)
+    try:
+        watcher.enter("Step [mm]", "5")
+        _notified(watcher, "Watching only")
+        _until(lambda: holder.value_of("Step [mm]") == "1")
+        assert hmi.teach.step_mm.value == 1.0
+    finally:
+        holder.close()
+        watcher.close()
+
+
+def test_gains_the_cycle_does_not_use_are_not_offered(hmi: Hmi) -> None:
+    """The default cycle (stepwise) uses no gains: Kp, Ki, Kd are disabled with a word why;
+    the paper's preset enables them."""
+    c = _in_control(hmi)
+    try:
+        kp = c.gui("Kp (X…R)", "GuiTextMessage")["uuid"]
+        _until(lambda: any(v for _, v in c.updates_of(kp, "disabled")))
+        c.markdown_containing("not used by the stepwise cycle")
+        c.set_value("Preset", "paper")
+        _until(lambda: c.updates_of(kp, "disabled")[-1][1] is False)
+        assert hmi.session.snapshot().settings.uses_gains
+    finally:
+        c.close()
+
+
+def test_a_pose_name_is_plain_text(hmi: Hmi) -> None:
+    """A pose named with markdown and HTML shows as typed, and the table keeps its columns."""
+    name = "<b>x</b> | y"
+    c = _in_control(hmi)
+    try:
+        c.set_value("Pose name", name)
+        c.click("Teach desired pose")
+        table = c.markdown_containing(plain(name), timeout=60.0)
+        rows = [r for r in table.splitlines() if r.startswith("|")]
+        assert all(len(_cells(r)) == len(_cells(rows[0])) for r in rows), table
+        assert "<b>" not in table
+    finally:
+        c.close()
+
+
+def test_a_failing_callback_is_a_notification(hmi: Hmi, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A command that raises what no one expected (a bug) is shown to the browser that
+    pressed it, and the HMI goes on serving it."""
+
+    def broken(name: str | None = None) -> None:
+        raise RuntimeError("a bug")
+
+    monkeypatch.setattr(hmi.session, "teach", broken)
+    c = _in_control(hmi)
+    try:
+        c.click("Teach desired pose")
+        assert "RuntimeError: a bug" in _notified(c, "Error")["props"]["body"]
+        assert hmi.errors == ["RuntimeError: a bug"]
+        c.click("E-STOP")
+        _until(lambda: hmi.session.snapshot().alarm is not None)
+    finally:
+        c.close()
+
+
+def _notices(c: WireClient) -> list[dict]:
+    return c.messages(lambda m: m["type"] == "NotificationShowMessage")
+
+
+def _bodies(c: WireClient, label: str) -> list[str]:
+    return [m["props"]["body"] for m in _notices(c) if m["props"]["body"].startswith(f"{label}: ")]
+
+
+def _cells(row: str) -> list[str]:
+    return [cell for cell in row.replace("\\|", "").split("|")][1:-1]
+
+
+def _jog_plus_x(c: WireClient) -> None:
+    c.send(
+        "GuiUpdateMessage",
+        uuid=c.gui("Jog +", "GuiButtonGroupMessage")["uuid"],
+        updates={"value": "X"},
+    )
 
 
 def test_live_plots_and_scene_reach_the_browser(hmi: Hmi) -> None:
@@ -178,22 +335,6 @@ def test_live_plots_and_scene_reach_the_browser(hmi: Hmi) -> None:
         assert c.updates_of(uuid, "data")  # the data reached the client
     finally:
         c.close()
-
-
-def test_form_parsing() -> None:
-    """One gain for all axes or six; six values per axis reach the settings in SI."""
-    assert axes("0.8", "Kp", 0, 1.9) == [0.8] * 6
-    assert axes("1 2 3 4 5 6", "Ki", 0, 50) == [1, 2, 3, 4, 5, 6]
-    session = Session(seed=0, realtime=False)
-    try:
-        base = session.snapshot().settings
-        s = settings_from_form(
-            ControlForm("Without DPM (PR)", "block_rms", 10, "1", "0", "0", 0.03, 0.02), base
-        )
-        assert s.mode == "pr" and s.tolerance_pos == pytest.approx(0.03e-3)
-        assert s.tolerance_rot == pytest.approx(np.radians(0.02))
-    finally:
-        session.close()
 
 
 def _drag_gizmo(c: WireClient, position: np.ndarray, wxyz: tuple[float, ...]) -> None:
@@ -246,17 +387,16 @@ def test_the_metrology_tabs_run_their_commands(hmi: Hmi) -> None:
     try:
         c.click("Take control")
         _notified(c, "You have control")
-        c.set_value("Visits / cycles", 5.0)
+        c.enter("Visits / cycles", "5")
         c.click("Start test")
         c.markdown_containing("RP = L̄ + 3 S_L")
         assert hmi.session.snapshot().metrology["repeatability"]["paper"]["visits"] == 5
-        c.set_value("Configurations", 10.5)
-        c.click("Start / continue calibration")
+        c.enter("Configurations", "10.5")
         refused = _notified(c, "Refused")
-        assert "allowed a whole number" in refused["props"]["body"]
-        c.set_value("Configurations", 30.0)
-        c.set_value("Identify from", 12.0)
-        c.set_value("Frames per pose", 10.0)
+        assert "10.5 is not a whole number; allowed a whole number" in refused["props"]["body"]
+        c.enter("Configurations", "30")
+        c.enter("Identify from", "12")
+        c.enter("Frames per pose", "10")
         c.click("Start / continue calibration")
         c.markdown_containing("rank 27", timeout=60.0)
         cal = hmi.session.snapshot().metrology["calibration"]
