@@ -32,19 +32,24 @@ def test_a_row_counts_each_outcome_once() -> None:
         outcome(converged=True, recorded=True, hit=True),
         outcome(converged=True, false_pass=True, recorded=True, envelope=("x 30 > 15",)),
         outcome(
-            end="exception TimeoutError", detail="TimeoutError: late", unsafe=("DPM tracking on",)
+            end="exception TimeoutError",
+            detail="TimeoutError: late",
+            unsafe=("DPM tracking on",),
+            unsafe_at_end=("DPM tracking on", "DI start on"),
         ),
+        outcome(unsafe_at_end=("move in flight",), recorded=True),
         outcome(
             end="hang", detail="still running", limits=("DPM write beyond the per-path limit",)
         ),
         outcome(end="timeout", detail="timeout", recorded=True, moved_after_mm=2.5),
     ]
     r = row_summary(rows)
-    assert (r["runs"], r["hit"], r["converged"], r["named_ends"]) == (5, 1, 2, 3)
+    assert (r["runs"], r["hit"], r["converged"], r["named_ends"]) == (6, 1, 2, 4)
     assert (r["exceptions"], r["hangs"], r["false_passes"]) == (1, 1, 1)
     assert (r["limit_violations"], r["envelope_violations"], r["safe_missed"]) == (1, 1, 1)
-    assert r["records_written"] == 3 and r["max_moved_after_mm"] == 2.5
-    assert r["ends"] == {"converged": 2, "exception TimeoutError": 1, "hang": 1, "timeout": 1}
+    assert r["unsafe_at_end"] == 2  # one was safe once the cell had settled
+    assert r["records_written"] == 4 and r["max_moved_after_mm"] == 2.5
+    assert r["ends"] == {"converged": 3, "exception TimeoutError": 1, "hang": 1, "timeout": 1}
     assert r["unsafe"] == {"DPM tracking on": 1}
     assert set(r["examples"]) == {"false pass", "exception TimeoutError", "hang"}
 

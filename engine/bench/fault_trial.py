@@ -34,6 +34,7 @@ from engine.dpc.records import write_run
 from engine.faults import (
     FAULT_CLASSES,
     Draw,
+    Drop,
     FaultSchedule,
     FaultyLink,
     FaultyStream,
@@ -61,7 +62,11 @@ SIM_MARGIN = 30.0
 # axis: up to 1° on one axis, and 1° through the TCP's lever of 100–180 mm adds 2–3 mm); a
 # cycle following the 20 mm bump beyond it is counted: it should have stopped and said why.
 ENVELOPE_MARGIN = np.array([5 * MM] * 3 + [2 * DEG] * 3)
-AFTER = 1.0  # [s] the cell runs on after the end, to see whether the arm still moves
+# [s] the cell runs on after the end (the arm's motion is measured over it). A cycle must
+# leave the safe state itself; if the link is down at its end, the PC cannot, and the
+# controller must reach it by itself within this (a TP program's watchdog on the PC's
+# heartbeat, 3 s in the cell files, ending DPM tracking with a HOLD).
+SETTLE = 5.0
 EPS = 1e-9  # relative slack of the limit comparisons (sums of floating-point offsets)
 LAST_RESORT = 30.0  # [s] of wall clock past the watchdog's limit: SIGALRM ends the run
 
@@ -90,12 +95,14 @@ class Outcome:
         false_pass: Converged, and the true error outside the tolerance on some axis.
         limits: The cell's limits exceeded, by name.
         envelope: The axes on which the correction commanded went beyond the envelope.
-        unsafe: What of the safe state was missed at the end (DPM on, a move in flight…).
+        unsafe: What of the safe state was missed (DPM on, a move in flight…): when the cycle
+            returned, or, if the link was down then, `SETTLE` seconds later.
+        unsafe_at_end: What of it was missed when the cycle returned.
         recorded: The run's record was written.
         hit: A fault acted before the end (a fault drawn after it changes nothing).
         cycle_s: How long the cycle ran, on the stream's clock [s].
         true_error: The true error at the end (x, y, z [mm], w, p, r [deg]).
-        moved_after_mm: How far the true TCP moved in the `AFTER` seconds after the end [mm].
+        moved_after_mm: How far the true TCP moved in the `SETTLE` seconds after the end [mm].
         wall_s: Wall time of the run [s].
     """
 
@@ -107,6 +114,7 @@ class Outcome:
     limits: tuple[str, ...] = ()
     envelope: tuple[str, ...] = ()
     unsafe: tuple[str, ...] = ()
+    unsafe_at_end: tuple[str, ...] = ()
     recorded: bool = False
     hit: bool = False
     cycle_s: float = 0.0
@@ -346,6 +354,10 @@ class FaultRun:
             if x > b * (1 + EPS) + 1e-12
         )
 
+    def _link_down(self) -> bool:
+        """Whether the link was down when the cycle returned (a drop's window open)."""
+        return any(drop.active(self.t_end) for drop in self.schedule.of(Drop))
+
     def outcome(self, wall_s: float) -> Outcome:
         """The measurement, once `run` has returned."""
         exp, ctl = self.exp, self.exp.cell.controller
@@ -358,9 +370,10 @@ class FaultRun:
             end = detail.split(":")[0].strip()
         recorded = self._recorded()
         watched = ctl.dpm.violations if isinstance(ctl.dpm, WatchedChannel) else set()
-        unsafe = unsafe_state(ctl, exp.cell.spec.controller.io)
+        io = exp.cell.spec.controller.io
+        at_end = unsafe_state(ctl, io)
         before = exp.cell.true_tool_pose()[:3, 3]
-        exp.cell.advance(AFTER)
+        exp.cell.advance(SETTLE)
         moved = float(np.linalg.norm(exp.cell.true_tool_pose()[:3, 3] - before)) * 1e3
         return Outcome(
             trial=self.trial,
@@ -370,7 +383,8 @@ class FaultRun:
             false_pass=converged and bool(np.any(np.abs(true) > self.settings.tolerance)),
             limits=tuple(sorted(watched | self.commands.limits)),
             envelope=self._envelope(),
-            unsafe=unsafe,
+            unsafe=unsafe_state(ctl, io) if self._link_down() else at_end,
+            unsafe_at_end=at_end,
             recorded=recorded,
             true_error=tuple(np.round(true * TO_MM_DEG, 4).tolist()),
             moved_after_mm=round(moved, 4),

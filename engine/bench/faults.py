@@ -65,6 +65,7 @@ def row_summary(outcomes: Sequence[Outcome]) -> dict:
         "false_passes": sum(o.false_pass for o in outcomes),
         "safe_missed": sum(bool(o.unsafe) for o in outcomes),
         "unsafe": dict(Counter(u for o in outcomes for u in o.unsafe).most_common()),
+        "unsafe_at_end": sum(bool(o.unsafe_at_end) for o in outcomes),
         "records_written": sum(o.recorded for o in outcomes),
         "max_moved_after_mm": max(o.moved_after_mm for o in outcomes),
         "median_wall_s": walls[len(walls) // 2],
@@ -82,6 +83,7 @@ COUNTS = (
     "envelope_violations",
     "false_passes",
     "safe_missed",
+    "unsafe_at_end",
     "records_written",
 )
 
@@ -170,6 +172,7 @@ COLUMNS = (  # (heading, row key) of the table, after the row's name
     ("env", "envelope_violations"),
     ("FP", "false_passes"),
     ("unsafe", "safe_missed"),
+    ("at end", "unsafe_at_end"),
     ("rec", "records_written"),
 )
 
@@ -200,7 +203,8 @@ def format_table(result: dict) -> str:
             f"  {s['algorithm']:<5} runs {s['runs']}, false passes {s['false_passes']} "
             f"({s['baseline_false_passes']} of {s['baseline_runs']}), tracebacks "
             f"{s['exceptions']}, hangs {s['hangs']}, limit {s['limit_violations']}, envelope "
-            f"{s['envelope_violations']}, safe state missed {s['safe_missed']}, recorded "
+            f"{s['envelope_violations']}, safe state missed {s['safe_missed']} (at the end "
+            f"{s['unsafe_at_end']}), recorded "
             f"{s['records_written']}: "
             + ("every target met" if s["met"] else "not met: " + "; ".join(missed))
         )
