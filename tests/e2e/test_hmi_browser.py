@@ -1,6 +1,8 @@
 """End to end: ``dpc hmi`` in a real headless Chromium (Debian's ``chromium`` package, driven
 by Playwright through ``executable_path``; no browser is downloaded). The operator's first
-session: open the page, take control, teach, jog away, Start DPC, wait for Converged.
+session: open the page, take control, teach, jog away, Start DPC, wait for Converged; the
+numeric fields refusing what they cannot take; the widgets fuzzed over the wire, after which
+a browser still gets the whole GUI and an E-STOP that works.
 
 Skipped where Chromium or Playwright is missing, unless ``DPC_REQUIRE_BROWSER=1`` (set by
 ``.ci/run``, which installs both), where their absence fails the test.
@@ -9,6 +11,8 @@ Skipped where Chromium or Playwright is missing, unless ``DPC_REQUIRE_BROWSER=1`
 from __future__ import annotations
 
 import os
+import random
+import re
 import shutil
 import signal
 import socket
@@ -16,7 +20,7 @@ import subprocess
 import sys
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -26,9 +30,11 @@ CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 ARTIFACTS = Path(__file__).resolve().parents[2] / "build" / "e2e"
 
 try:
-    from playwright.sync_api import Page, sync_playwright
+    from playwright.sync_api import Locator, Page, expect, sync_playwright
 
     from hmi.browser_probe import CHROMIUM_ARGS
+    from hmi.wire_client import WireClient
+    from hmi.wire_fuzz import fuzz
 except ImportError:  # pragma: no cover - depends on the machine
     sync_playwright = None
 
@@ -95,22 +101,69 @@ def _in_control(url: str, screenshot: str) -> Iterator[Page]:
     with sync_playwright() as p:
         browser = p.chromium.launch(executable_path=CHROMIUM, headless=True, args=CHROMIUM_ARGS)
         page = browser.new_page(viewport={"width": 1500, "height": 950})
+        page.set_default_timeout(90_000)  # software WebGL on a busy machine answers slowly
         try:
-            page.goto(url)
-            page.wait_for_function(
-                "() => !document.body.innerText.includes('Connecting')", timeout=60_000
-            )
-            page.get_by_text("Ready", exact=False).first.wait_for(timeout=30_000)
-            _click(page, "Take control")
-            page.get_by_text("IN CONTROL").wait_for(timeout=10_000)
+            _open(page, url)
             yield page
         finally:
             page.screenshot(path=str(ARTIFACTS / screenshot))
             browser.close()
 
 
+def _open(page: Page, url: str) -> None:
+    """Load the HMI and take control from this browser."""
+    page.goto(url)
+    page.wait_for_function("() => !document.body.innerText.includes('Connecting')", timeout=60_000)
+    page.get_by_text("Ready", exact=False).first.wait_for()
+    page.get_by_text(": watching", exact=False).first.wait_for()  # the server counts it in
+    _click(page, "Take control")
+    page.get_by_text("IN CONTROL").wait_for()
+
+
 def _click(page: Page, name: str) -> None:
     page.get_by_role("button", name=name, exact=True).first.click()
+
+
+def _field(page: Page, label: str) -> Locator:
+    """The text input of the field labelled ``label`` (viser's text inputs carry no id for
+    their label: the input of the row the label heads)."""
+    row = f"//label[normalize-space(.)='{label}']/ancestor::div[contains(@class,'Flex-root')][1]"
+    return page.locator(f"xpath={row}//input")
+
+
+def _pendant(page: Page) -> str:
+    """The controller's position line, as the Teach tab shows it."""
+    text = page.locator("p", has_text="Position (UF1, UT1)").first.inner_text()
+    assert " mm · W " in text, text
+    return text
+
+
+def _x_mm(pendant: str) -> float:
+    found = re.search(r"X (-?[0-9.]+)", pendant)
+    assert found is not None, pendant
+    return float(found.group(1))
+
+
+def _until(condition: Callable[[], bool], timeout: float = 30.0) -> None:
+    t_end = time.monotonic() + timeout
+    while not condition():
+        assert time.monotonic() < t_end, "condition not reached"
+        time.sleep(0.05)
+
+
+def _notices(c: WireClient, title: str) -> list[dict]:
+    return c.messages(
+        lambda m: m["type"] == "NotificationShowMessage" and m["props"]["title"] == title
+    )
+
+
+def _refused(page: Page, field: Locator, label: str, text: str, shown: str) -> None:
+    """Type ``text``, press Enter: the notification names the field, what was typed and what
+    is allowed; the field shows the value in force again."""
+    field.fill(text)
+    field.press("Enter")
+    page.get_by_text(f"{label}: {text!r} refused:", exact=False).first.wait_for(timeout=10_000)
+    expect(field).to_have_value(shown, timeout=10_000)
 
 
 def test_operator_teaches_and_corrects(hmi_url: str) -> None:
@@ -141,7 +194,7 @@ def test_operator_calibrates(hmi_url: str) -> None:
             ("Identify from", 15),
             ("Frames per pose", 10),
         ):
-            field = page.get_by_label(label, exact=True)
+            field = _field(page, label)
             field.fill(str(value))
             field.press("Enter")
         _click(page, "Start / continue calibration")
@@ -150,3 +203,55 @@ def test_operator_calibrates(hmi_url: str) -> None:
         assert "15 poses identified, 25 validated" in text
         page.get_by_text("O1 against the number", exact=False).first.scroll_into_view_if_needed()
         time.sleep(1.0)
+
+
+def test_fields_take_only_what_they_show(hmi_url: str) -> None:
+    """ "1e9", "", "abc", "NaN", "-1" in Step [mm] and "2.5" in a whole-number field are each
+    refused with a notification; the field shows the value in force and nothing moved; a jog
+    then moves by the step shown (1 mm), not by anything typed before."""
+    with _in_control(hmi_url, "fields.png") as page:
+        page.get_by_role("tab", name="Teach").click()
+        step = _field(page, "Step [mm]")
+        expect(step).to_have_value("1")
+        before = _pendant(page)
+        for text in ("1e9", "", "abc", "NaN", "-1"):
+            _refused(page, step, "Step [mm]", text, "1")
+        allowed = page.get_by_text("allowed a number > 0 and <= 50 mm", exact=False)
+        assert allowed.count() >= 1
+        assert _pendant(page) == before  # nothing moved
+        page.get_by_role("tab", name="Calibration").click()
+        _refused(page, _field(page, "Configurations"), "Configurations", "2.5", "800")
+        page.get_by_text("2.5 is not a whole number", exact=False).first.wait_for()
+        page.get_by_role("tab", name="Teach").click()
+        assert _pendant(page) == before
+        x0 = _x_mm(before)
+        page.get_by_role("button", name="X").first.click()  # Jog + X by the step in force
+        _until(lambda: abs(_x_mm(_pendant(page)) - x0 - 1.0) < 0.05)
+        page.get_by_text("Ready", exact=False).first.wait_for(timeout=30_000)
+        assert abs(_x_mm(_pendant(page)) - x0 - 1.0) < 0.05  # 1 mm, and no more after
+
+
+def test_fuzzed_widgets_leave_the_browser_its_estop(hmi_url: str) -> None:
+    """Every widget fuzzed over the wire, from a browser without control and from the one
+    in control: the page that was open still serves, a page opened after gets every tab, and
+    its E-STOP stops the cell (SRVO-001)."""
+    port = int(hmi_url.rsplit(":", 1)[1])
+    with _in_control(hmi_url, "fuzzed.png") as page:
+        watcher = WireClient(port)
+        try:
+            watcher.markdown_containing("Browser ")
+            fuzz(watcher, random.Random(21), press=True, spare=("Take control", "E-STOP"))
+            watcher.click("Take control")
+            _until(lambda: len(_notices(watcher, "You have control")) == 1)
+            fuzz(watcher, random.Random(22), press=False)
+            watcher.click("Take control")  # answered once the server has read all before it
+            _until(lambda: len(_notices(watcher, "You have control")) == 2)
+        finally:
+            watcher.close()
+        page.get_by_text("watching", exact=False).first.wait_for(timeout=30_000)
+        page.reload()
+        _open(page, hmi_url)
+        for tab in ("Cell", "Frames", "Teach", "Control", "Result", "Repeatability", "Calibration"):
+            page.get_by_role("tab", name=tab).click()
+        _click(page, "E-STOP")
+        page.get_by_text("ALARM SRVO-001", exact=False).first.wait_for(timeout=30_000)
