@@ -153,6 +153,23 @@ def test_joint_limit_alarm() -> None:
     assert "allowed -170.000 to 170.000 deg" in err.value.message
 
 
+def test_joint_limits_are_checked_in_the_fanuc_axes() -> None:
+    """Every axis at each end of its range: inside by 1e-9 rad passes, outside by as much
+    raises MOTN-017 naming that axis; J3 is the FANUC angle (J3 − J2 of the URDF)."""
+    ctl = _cell().controller
+    home = urdf_to_fanuc(ctl.q_cmd)
+    for k in range(6):
+        for limit, sign in ((ctl.arm.lower[k], -1.0), (ctl.arm.upper[k], 1.0)):
+            j = home.copy()
+            j[k] = limit - sign * 1e-9
+            ctl._check_limits(fanuc_to_urdf(j))
+            j[k] = limit + sign * 1e-9
+            with pytest.raises(ControllerAlarm) as err:
+                ctl._check_limits(fanuc_to_urdf(j))
+            assert err.value.code == "MOTN-017" and f"J{k + 1} = " in err.value.message
+            ctl.reset()
+
+
 def test_singularity_alarm() -> None:
     cell = _cell()
     ctl = cell.controller

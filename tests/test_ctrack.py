@@ -7,6 +7,7 @@ behind a hand-placed occluder. The cell tests run the default LR Mate 200iC cell
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import replace
 
 import numpy as np
@@ -433,3 +434,79 @@ def test_collinear_visible_targets_lose_the_model() -> None:
     assert bar.lost and bar.n_visible == 4
     assert "within 0.0 mm of a line" in str(bar.lost_reason)
     assert not frame.models["six"].lost
+
+
+# -- frames of a scene at rest -----------------------------------------------------------------
+
+
+def _equal_frames(a: TrackerFrame, b: TrackerFrame) -> bool:
+    """Every field of every model bit for bit (NaN where not measured on both)."""
+    if set(a.models) != set(b.models):
+        return False
+    for name, ma in a.models.items():
+        mb = b.models[name]
+        same_pose = (ma.T_C_M is None and mb.T_C_M is None) or (
+            ma.T_C_M is not None and mb.T_C_M is not None and np.array_equal(ma.T_C_M, mb.T_C_M)
+        )
+        if not (
+            same_pose
+            and np.array_equal(ma.states, mb.states)
+            and np.array_equal(ma.points_C, mb.points_C, equal_nan=True)
+            and (
+                ma.rms_residual == mb.rms_residual
+                or np.isnan([ma.rms_residual, mb.rms_residual]).all()
+            )
+            and ma.lost_reason == mb.lost_reason
+        ):
+            return False
+    return True
+
+
+def test_frames_of_a_scene_at_rest_equal_frames_computed_anew() -> None:
+    """A tracker keeps what a frame's geometry decides while nothing moves (states, the noise's
+    site, the fit's model side): its frames are those of a tracker that computes everything
+    again (occluders posed anew every frame), poses moving or not; only the noise is new."""
+    models = (plate("seen"), plate("hidden"), plate("away", away=(0, 1, 2)))
+    hider = box("link_3", (0.15, 0.0, 1.2), (0.25, 0.1, 0.02))  # halfway to "hidden"
+    kept = tracker_for(models, noisy=True, seed=11)
+    anew = tracker_for(models, noisy=True, seed=11)
+    occluders = occluders_in_C(hider)
+    here = {
+        "seen": facing_pose(-0.3, -0.3),
+        "hidden": facing_pose(0.3),
+        "away": facing_pose(0, 0.3),
+    }
+    there = {**here, "seen": facing_pose(-0.25, -0.28)}
+    frames = []
+    for k, poses in enumerate([here, here, here, there, there, here]):
+        T_B_M = {name: in_B(kept, T) for name, T in poses.items()}
+        frame = kept.measure(k, k / 29.0, T_B_M, occluders)
+        assert _equal_frames(frame, anew.measure(k, k / 29.0, T_B_M, occluders_in_C(hider)))
+        frames.append(frame)
+    assert frames[0].models["hidden"].lost and "occluded by link_3" in str(
+        frames[0].models["hidden"].lost_reason
+    )
+    assert frames[0].models["away"].n_visible == 3
+    seen = [f.models["seen"] for f in frames[:3]]
+    assert seen[0].states is seen[1].states and not seen[0].states.flags.writeable
+    assert not np.array_equal(seen[0].points_C, seen[1].points_C)  # new noise at every frame
+
+
+def test_the_cell_poses_the_arm_again_when_it_moves() -> None:
+    """Noise free, every frame carries the tool where it truly was at its exposure, while the
+    arm moves and once it stands still again (an arm at rest is posed once)."""
+    cell = SimCell(replace(SPEC, tracker=zero_noise(SPEC.tracker)), seed=8)
+    q0 = cell.controller.q_cmd.copy()
+    cell.controller.move_joint(q0 + np.radians([3.0, -2.0, 2.0, 5.0, 4.0, -6.0]), 0.5)
+    n = 45  # frames: about 1.5 s, the move and a rest after it
+    truth = []
+    for k in range(n):
+        cell.advance_to(k * cell.tracker.period)  # frame k is exposed at this instant
+        truth.append(cell.tracker.T_C_B @ cell.true_tool_pose())
+    cell.advance_to(n * cell.tracker.period + SPEC.tracker.latency)
+    frames = {f.index: f for f in cell.frames}
+    for k, T in enumerate(truth):
+        np.testing.assert_allclose(frames[k].pose("tool"), T, atol=1e-9)
+    assert not cell.controller.moving
+    steps = [np.abs(b - a).max() for a, b in itertools.pairwise(truth)]
+    assert sum(s > 1e-6 for s in steps) > 5 and steps[-3:] == [0.0, 0.0, 0.0]

@@ -149,6 +149,10 @@ def test_singularity_measure(lrmate: ArmModel) -> None:
     bent = fanuc_to_urdf(np.radians([0, 10, -20, 0, -70, 0]))
     assert lrmate.singularity_measure(stretched_wrist) < 1e-9
     assert lrmate.singularity_measure(bent) > 1e-2
+    rng = np.random.default_rng(3)
+    for q in rng.uniform(-2.0, 2.0, (20, 6)):
+        smallest = np.linalg.svd(lrmate.jacobian(q), compute_uv=False)[-1]
+        assert lrmate.singularity_measure(q) == pytest.approx(smallest, rel=1e-12, abs=1e-15)
 
 
 def test_gravity_holds_the_arm_up(lrmate: ArmModel) -> None:

@@ -192,3 +192,14 @@ def test_same_seed_same_measurements(seed: int) -> None:
         np.testing.assert_array_equal(a.measure(points, t), b.measure(points, t))
     other = _model(FULL, seed + 100)
     assert not np.array_equal(other.measure(points, 0.3), a.measure(points, 0.3))
+
+
+def test_a_site_measured_is_a_measurement() -> None:
+    """`site` and `measure_site` split `measure` in two (the site kept for targets at rest):
+    the same generator state gives the same measurements, frame after frame."""
+    points = np.array([[0.1, -0.2, 2.1], [-0.3, 0.05, 2.6], [0.0, 0.3, 3.0]])
+    whole, split = _model(FULL, 4), _model(FULL, 4)
+    site = split.site(points)
+    for k in range(5):
+        t = 0.1 * k
+        np.testing.assert_array_equal(whole.measure(points, t), split.measure_site(*site, t))

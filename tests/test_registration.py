@@ -9,7 +9,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from engine.errors import GeometryError
-from engine.geometry import make_transform, register, rotation_angle
+from engine.geometry import MaskedFit, make_transform, register, register_masked, rotation_angle
 
 SIGMA = 30e-6  # [m] target localisation noise, C-Track order of magnitude
 
@@ -123,3 +123,26 @@ def test_degenerate_input_raises() -> None:
         register(good, line)
     with pytest.raises(GeometryError, match="points_measured are coincident"):
         register(good[:4], same)
+
+
+def test_masked_fit_of_several_models_is_register_of_each() -> None:
+    """`MaskedFit` on padded models with masks gives, model by model, `register` on the
+    selected targets: the same pose and residual, whatever the unselected rows hold; its
+    model side serves new measurements as well as a fit built for them."""
+    rng = np.random.default_rng(7)
+    model = rng.uniform(-0.1, 0.1, (3, 9, 3))
+    mask = rng.random((3, 9)) < 0.8
+    mask[:, :4] = True  # at least four targets each
+    fit = MaskedFit(model, mask)
+    for _ in range(3):
+        T = [_random_pose(rng) for _ in range(3)]
+        measured = np.array([_apply(T[k], model[k]) for k in range(3)])
+        measured += rng.normal(0.0, SIGMA, measured.shape)
+        measured[~mask] = rng.uniform(-5, 5, (int((~mask).sum()), 3))  # junk, not selected
+        T_fit, rms, _ = fit.fit(np.where(mask[..., None], measured, 0.0))
+        again = register_masked(model, np.where(mask[..., None], measured, 0.0), mask)
+        for k in range(3):
+            ref = register(model[k][mask[k]], measured[k][mask[k]])
+            np.testing.assert_allclose(T_fit[k], ref.T_meas_model, atol=1e-12)
+            assert rms[k] == pytest.approx(ref.rms_residual, rel=1e-9)
+            np.testing.assert_array_equal(again[0][k], T_fit[k])

@@ -11,7 +11,13 @@ from engine.geometry.probing import (
     frame_from_three_points,
     tcp_from_pivot,
 )
-from engine.geometry.registration import Registration, register, register_masked, tre_factor
+from engine.geometry.registration import (
+    MaskedFit,
+    Registration,
+    register,
+    register_masked,
+    tre_factor,
+)
 from engine.geometry.transforms import (
     check_transform,
     exp_so3,
@@ -32,6 +38,7 @@ from engine.geometry.transforms import (
 
 __all__ = [
     "Fit321",
+    "MaskedFit",
     "PivotResult",
     "Registration",
     "apply_pose_error",

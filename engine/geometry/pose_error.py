@@ -79,9 +79,15 @@ def apply_pose_error(T_C_Tact: ArrayLike, error: ArrayLike, R_C_U: ArrayLike) ->
     Returns:
         ``T_C_Tdes``, the tool pose the error points to.
     """
-    T_act = _as_array(T_C_Tact, (4, 4), "T_C_Tact")
-    e = _as_array(error, (6,), "error")
-    R_C_U = _as_array(R_C_U, (3, 3), "R_C_U")
+    return _apply_pose_error(
+        _as_array(T_C_Tact, (4, 4), "T_C_Tact"),
+        _as_array(error, (6,), "error"),
+        _as_array(R_C_U, (3, 3), "R_C_U"),
+    )
+
+
+def _apply_pose_error(T_act: Array, e: Array, R_C_U: Array) -> Array:
+    """`apply_pose_error` of arrays already checked (the controller's hot path)."""
     w, p, r = e[3:].tolist()
     R_U_Tact = R_C_U.T @ T_act[:3, :3]
     T_des = np.empty((4, 4))

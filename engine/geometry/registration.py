@@ -6,7 +6,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, NDArray
 from scipy.linalg.lapack import dgesdd
 
 from engine.errors import GeometryError
@@ -133,14 +133,61 @@ def register(points_model: ArrayLike, points_measured: ArrayLike) -> Registratio
     return Registration(T_meas_model=T, rms_residual=rms, residuals=residuals, n_points=n)
 
 
+class MaskedFit:
+    """`register_masked` for one mask, its model side (weights, centroids, centred targets)
+    computed once: a tracker fits the same targets of the same models frame after frame.
+
+    Args:
+        points_model: (M, N, 3) model coordinates, padded to a common N [m].
+        mask: (M, N) booleans: which targets take part.
+    """
+
+    def __init__(self, points_model: Array, mask: NDArray[np.bool_]) -> None:
+        w = mask.astype(np.float64)[..., None]  # (M, N, 1)
+        self.w = w
+        self.n = w.sum(axis=1)  # (M, 1)
+        self.c_model = (w * points_model).sum(axis=1) / self.n
+        self.A = (points_model - self.c_model[:, None]) * w
+        self.A_T = np.swapaxes(self.A, 1, 2)
+        self.c_model_col = self.c_model[..., None]
+
+    def fit(self, points_measured: Array) -> tuple[Array, Array, Array]:
+        """The fits to ``points_measured`` (M, N, 3), any finite value where not selected:
+        ``T_meas_model`` (M, 4, 4), RMS residuals (M,) [m], line spreads (M,) [m]."""
+        w, n = self.w, self.n
+        c_meas = (w * points_measured).sum(axis=1) / n
+        B = (points_measured - c_meas[:, None]) * w
+        H = self.A_T @ B
+        R = np.empty_like(H)
+        s2 = np.empty(len(H))
+        for k in range(len(H)):  # LAPACK per 3x3 beats numpy's batched svd at these sizes
+            U, S, Vt, _ = dgesdd(H[k])
+            s2[k] = S[1]
+            Rk = Vt.T @ U.T
+            (a, b, c), (d, e, f), (g, h, i) = Rk.tolist()
+            if a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g) < 0.0:
+                # the best proper rotation: V diag(1, 1, -1) Uᵀ
+                Vt[2] = -Vt[2]
+                Rk = Vt.T @ U.T
+            R[k] = Rk
+        D = self.A @ np.swapaxes(R, 1, 2) - B  # zero rows where not selected
+        rms = np.sqrt((D * D).sum(axis=(1, 2)) / n[:, 0])
+        T = np.zeros((len(R), 4, 4))
+        T[:, :3, :3] = R
+        T[:, :3, 3] = c_meas - (R @ self.c_model_col)[..., 0]
+        T[:, 3, 3] = 1.0
+        return T, rms, np.sqrt(np.maximum(s2, 0.0) / n[:, 0])
+
+
 def register_masked(
-    points_model: Array, points_measured: Array, mask: Array
+    points_model: Array, points_measured: Array, mask: NDArray[np.bool_]
 ) -> tuple[Array, Array, Array]:
     """Registration of several models at once, each on the targets its mask selects.
 
     The same SVD fit as `register`, batched for the tracker's hot path: one call per frame for
-    every model. The caller guarantees finite inputs and at least three non-collinear selected
-    targets per model (the tracker declares a model lost below four).
+    every model (`MaskedFit` keeps the model side for the next frames). The caller guarantees
+    finite inputs and at least three non-collinear selected targets per model (the tracker
+    declares a model lost below four).
 
     Args:
         points_model: (M, N, 3) model coordinates, padded to a common N.
@@ -152,32 +199,7 @@ def register_masked(
         distance of each model's selected targets from their best-fit line (M,) [m], from the
         singular values of the fit (small: the rotation about that line is undetermined).
     """
-    w = mask.astype(np.float64)[..., None]  # (M, N, 1)
-    n = w.sum(axis=1)  # (M, 1)
-    c_model = (w * points_model).sum(axis=1) / n
-    c_meas = (w * points_measured).sum(axis=1) / n
-    A = (points_model - c_model[:, None]) * w
-    B = (points_measured - c_meas[:, None]) * w
-    H = np.swapaxes(A, 1, 2) @ B
-    R = np.empty_like(H)
-    s2 = np.empty(len(H))
-    for k in range(len(H)):  # LAPACK per 3x3 beats numpy's batched svd at these sizes
-        U, S, Vt, _ = dgesdd(H[k])
-        s2[k] = S[1]
-        Rk = Vt.T @ U.T
-        (a, b, c), (d, e, f), (g, h, i) = Rk.tolist()
-        if a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g) < 0.0:
-            # the best proper rotation: V diag(1, 1, -1) Uᵀ
-            Vt[2] = -Vt[2]
-            Rk = Vt.T @ U.T
-        R[k] = Rk
-    D = A @ np.swapaxes(R, 1, 2) - B  # zero rows where not selected
-    rms = np.sqrt((D * D).sum(axis=(1, 2)) / n[:, 0])
-    T = np.zeros((len(R), 4, 4))
-    T[:, :3, :3] = R
-    T[:, :3, 3] = c_meas - (R @ c_model[..., None])[..., 0]
-    T[:, 3, 3] = 1.0
-    return T, rms, np.sqrt(np.maximum(s2, 0.0) / n[:, 0])
+    return MaskedFit(points_model, mask).fit(points_measured)
 
 
 def tre_factor(points_model: ArrayLike, p: ArrayLike) -> float:

@@ -17,6 +17,7 @@ from numpy.typing import NDArray
 from engine.cell.description import RP_PER_SIGMA, ControllerSpec, IoMap
 from engine.errors import ControllerAlarm, DpmRefused, GeometryError, RobotError
 from engine.geometry import apply_pose_error, check_transform, invert_transform
+from engine.geometry.pose_error import _apply_pose_error
 from engine.robot.dpm import DpmChannel
 from engine.robot.joints import fanuc_to_urdf, urdf_to_fanuc
 from engine.robot.model import ArmModel, IkFailure
@@ -30,6 +31,8 @@ JOINT_ACCEL_TIME = 0.25  # [s] to full speed in a joint move (FANUC ACC 100 orde
 N_PLAN_SAMPLES = 16  # IK samples that check a linear path before it starts
 # Below this the servo has caught up with its command [rad]: 1e-12 rad is a picometre at 1 m.
 SERVO_AT_REST = 1e-12
+_EYE3 = np.eye(3)
+_EYE3.flags.writeable = False
 
 
 @dataclass(frozen=True)
@@ -60,6 +63,21 @@ def _pose(T: NDArray[np.float64], what: str) -> NDArray[np.float64]:
         return check_transform(T, what).copy()
     except GeometryError as exc:
         raise RobotError(str(exc)) from None
+
+
+class _Inverse:
+    """The inverse of a frame the controller holds, computed again only when the frame
+    changes (the active tool and user frames are inverted at every period)."""
+
+    def __init__(self) -> None:
+        self._key = b""
+        self._inverse = np.eye(4)
+
+    def of(self, T: NDArray[np.float64]) -> NDArray[np.float64]:
+        key = T.tobytes()
+        if key != self._key:
+            self._key, self._inverse = key, invert_transform(T)
+        return self._inverse
 
 
 def apply_offset(T_U_T: NDArray[np.float64], offset: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -119,6 +137,9 @@ class SimController:
         self._base_B_T = self._tool_in_world(self.q_cmd)
         self._servo_busy = False  # the servos still move toward q_cmd
         self._tp_tracking = False  # the TP program's DPM tracking is on
+        self._step_limit = (self.v_joint * spec.itp).tolist()  # [rad] a joint in one period
+        self._T_T_F = _Inverse()  # of the active tool frame
+        self._T_U_B = _Inverse()  # of the active user frame
         # The TP program's watchdog on the PC's heartbeat: the DI's last state, and how long
         # it has not changed while tracking [s].
         self._beat = False
@@ -178,12 +199,13 @@ class SimController:
         if not (self.dpm.enabled and self.dpm.total.any()):
             return base_B_T
         T_B_U = self.uframes[self.uframe]
-        return T_B_U @ apply_offset(invert_transform(T_B_U) @ base_B_T, self.dpm.total)
+        T_U_T = self._T_U_B.of(T_B_U) @ base_B_T
+        return T_B_U @ _apply_pose_error(T_U_T, self.dpm.total, _EYE3)  # apply_offset
 
     def current_pose(self) -> NDArray[np.float64]:
         """Current position ``T_U_T`` in the active frames, from the encoders and the nominal
         model (what the pendant shows)."""
-        return invert_transform(self.uframes[self.uframe]) @ self._tool_in_world(self.q_servo)
+        return self._T_U_B.of(self.uframes[self.uframe]) @ self._tool_in_world(self.q_servo)
 
     def joints_fanuc(self) -> NDArray[np.float64]:
         """Current joint angles J1..J6 in the FANUC convention [rad]."""
@@ -199,9 +221,7 @@ class SimController:
         joint limits, as the pendant refuses such a value."""
         _number(i, 1, 100, "PR number")
         j = self.arm.check_q(joints_fanuc).copy()
-        bad = np.flatnonzero((j < self.arm.lower) | (j > self.arm.upper))
-        if bad.size:
-            k = int(bad[0])
+        if (k := self._beyond_limits(j.tolist())) is not None:
             lo, hi = np.degrees(self.arm.lower[k]), np.degrees(self.arm.upper[k])
             raise RobotError(
                 f"PR[{i}]: J{k + 1} = {np.degrees(j[k]):.3f} deg is outside its limits, "
@@ -253,13 +273,21 @@ class SimController:
         if self._path is not None:
             raise RobotError("a motion is already in progress")
 
+    def _beyond_limits(self, j: list[float]) -> int | None:
+        """The first FANUC axis (0-based) of joint angles ``j`` [rad] outside its limits (the
+        manuals' limits, which the URDFs carry, are in the FANUC convention: J3 from the
+        horizontal), or None. Plain floats: this runs every period."""
+        lower, upper = self.arm.lower.tolist(), self.arm.upper.tolist()
+        for k in range(len(j)):
+            if j[k] < lower[k] or j[k] > upper[k]:
+                return k
+        return None
+
     def _check_limits(self, q: NDArray[np.float64]) -> None:
-        """MOTN-017 unless every FANUC joint angle is inside its limits (the manuals' limits,
-        which the URDFs carry, are in the FANUC convention: J3 from the horizontal)."""
-        j = urdf_to_fanuc(q)
-        bad = np.flatnonzero((j < self.arm.lower) | (j > self.arm.upper))
-        if bad.size:
-            k = int(bad[0])
+        """MOTN-017 unless every FANUC joint angle of URDF values ``q`` is inside its limits."""
+        j = q.tolist()
+        j[2] -= j[1]  # urdf_to_fanuc, inline: this runs every period
+        if (k := self._beyond_limits(j)) is not None:
             lo, hi = np.degrees(self.arm.lower[k]), np.degrees(self.arm.upper[k])
             self._raise(
                 "MOTN-017",
@@ -268,7 +296,7 @@ class SimController:
             )
 
     def _ik(self, T_B_T: NDArray[np.float64], q0: NDArray[np.float64]) -> NDArray[np.float64]:
-        T_B_F = T_B_T @ invert_transform(self.utools[self.utool])
+        T_B_F = T_B_T @ self._T_T_F.of(self.utools[self.utool])
         try:
             return self.arm.ik(T_B_F, q0)
         except IkFailure:
@@ -283,13 +311,11 @@ class SimController:
         T_U_T = _pose(T_U_T, "pose to check")
         T_B_T = self.uframes[self.uframe] @ T_U_T
         try:
-            q = self.arm.ik(T_B_T @ invert_transform(self.utools[self.utool]), self.q_cmd)
+            q = self.arm.ik(T_B_T @ self._T_T_F.of(self.utools[self.utool]), self.q_cmd)
         except IkFailure:
             return f"not reachable: TCP at {np.round(T_B_T[:3, 3] * 1e3, 3)} mm in World"
         j = urdf_to_fanuc(q)
-        bad = np.flatnonzero((j < self.arm.lower) | (j > self.arm.upper))
-        if bad.size:
-            k = int(bad[0])
+        if (k := self._beyond_limits(j.tolist())) is not None:
             return (
                 f"J{k + 1} would be at {np.degrees(j[k]):.3f} deg, allowed "
                 f"{np.degrees(self.arm.lower[k]):.3f} to {np.degrees(self.arm.upper[k]):.3f} deg"
@@ -484,17 +510,19 @@ class SimController:
         if self._tp_tracking or self.di:
             self._tp_program()
         if self.alarm is None:
-            with contextlib.suppress(ControllerAlarm):  # recorded in self.alarm; motion stopped
+            try:
                 self._interpolate()
+            except ControllerAlarm:  # recorded in self.alarm; motion stopped
+                pass
         if self._servo_busy:
             gap = self.q_cmd - self.q_servo
-            if self.alpha >= 1.0 or np.abs(gap).max() < SERVO_AT_REST:
+            if self.alpha >= 1.0 or max(map(abs, gap.tolist())) < SERVO_AT_REST:
                 self.q_servo = self.q_cmd.copy()
                 self._servo_busy = False
             else:
                 self.q_servo += self.alpha * gap
         if self._path is not None and self._t_path >= self._path.profile.duration:
-            if np.abs(self.q_cmd - self.q_servo).max() < self.spec.inpos_tolerance:
+            if max(map(abs, (self.q_cmd - self.q_servo).tolist())) < self.spec.inpos_tolerance:
                 self._settle += self.spec.itp
                 if self._settle >= self.spec.settle_time - 1e-12:
                     self._finish()
@@ -548,9 +576,9 @@ class SimController:
     def _speed_ratio(self, q: NDArray[np.float64]) -> float:
         """Largest joint speed of a step from ``q_cmd`` to ``q``, as a fraction of its limit
         (FANUC axes: J3's motor turns with J3 − J2 of the URDF)."""
-        dj = q - self.q_cmd
+        dj = (q - self.q_cmd).tolist()
         dj[2] -= dj[1]  # urdf_to_fanuc of a difference, inline: this runs every period
-        return float((np.abs(dj) / (self.v_joint * self.spec.itp)).max())
+        return max(abs(d) / lim for d, lim in zip(dj, self._step_limit, strict=True))
 
     def _finish(self) -> None:
         if isinstance(self._path, JointPath):  # the base pose follows joint motion at its end

@@ -13,6 +13,7 @@ import eigenpy
 import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
+from scipy.linalg.lapack import dgesdd
 
 from engine.errors import ConfigError, RobotError
 from engine.robot.urdf_check import ARM_JOINTS, check_urdf
@@ -149,4 +150,8 @@ class ArmModel:
         Zero at a singularity; the arms' link lengths are of order 1 m, so mixing the linear
         and angular rows without scaling keeps both kinds of singularity visible.
         """
-        return float(np.linalg.svd(self.jacobian(q), compute_uv=False)[-1])
+        # LAPACK directly: numpy's svd wrapper costs several times the 6x6 decomposition.
+        _, s, _, info = dgesdd(self.jacobian(q), compute_uv=0)
+        if info:
+            raise RobotError(f"the Jacobian's SVD did not converge at q = {q.tolist()} rad")
+        return float(s[-1])

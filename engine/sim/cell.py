@@ -22,6 +22,7 @@ from engine.robot.truth import TrueArm
 from engine.sim.clock import SimClock
 from engine.tracker.ctrack import OccluderGeometry, SimTracker
 from engine.tracker.frame import TrackerFrame
+from engine.tracker.visibility import Occluders
 
 FRAME_QUEUE = 256  # delivered frames kept for readers (about 9 s at 29 Hz)
 
@@ -84,6 +85,8 @@ class SimCell:
         self.T_B_W = spec.workpiece.T_B_W.copy()  # true workpiece pose; may be moved
         self.tracker = SimTracker(spec.tracker, spec.models, rng_noise)
         self.occluder_geometry = OccluderGeometry(self.nominal.primitives, self.nominal.link_index)
+        self._posed_key = b""  # the true joint values `_posed` was computed at
+        self._posed: tuple[NDArray[np.float64], Occluders]
         self.trical = TriCal(self.T_B_U_true[:3, :3])
         self.clock = SimClock(realtime=realtime)
         self.tracking = True  # compute tracker frames (off: controller only)
@@ -132,10 +135,20 @@ class SimCell:
 
     # -- time ---------------------------------------------------------------------------
 
+    def _posed_arm(self) -> tuple[NDArray[np.float64], Occluders]:
+        """The true faceplate ``T_B_F`` and the links posed in C as occluders, computed again
+        only when the true joint values change (an arm at rest is posed once)."""
+        q = self._q_true()
+        key = q.tobytes()
+        if key != self._posed_key:
+            poses = self.true_arm.link_poses(q)  # links, then the faceplate
+            self._posed = poses[-1], self.occluder_geometry.posed(poses, self.tracker.T_C_B)
+            self._posed_key = key
+        return self._posed
+
     def _expose(self, t: float) -> TrackerFrame:
-        poses = self.true_arm.link_poses(self._q_true())  # links, then the faceplate
-        occluders = self.occluder_geometry.posed(poses, self.tracker.T_C_B)
-        T_B_T = poses[-1] @ self.T_F_T_true
+        T_B_F, occluders = self._posed_arm()
+        T_B_T = T_B_F @ self.T_F_T_true
         return self.tracker.measure(self._exposures, t, self.true_model_poses(T_B_T), occluders)
 
     def advance_to(self, t: float) -> None:

@@ -14,7 +14,7 @@ from numpy.typing import NDArray
 
 from engine.cell.description import MIN_MODEL_SPREAD as MIN_SPREAD
 from engine.cell.description import ModelSpec, TrackerSpec
-from engine.geometry import invert_transform, register_masked
+from engine.geometry import MaskedFit, invert_transform
 from engine.robot.urdf_check import Primitive
 from engine.tracker.frame import MIN_TARGETS, ModelMeasurement, TrackerFrame
 from engine.tracker.noise import NoiseModel
@@ -111,6 +111,60 @@ def volume_of(spec: TrackerSpec) -> Volume:
     )
 
 
+class _Scene:
+    """What one placement of the models (and of the links in the way) decides in a frame: the
+    targets' true positions and states, which models are tracked, why the others are lost,
+    the noise's site and the fit's model side. Frames of a scene at rest share it."""
+
+    def __init__(
+        self, tracker: SimTracker, T_C_M: NDArray[np.float64], occluders: Occluders | None
+    ) -> None:
+        self.key = T_C_M.tobytes()
+        self.occluders = occluders
+        self.volume = tracker.volume
+        self.noise_spec = tracker.noise.spec
+        R_t = np.swapaxes(T_C_M[:, :3, :3], 1, 2)
+        pts = tracker._points @ R_t + T_C_M[:, None, :3, 3]
+        nrm = tracker._normals @ R_t
+        valid = tracker._valid
+        states_flat, blockers_flat = classify(pts[valid], nrm[valid], self.volume, occluders)
+        states = np.full(valid.shape, _OUT_OF_VIEW, dtype=np.int8)
+        states[valid] = states_flat
+        states.flags.writeable = False  # shared by the frames of this scene
+        self.shape = pts.shape
+        self.visible = visible = states == _VISIBLE  # padding rows are never visible
+        self.site = tracker.noise.site(pts[visible])
+        self.tracked = tracked = visible.sum(axis=1) >= MIN_TARGETS
+        self.all_tracked = bool(tracked.all())
+        self.fit = tracker._fit(tracked, visible) if tracked.any() else None
+        self.visible_3 = visible[..., None]
+        self.visible_tracked_3 = visible[tracked, :, None]
+        # Per model: its states, and why it is lost when too few targets are visible.
+        self.states: list[NDArray[np.int8]] = []
+        self.lost: list[str | None] = []
+        for k, model in enumerate(tracker.models):
+            n = len(model.points)
+            self.states.append(states[k, :n])
+            first = int(tracker._offsets[k])
+            self.lost.append(
+                None if tracked[k] else lost_reason(states[k, :n], blockers_flat[first : first + n])
+            )
+
+    def holds(
+        self, tracker: SimTracker, T_C_M: NDArray[np.float64], occluders: Occluders | None
+    ) -> bool:
+        """Whether a frame with the models at ``T_C_M`` belongs to this scene."""
+        return (
+            occluders is self.occluders
+            and tracker.volume is self.volume
+            and tracker.noise.spec is self.noise_spec
+            and T_C_M.tobytes() == self.key
+        )
+
+
+FIT_CACHE = 64  # masks whose fit's model side the tracker keeps
+
+
 class SimTracker:
     """The simulated tracker: computes one frame from the true poses of the models.
 
@@ -140,6 +194,22 @@ class SimTracker:
             self._normals[k, : len(m.points)] = m.normals
             self._valid[k, : len(m.points)] = True
         self._offsets = np.cumsum([0] + [len(m.points) for m in models])[:-1]  # in flat order
+        self._scene: _Scene | None = None  # the last frame's
+        self._fits: dict[bytes, MaskedFit] = {}
+
+    def _fit(self, tracked: NDArray[np.bool_], visible: NDArray[np.bool_]) -> MaskedFit:
+        """The model side of the fit of the tracked models on their visible targets."""
+        key = tracked.tobytes() + visible.tobytes()
+        fit = self._fits.get(key)
+        if fit is None:
+            if len(self._fits) >= FIT_CACHE:
+                self._fits.clear()
+            if tracked.all():
+                fit = MaskedFit(self._points, visible)
+            else:
+                fit = MaskedFit(self._points[tracked], visible[tracked])
+            self._fits[key] = fit
+        return fit
 
     def measure(
         self,
@@ -158,36 +228,27 @@ class SimTracker:
         """
         # All targets of all models at once: one visibility test, one noise draw, one fit.
         T_C_M = self.T_C_B @ np.array([T_B_M[m.name] for m in self.models])  # (M, 4, 4)
-        R_t = np.swapaxes(T_C_M[:, :3, :3], 1, 2)
-        pts = self._points @ R_t + T_C_M[:, None, :3, 3]
-        nrm = self._normals @ R_t
-        valid = self._valid
-        states_flat, blockers_flat = classify(pts[valid], nrm[valid], self.volume, occluders)
-        states = np.full(valid.shape, _OUT_OF_VIEW, dtype=np.int8)
-        states[valid] = states_flat
-        visible = states == _VISIBLE  # padding rows are never visible
-        measured = np.full_like(pts, np.nan)
-        measured[visible] = self.noise.measure(pts[visible], t_exposure)
-        tracked = visible.sum(axis=1) >= MIN_TARGETS
-        if tracked.all():
-            T_fit, rms, spread = register_masked(
-                self._points, np.where(visible[..., None], measured, 0.0), visible
-            )
-        elif tracked.any():
-            T_fit, rms, spread = register_masked(
-                self._points[tracked],
-                np.where(visible[tracked, :, None], measured[tracked], 0.0),
-                visible[tracked],
-            )
+        scene = self._scene
+        if scene is None or not scene.holds(self, T_C_M, occluders):
+            scene = self._scene = _Scene(self, T_C_M, occluders)
+        visible = scene.visible
+        measured = np.full(scene.shape, np.nan)
+        measured[visible] = self.noise.measure_site(*scene.site, t_exposure)
+        if scene.fit is not None:
+            if scene.all_tracked:
+                fitted = np.where(scene.visible_3, measured, 0.0)
+            else:
+                fitted = np.where(scene.visible_tracked_3, measured[scene.tracked], 0.0)
+            T_fit, rms, spread = scene.fit.fit(fitted)
         out: dict[str, ModelMeasurement] = {}
         j = 0
         for k, model in enumerate(self.models):
             n = len(model.points)
-            reason = None
-            if tracked[k]:
+            reason = scene.lost[k]
+            if reason is None:
                 if spread[j] >= MIN_SPREAD:
                     out[model.name] = ModelMeasurement(
-                        model.name, T_fit[j], float(rms[j]), states[k, :n], measured[k, :n], None
+                        model.name, T_fit[j], float(rms[j]), scene.states[k], measured[k, :n], None
                     )
                 else:
                     reason = (
@@ -195,11 +256,8 @@ class SimTracker:
                         f"{spread[j] * 1e3:.1f} mm of a line: rotation undetermined"
                     )
                 j += 1
-            else:
-                first = int(self._offsets[k])
-                reason = lost_reason(states[k, :n], blockers_flat[first : first + n])
             if reason is not None:
                 out[model.name] = ModelMeasurement(
-                    model.name, None, float("nan"), states[k, :n], measured[k, :n], reason
+                    model.name, None, float("nan"), scene.states[k], measured[k, :n], reason
                 )
         return TrackerFrame(index, t_exposure, t_exposure + self.spec.latency, out)

@@ -70,7 +70,22 @@ class NoiseModel:
         self._t_drift = t
         return self._drift
 
+    def site(
+        self, points_C: NDArray[np.float64]
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """What of a measurement depends only on where the targets are: their positions with
+        the static error added [m] and the white noise's σ [m], both (N, 3). The tracker keeps
+        them while the targets stand still."""
+        return points_C + self.systematic(points_C), self.sigma(points_C)
+
+    def measure_site(
+        self, biased_C: NDArray[np.float64], sigma: NDArray[np.float64], t: float
+    ) -> NDArray[np.float64]:
+        """Measured positions in a frame exposed at ``t`` of targets whose `site` is
+        ``(biased_C, sigma)``: the white noise is drawn first, then the drift advances."""
+        white = self.rng.standard_normal(biased_C.shape) * sigma
+        return biased_C + self.drift(t) + white
+
     def measure(self, points_C: NDArray[np.float64], t: float) -> NDArray[np.float64]:
         """Measured positions of targets truly at ``points_C`` in a frame exposed at ``t``."""
-        white = self.rng.standard_normal(points_C.shape) * self.sigma(points_C)
-        return points_C + self.systematic(points_C) + self.drift(t) + white
+        return self.measure_site(*self.site(points_C), t)
