@@ -143,8 +143,10 @@ def format_value(value: object, *, per_axis: bool = False) -> str:
     return f"{float(value):.12g}"  # type: ignore[arg-type]
 
 
-# The fields, with the engine's limits. Those the engine checks only when applied (the filter
-# length, the tolerances, the start error) are bounded here by what makes sense to type.
+# The fields, with the engine's limits. Where the engine names no limit to import (the filter
+# length's, the tolerances', the start error's against the cell's DPM path), the field takes
+# any number of the right kind and the engine's check, run when the field is committed, is the
+# refusal.
 SEED = Spec("Seed", 0, SEED_MAX, whole=True)
 NOISE = Spec("Noise ×", 0.0, NOISE_SCALE_MAX, "× the cell file's")
 ERRORS = Spec("Robot error ×", 0.0, ERROR_SCALE_MAX, "× the cell file's")
