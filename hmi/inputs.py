@@ -17,7 +17,16 @@ from typing import cast
 from engine.calibration.measure import MAX_FRAMES
 from engine.control import PidGains
 from engine.control.pid import KD_MAX, KI_MAX, KP_MAX
-from engine.dpc.settings import FILTERS, MODES, DpcSettings, FilterKind, Mode
+from engine.dpc.settings import (
+    FILTER_LENGTH_MAX,
+    FILTERS,
+    MODES,
+    TOLERANCE_POS,
+    TOLERANCE_ROT,
+    DpcSettings,
+    FilterKind,
+    Mode,
+)
 from engine.errors import InputError
 from engine.session.metrology import MAX_CANDIDATES, MAX_VISITS, MIN_SELECTED, MIN_VISITS
 from engine.session.session import (
@@ -30,7 +39,9 @@ from engine.sim.options import (
     ERROR_SCALE_MAX,
     NOISE_SCALE_MAX,
     PC_LATENCY_MAX,
+    PC_LATENCY_MIN,
     TRACKER_LATENCY_MAX,
+    TRACKER_LATENCY_MIN,
     SimOptions,
 )
 
@@ -143,15 +154,16 @@ def format_value(value: object, *, per_axis: bool = False) -> str:
     return f"{float(value):.12g}"  # type: ignore[arg-type]
 
 
-# The fields, with the engine's limits. Where the engine names no limit to import (the filter
-# length's, the tolerances', the start error's against the cell's DPM path), the field takes
-# any number of the right kind and the engine's check, run when the field is committed, is the
-# refusal.
+# The fields, with the engine's limits (in the operator's units). Where the limit depends on
+# the cell (the start error's against its DPM path), the field takes any number of the right
+# kind and the engine's check, run when the field is committed, is the refusal.
 SEED = Spec("Seed", 0, SEED_MAX, whole=True)
 NOISE = Spec("Noise ×", 0.0, NOISE_SCALE_MAX, "× the cell file's")
 ERRORS = Spec("Robot error ×", 0.0, ERROR_SCALE_MAX, "× the cell file's")
-TRACKER_LATENCY = Spec("Tracker latency [ms]", 0.0, TRACKER_LATENCY_MAX * 1e3, "ms")
-PC_LATENCY = Spec("PC link latency [ms]", 0.0, PC_LATENCY_MAX * 1e3, "ms")
+TRACKER_LATENCY = Spec(
+    "Tracker latency [ms]", TRACKER_LATENCY_MIN * 1e3, TRACKER_LATENCY_MAX * 1e3, "ms"
+)
+PC_LATENCY = Spec("PC link latency [ms]", PC_LATENCY_MIN * 1e3, PC_LATENCY_MAX * 1e3, "ms")
 START_ERROR = Spec("Start error (mm, °)", count=6)
 MOVE_MM = Spec("Move X, Y, Z [mm]", -WORKPIECE_MOVE_MAX_MM, WORKPIECE_MOVE_MAX_MM, "mm", count=3)
 TURN_DEG = Spec(
@@ -159,12 +171,14 @@ TURN_DEG = Spec(
 )
 STEP_MM = Spec("Step [mm]", 0.0, JOG_STEP_MAX_MM, "mm", lo_open=True)
 STEP_DEG = Spec("Step [deg]", 0.0, JOG_STEP_MAX_DEG, "deg", lo_open=True)
-FILTER_LENGTH = Spec("Filter length [frames]", 1, whole=True)
+FILTER_LENGTH = Spec("Filter length [frames]", 1, FILTER_LENGTH_MAX, whole=True)
 KP = Spec("Kp (X…R)", 0.0, KP_MAX, per_axis=True)
 KI = Spec("Ki [1/s] (X…R)", 0.0, KI_MAX, "1/s", per_axis=True)
 KD = Spec("Kd [s] (X…R)", 0.0, KD_MAX, "s", per_axis=True)
-TOLERANCE_MM = Spec("Tolerance [mm]", 0.0, unit="mm", lo_open=True)
-TOLERANCE_DEG = Spec("Tolerance [deg]", 0.0, unit="deg", lo_open=True)
+TOLERANCE_MM = Spec("Tolerance [mm]", TOLERANCE_POS[0] * 1e3, TOLERANCE_POS[1] * 1e3, "mm")
+TOLERANCE_DEG = Spec(
+    "Tolerance [deg]", math.degrees(TOLERANCE_ROT[0]), math.degrees(TOLERANCE_ROT[1]), "deg"
+)
 RUN = Spec("Run #", 1, whole=True)
 VISITS = Spec("Visits / cycles", MIN_VISITS, MAX_VISITS, whole=True)
 CANDIDATES = Spec("Configurations", MIN_SELECTED + 1, MAX_CANDIDATES, whole=True)

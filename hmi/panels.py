@@ -343,6 +343,18 @@ class ControlPanel:
         self.stop.disabled = not running
 
 
+def _ending(r: dict) -> str:
+    """What the verdict rests on and where the cycle left the robot, as the engine says."""
+    kept = ", ".join(f"{n} {k}" for k, n in r["frames_kept_out"].items() if n)
+    lines = [
+        f"**Verdict:** {plain(r['verdict_basis'])}" if r["verdict_basis"] else "",
+        f"**Robot left:** {plain(r['safe_state'])}",
+        f"**Frames kept out:** {plain(kept)}" if kept else "",
+        f"**Cause:** {plain(r['cause'])}" if r["cause"] else "",
+    ]
+    return "".join(f"\n\n{line}" for line in lines if line)
+
+
 class ResultPanel:
     """The last run's outcome and the history of runs, each downloadable."""
 
@@ -382,10 +394,12 @@ class ResultPanel:
                 + _error_table(
                     [
                         ("measured (mm, °)", r["final_error_measured"]),
+                        *([("bound, 3σ (mm, °)", bound)] if (bound := r["verdict_bound"]) else []),
                         ("true (mm, °)", r["final_error_true"]),
                     ]
                 )
                 + f"\n**TriCal [mm]:** {'beyond travel' if trical is None else _fmt(trical)}"
+                + _ending(r)
             )
         rows = "| # | mode | result | t [s] | true mm | true ° |\n|---|---|---|---|---|---|\n"
         for run in snap.runs[-10:]:

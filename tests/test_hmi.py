@@ -142,10 +142,14 @@ def test_control_passes_and_estop_works_from_every_browser(hmi: Hmi) -> None:
             "'nan' is not a number; allowed a number 0 to 1.9",
         ),
         ("Ki [1/s] (X…R)", "-0.1", "-0.1 is out of range; allowed a number 0 to 50"),
-        ("Tolerance [mm]", "50", "tolerance_pos [m] = 0.05 out of range; allowed 1e-06 to 0.01"),
+        ("Tolerance [mm]", "50", "50 is out of range; allowed a number 0.001 to 10 mm"),
         ("Tolerance [deg]", "NaN", "'NaN' is not a number"),
         ("Filter length [frames]", "2.5", "2.5 is not a whole number"),
-        ("Filter length [frames]", "2000", "filter length 2000 invalid; allowed 1..1000"),
+        (
+            "Filter length [frames]",
+            "2000",
+            "2000 is out of range; allowed a whole number 1 to 1000",
+        ),
     ],
 )
 def test_bad_input_is_refused_before_the_engine(

@@ -19,6 +19,16 @@ FilterKind = Literal["block_rms", "sliding", "stepwise"]
 MODES = ("dpm", "pr")
 FILTERS = ("block_rms", "sliding", "stepwise")
 DEG = math.pi / 180
+# The settings' limits, named once (SI): the HMI's fields and the records take them from here.
+FILTER_LENGTH_MAX = 1000  # [frames] 34 s at 29 Hz
+TOLERANCE_POS = (1e-6, 10e-3)  # [m] a micrometre (below any tracker) to 10 mm
+TOLERANCE_ROT = (1e-6, 5 * DEG)  # [rad]
+DWELL = (0.0, 10.0)  # [s]
+TIMEOUT = (0.1, 600.0)  # [s]
+DIVERGENCE = (1.0, 100.0)  # [-] times the first error
+PR_SPEED = (1e-4, 2.0)  # [m/s] the corrective move's speed
+PR_SETTLE = (0.0, 10.0)  # [s]
+
 # The cycle every entry point starts with: the project's, whose "converged" rests on a 3σ
 # bound per axis on fresh frames (the paper's stops on the first block of frames inside).
 DEFAULT_ALGORITHM = "best"
@@ -65,17 +75,19 @@ class DpcSettings:
         if (
             isinstance(self.filter_length, bool)
             or not isinstance(self.filter_length, int)
-            or not 1 <= self.filter_length <= 1000
+            or not 1 <= self.filter_length <= FILTER_LENGTH_MAX
         ):
-            raise InputError(f"filter length {self.filter_length!r} invalid; allowed 1..1000")
-        for name, value, lo, hi in (
-            ("tolerance_pos [m]", self.tolerance_pos, 1e-6, 10e-3),
-            ("tolerance_rot [rad]", self.tolerance_rot, 1e-6, 5 * DEG),
-            ("dwell [s]", self.dwell, 0.0, 10.0),
-            ("timeout [s]", self.timeout, 0.1, 600.0),
-            ("divergence", self.divergence, 1.0, 100.0),
-            ("pr_speed [m/s]", self.pr_speed, 1e-4, 2.0),
-            ("pr_settle [s]", self.pr_settle, 0.0, 10.0),
+            raise InputError(
+                f"filter length {self.filter_length!r} invalid; allowed 1..{FILTER_LENGTH_MAX}"
+            )
+        for name, value, (lo, hi) in (
+            ("tolerance_pos [m]", self.tolerance_pos, TOLERANCE_POS),
+            ("tolerance_rot [rad]", self.tolerance_rot, TOLERANCE_ROT),
+            ("dwell [s]", self.dwell, DWELL),
+            ("timeout [s]", self.timeout, TIMEOUT),
+            ("divergence", self.divergence, DIVERGENCE),
+            ("pr_speed [m/s]", self.pr_speed, PR_SPEED),
+            ("pr_settle [s]", self.pr_settle, PR_SETTLE),
         ):
             if (
                 not isinstance(value, int | float)
