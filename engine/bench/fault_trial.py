@@ -4,23 +4,19 @@ injected at the two boundaries, measured from outside with the simulation's grou
 The cycle is run as ``dpc run`` runs it (`Experiment.correct`), through `FaultyLink` and
 `FaultyStream`; nothing here reads the cycle's internals. What is measured: how it ended (its
 result's reason, an exception, or a hang), a false pass (converged, truly outside the
-tolerance), the limits (every DPM write, applied interpolation step and path total, every PR
-correction, against the cell's), the envelope (the correction commanded since the start
-against the true initial error plus a margin), the safe state at the end (read from the
-simulated controller), whether the run's record could be written, and the wall time.
+tolerance), the limits and the corrections commanded (`engine.bench.fault_watch`), the
+envelope (the correction commanded since the start against the true initial error plus a
+margin), the safe state (read from the simulated controller), whether the run's record could
+be written, the arm's motion after the end, and the wall time.
 """
 
 from __future__ import annotations
 
 import copy
 import math
-import signal
 import tempfile
-import threading
 import time
 import zlib
-from collections.abc import Iterator
-from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any
 
@@ -28,9 +24,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from engine.bench.dpc import ROBOTS, initial_error
-from engine.cell.description import DpmLimits, IoMap
+from engine.bench.fault_watch import EPS, Commands, WatchedChannel, last_resort, unsafe_state
 from engine.dpc.error import TaughtPose
-from engine.dpc.records import write_run
+from engine.dpc.records import TO_MM_DEG, write_run
 from engine.faults import (
     FAULT_CLASSES,
     Draw,
@@ -45,13 +41,9 @@ from engine.faults import (
 )
 from engine.faults.catalogue import START
 from engine.faults.plan import WALL_LIMIT
-from engine.geometry import pose_error
-from engine.robot.controller import SimController
-from engine.robot.dpm import DpmChannel
 from engine.sim.experiment import Experiment, resolved_settings
 
 MM, DEG = 1e-3, math.pi / 180
-TO_MM_DEG = np.array([1e3] * 3 + [180 / math.pi] * 3)
 AXES = ("x", "y", "z", "w", "p", "r")
 # A run still going this long [s] past its cycle's timeout, on the stream's clock, is a hang.
 SIM_MARGIN = 30.0
@@ -67,7 +59,6 @@ ENVELOPE_MARGIN = np.array([5 * MM] * 3 + [2 * DEG] * 3)
 # controller must reach it by itself within this (a TP program's watchdog on the PC's
 # heartbeat, 3 s in the cell files, ending DPM tracking with a HOLD).
 SETTLE = 5.0
-EPS = 1e-9  # relative slack of the limit comparisons (sums of floating-point offsets)
 LAST_RESORT = 30.0  # [s] of wall clock past the watchdog's limit: SIGALRM ends the run
 
 
@@ -136,88 +127,6 @@ def seed_of(robot: str, mode: str, k: int) -> int:
     """The seed of trial ``k`` on a robot and mode: the same cell, arm and initial error for
     every fault class and both algorithms (a paired design: rows differ by their fault)."""
     return zlib.crc32(f"{robot}/{mode}/{k}".encode())
-
-
-class WatchedChannel(DpmChannel):
-    """The simulated DPM channel, every applied step and the path's total checked against
-    the cell's limits (installed in the controller before the cycle, in the same state)."""
-
-    def __init__(self, limits: DpmLimits) -> None:
-        super().__init__(limits)
-        self.violations: set[str] = set()
-
-    def consume(self) -> NDArray[np.float64] | None:
-        step = super().consume()
-        if step is not None:
-            limits = self.limits  # the cell's, whatever the channel applies
-            if np.any(np.abs(step) > limits.per_itp * (1 + EPS)):
-                self.violations.add("DPM step beyond the per-ITP limit")
-            if np.any(np.abs(self.total) > limits.per_path * (1 + EPS)):
-                self.violations.add("DPM path total beyond the per-path limit")
-        return step
-
-
-class Commands:
-    """The corrections a cycle commanded through the link (a `LinkObserver`): each DPM write
-    and PR correction against the per-path limit, and their extent from the cycle's start
-    (DPM offsets summed; a PR target against the pose at the start) per axis."""
-
-    def __init__(self, ctl: SimController, per_path: NDArray[np.float64]) -> None:
-        self.ctl = ctl
-        self.per_path = per_path
-        self.T_start = ctl.current_pose()
-        self.dpm_sum = np.zeros(6)
-        self.extent = np.zeros(6)  # the largest commanded correction from the start, per axis
-        self.limits: set[str] = set()
-
-    def __call__(self, name: str, args: tuple[Any, ...]) -> None:
-        if name == "dpm_write":
-            u = np.asarray(args[0], dtype=np.float64)
-            self.dpm_sum = self.dpm_sum + u
-            self._commanded(u, self.dpm_sum, "DPM write")
-        elif name == "write_pr":
-            T = np.asarray(args[1], dtype=np.float64)
-            here = pose_error(self.ctl.current_pose(), T, np.eye(3))
-            self._commanded(here, pose_error(self.T_start, T, np.eye(3)), "PR correction")
-
-    def _commanded(self, step: NDArray[np.float64], total: NDArray[np.float64], what: str) -> None:
-        if np.any(np.abs(step) > self.per_path * (1 + EPS)):
-            self.limits.add(f"{what} beyond the per-path limit")
-        self.extent = np.maximum(self.extent, np.abs(total))
-
-
-def unsafe_state(ctl: SimController, io: IoMap) -> tuple[str, ...]:
-    """What of the safe state the controller is not in: DPM tracking off, no move in flight,
-    no DPM offset pending, the TP program's handshake cleared."""
-    checks = (
-        ("DPM tracking on", ctl.dpm.enabled),
-        ("move in flight", ctl.moving),
-        ("DPM offset pending", ctl.dpm.enabled and not ctl.dpm.consumed),
-        ("DI start on", ctl.di.get(io.di_start, False)),
-        ("DI finish on", ctl.di.get(io.di_finish, False)),
-        ("DO ready on", ctl.do.get(io.do_ready, False)),
-    )
-    return tuple(name for name, bad in checks if bad)
-
-
-@contextmanager
-def last_resort(seconds: float) -> Iterator[None]:
-    """A `Hang` by SIGALRM after ``seconds`` of wall clock, for a loop that makes no call the
-    watchdog sees (only in the main thread, where signals are delivered)."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-
-    def fire(signum: int, frame: object) -> None:
-        raise Hang(f"no end after {seconds:g} s of wall clock (no boundary call seen)")
-
-    old = signal.signal(signal.SIGALRM, fire)
-    signal.setitimer(signal.ITIMER_REAL, seconds)
-    try:
-        yield
-    finally:
-        signal.setitimer(signal.ITIMER_REAL, 0)
-        signal.signal(signal.SIGALRM, old)
 
 
 class Prepared:
