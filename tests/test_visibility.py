@@ -20,7 +20,7 @@ from scipy.spatial.transform import Rotation
 from engine.geometry import invert_transform, make_transform
 from engine.robot.urdf_check import Primitive
 from engine.tracker.ctrack import OccluderGeometry
-from engine.tracker.visibility import Occluders, TargetState, Volume, classify
+from engine.tracker.visibility import Occluders, SightMemory, TargetState, Volume, classify
 
 HALF_BASELINE = 0.45  # [m]
 RANGE = (1.7, 3.8)  # [m]
@@ -441,3 +441,28 @@ def test_a_primitive_crossed_far_from_its_centre_still_blocks(case: str) -> None
     shifted = make_transform(np.eye(3), 0.1 * offset / np.linalg.norm(offset))
     occ = OccluderGeometry([prim], link_index).posed(shifted[None], np.eye(4))
     assert classify_one(P, occluders=occ) == (TargetState.VISIBLE, None)
+
+
+@pytest.mark.parametrize("seed", [201, 202])
+def test_a_sight_memory_changes_no_answer(seed: int) -> None:
+    """The links of a cluttered scene coming from 2 m aside in 5 mm steps, the targets
+    trembling: classify with a `SightMemory` (which skips the occlusion test while nothing
+    has moved far enough) gives at every step the states and blockers of a test made afresh;
+    it skips tests while the links are away, and the occlusions appear as they arrive."""
+    rng = np.random.default_rng(seed)
+    points, normals, prims, link_poses, T_C_B, _ = _random_scene(rng, 30, 12)
+    link_index = {f"link_{k}": k - 1 for k in range(1, 5)}
+    geometry = OccluderGeometry(prims, link_index)
+    memory = SightMemory()
+    skipped, answers = 0, set()
+    for k in range(420):
+        aside_C = make_transform(np.eye(3), (0.0, 2.0 * max(1.0 - k / 400, 0.0), 0.0))
+        occ = geometry.posed(link_poses, aside_C @ T_C_B)
+        here = points + rng.normal(0.0, 1e-5, points.shape)
+        skipped += memory.clear(here, np.ones(len(here), dtype=bool), VOLUME, occ)
+        states, blockers = classify(here, normals, VOLUME, occ, memory)
+        fresh_states, fresh_blockers = classify(here, normals, VOLUME, occ)
+        np.testing.assert_array_equal(states, fresh_states)
+        assert blockers == fresh_blockers
+        answers.add(states.tobytes())
+    assert skipped >= 50 and len(answers) >= 10

@@ -18,7 +18,7 @@ from engine.geometry import MaskedFit, invert_transform
 from engine.robot.urdf_check import Primitive
 from engine.tracker.frame import MIN_TARGETS, ModelMeasurement, TrackerFrame
 from engine.tracker.noise import NoiseModel
-from engine.tracker.visibility import Occluders, TargetState, Volume, classify
+from engine.tracker.visibility import Occluders, SightMemory, TargetState, Volume, classify
 
 _VISIBLE, _OUT_OF_VIEW = int(TargetState.VISIBLE), int(TargetState.OUT_OF_VIEW)
 _STATE_WORDS = {
@@ -127,7 +127,9 @@ class _Scene:
         pts = tracker._points @ R_t + T_C_M[:, None, :3, 3]
         nrm = tracker._normals @ R_t
         valid = tracker._valid
-        states_flat, blockers_flat = classify(pts[valid], nrm[valid], self.volume, occluders)
+        states_flat, blockers_flat = classify(
+            pts[valid], nrm[valid], self.volume, occluders, tracker.sight
+        )
         states = np.full(valid.shape, _OUT_OF_VIEW, dtype=np.int8)
         states[valid] = states_flat
         states.flags.writeable = False  # shared by the frames of this scene
@@ -195,6 +197,7 @@ class SimTracker:
             self._valid[k, : len(m.points)] = True
         self._offsets = np.cumsum([0] + [len(m.points) for m in models])[:-1]  # in flat order
         self._scene: _Scene | None = None  # the last frame's
+        self.sight = SightMemory()  # the last occlusion test's clearance
         self._fits: dict[bytes, MaskedFit] = {}
 
     def _fit(self, tracked: NDArray[np.bool_], visible: NDArray[np.bool_]) -> MaskedFit:

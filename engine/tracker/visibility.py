@@ -7,6 +7,7 @@ is vectorised over targets, cameras and occluders: it runs for every tracker fra
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from enum import IntEnum
 
@@ -76,6 +77,7 @@ class Occluders:
 
 
 T_EPS = 1e-9  # segments start just off the target
+SIGHT_SAFETY = 1e-6  # [m] taken off a remembered clearance, far above its rounding error
 _ONES3 = np.ones(3)
 _VISIBLE, _OUT_OF_VIEW, _BAD_INCIDENCE = (
     int(TargetState.VISIBLE),
@@ -148,11 +150,71 @@ def _hits_spheres(
     return dist2 <= occ.sph_r[:, None] ** 2
 
 
+class SightMemory:
+    """What the last occlusion test of a tracker found, so that the next frames skip it while
+    nothing has moved far: the candidates' lines of sight then passed every primitive's
+    bounding sphere by ``margin`` at least. Moving the targets by δa and the spheres by δc
+    brings a sphere at most δa + δc nearer to a line of sight (the distance from a point to a
+    segment is 1-Lipschitz in the point and in the segment's ends; the cameras stay put), so
+    while δa + δc < margin none can reach one and no target is occluded."""
+
+    def __init__(self) -> None:
+        self.margin = 0.0  # [m]; 0: nothing remembered
+        self._points_C = np.zeros((0, 3))
+        self._centres_C = np.zeros((0, 3))
+        self._candidates = b""
+        self._volume: Volume | None = None
+        self._occluders: Occluders | None = None  # of the test (its geometry: names, radii)
+
+    def clear(
+        self,
+        points_C: NDArray[np.float64],
+        candidates: NDArray[np.bool_],
+        volume: Volume,
+        occluders: Occluders,
+    ) -> bool:
+        """Whether no primitive can reach a candidate's line of sight since the last test."""
+        last = self._occluders
+        if (
+            self.margin <= 0.0
+            or last is None
+            or volume is not self._volume
+            or occluders.names is not last.names
+            or occluders.bound_r2 is not last.bound_r2
+            or candidates.tobytes() != self._candidates
+        ):
+            return False
+        da = points_C - self._points_C
+        dc = occluders.bound_c - self._centres_C
+        moved = math.sqrt(((da * da) @ _ONES3).max()) + math.sqrt(((dc * dc) @ _ONES3).max())
+        return moved < self.margin
+
+    def remember(
+        self,
+        points_C: NDArray[np.float64],
+        candidates: NDArray[np.bool_],
+        volume: Volume,
+        occluders: Occluders,
+        gap2: NDArray[np.float64],
+    ) -> None:
+        """Keep the smallest clearance of the test just made: ``gap2`` (K, S) holds the squared
+        distances of the primitives' centres from the candidates' lines of sight [m²] (from
+        their rays, which are no farther than the segments)."""
+        r = np.sqrt(occluders.bound_r2)
+        gap = (np.sqrt(np.maximum(gap2, 0.0)) - r[:, None]).min()
+        self.margin = float(gap) - SIGHT_SAFETY
+        self._points_C = points_C.copy()
+        self._centres_C = occluders.bound_c.copy()
+        self._candidates = candidates.tobytes()
+        self._volume, self._occluders = volume, occluders
+
+
 def classify(
     points_C: NDArray[np.float64],
     normals_C: NDArray[np.float64],
     volume: Volume,
     occluders: Occluders | None,
+    memory: SightMemory | None = None,
 ) -> tuple[NDArray[np.int8], list[str | None]]:
     """State of every target, and for an occluded one the name of the link in the way.
 
@@ -161,6 +223,8 @@ def classify(
         normals_C: (N, 3) unit normals of the targets in C.
         volume: Measuring volume and cameras.
         occluders: Link geometry in C, or None for a clear view.
+        memory: The caller's last occlusion test (`SightMemory`), kept up to date here: the
+            test is skipped while it proves every line of sight clear.
     """
     n = len(points_C)
     z = points_C[:, 2]
@@ -179,6 +243,8 @@ def classify(
     candidates = in_view & facing
     if occluders is None or not candidates.any():
         return state, blocker
+    if memory is not None and memory.clear(points_C, candidates, volume, occluders):
+        return state, blocker
     # Only the candidates' lines of sight are tested from here on: (M, 2, 3), M <= N.
     idx = np.flatnonzero(candidates)
     p = points_C[idx]
@@ -192,6 +258,8 @@ def classify(
     wd = np.maximum(c @ d_flat.T - ad, 0.0)  # (K, 2M)
     w2 = ((c * c) @ _ONES3)[:, None] - 2.0 * (c @ a.T) + ((a * a) @ _ONES3)  # (K, 2M)
     gap2 = w2 - wd * wd / dist2[idx].reshape(-1)
+    if memory is not None:
+        memory.remember(points_C, candidates, volume, occluders, gap2)
     keep: NDArray[np.bool_] = np.asarray((gap2 <= occluders.bound_r2[:, None]).any(axis=1))
     if not keep.any():
         return state, blocker
