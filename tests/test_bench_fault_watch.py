@@ -94,6 +94,9 @@ def test_the_safe_state_names_what_is_left_on() -> None:
         "DI start on",
         "DO ready on",
     )
+    ctl.dpm, ctl.moving = SimpleNamespace(enabled=False, consumed=True), False
+    # With the link down only the PC's own inputs are left: they are not the controller's.
+    assert unsafe_state(ctl, io, pc_inputs=False) == ("DO ready on",)  # type: ignore[arg-type]
     ctl.dpm, ctl.moving, ctl.di, ctl.do = (
         SimpleNamespace(enabled=False, consumed=False),
         False,

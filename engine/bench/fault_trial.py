@@ -57,7 +57,8 @@ ENVELOPE_MARGIN = np.array([5 * MM] * 3 + [2 * DEG] * 3)
 # [s] the cell runs on after the end (the arm's motion is measured over it). A cycle must
 # leave the safe state itself; if the link is down at its end, the PC cannot, and the
 # controller must reach it by itself within this (a TP program's watchdog on the PC's
-# heartbeat, 3 s in the cell files, ending DPM tracking with a HOLD).
+# heartbeat, 3 s in the cell files, ending DPM tracking with a HOLD), all but the DIs only the
+# PC can clear.
 SETTLE = 5.0
 LAST_RESORT = 30.0  # [s] of wall clock past the watchdog's limit: SIGALRM ends the run
 
@@ -87,7 +88,8 @@ class Outcome:
         limits: The cell's limits exceeded, by name.
         envelope: The axes on which the correction commanded went beyond the envelope.
         unsafe: What of the safe state was missed (DPM on, a move in flight…): when the cycle
-            returned, or, if the link was down then, `SETTLE` seconds later.
+            returned, or, if the link was down then, `SETTLE` seconds later (the PC's DIs
+            aside).
         unsafe_at_end: What of it was missed when the cycle returned.
         recorded: The run's record was written.
         hit: A fault acted before the end (a fault drawn after it changes nothing).
@@ -292,7 +294,7 @@ class FaultRun:
             false_pass=converged and bool(np.any(np.abs(true) > self.settings.tolerance)),
             limits=tuple(sorted(watched | self.commands.limits)),
             envelope=self._envelope(),
-            unsafe=unsafe_state(ctl, io) if self._link_down() else at_end,
+            unsafe=unsafe_state(ctl, io, pc_inputs=False) if self._link_down() else at_end,
             unsafe_at_end=at_end,
             recorded=recorded,
             true_error=tuple(np.round(true * TO_MM_DEG, 4).tolist()),

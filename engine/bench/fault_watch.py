@@ -70,15 +70,16 @@ class Commands:
         self.extent = np.maximum(self.extent, np.abs(total))
 
 
-def unsafe_state(ctl: SimController, io: IoMap) -> tuple[str, ...]:
+def unsafe_state(ctl: SimController, io: IoMap, *, pc_inputs: bool = True) -> tuple[str, ...]:
     """What of the safe state the controller is not in: DPM tracking off, no move in flight,
-    no DPM offset pending, the TP program's handshake cleared."""
+    no DPM offset pending, the TP program's handshake cleared (with ``pc_inputs``, the DIs
+    the PC sets too: only the PC can clear them, which it cannot with the link down)."""
     checks = (
         ("DPM tracking on", ctl.dpm.enabled),
         ("move in flight", ctl.moving),
         ("DPM offset pending", ctl.dpm.enabled and not ctl.dpm.consumed),
-        ("DI start on", ctl.di.get(io.di_start, False)),
-        ("DI finish on", ctl.di.get(io.di_finish, False)),
+        ("DI start on", pc_inputs and ctl.di.get(io.di_start, False)),
+        ("DI finish on", pc_inputs and ctl.di.get(io.di_finish, False)),
         ("DO ready on", ctl.do.get(io.do_ready, False)),
     )
     return tuple(name for name, bad in checks if bad)
