@@ -21,7 +21,7 @@ import pytest
 
 from engine.cli.main import main
 from engine.dpc import records
-from engine.dpc.records import check_record_root, clean_leftovers, read_run, write_run
+from engine.dpc.records import AXES, check_record_root, clean_leftovers, read_run, write_run
 from engine.errors import InputError
 
 RUN = {"robot": "lrmate200ic", "mode": "dpm", "algorithm": "paper", "seed": 3, "converged": True}
@@ -334,3 +334,15 @@ def test_a_lock_held_by_this_process_also_counts_as_live(tmp_path: Path) -> None
     finally:
         os.close(fd)
     assert clean_leftovers(tmp_path) == [] and not live.exists()
+
+
+def test_a_run_that_ended_before_its_first_estimate_is_written(tmp_path: Path) -> None:
+    # A cycle ended by a stale stream before any estimate: no rows, still a record.
+    series = {"t": np.zeros(0), "error": np.zeros((0, 6)), "truth": np.array([])}
+    folder = write_run(
+        tmp_path, {"robot": "r", "mode": "dpm", "algorithm": "best", "seed": 1}, series
+    )
+    text = (folder / "series.csv").read_text()
+    assert text.splitlines() == [
+        "t_s," + ",".join(f"error_{a}" for a in AXES) + "," + ",".join(f"truth_{a}" for a in AXES)
+    ]

@@ -59,7 +59,11 @@ def _columns(series: dict[str, NDArray[np.float64]]) -> tuple[list[str], NDArray
     for key, values in series.items():
         if key == "t":
             continue
-        v = np.asarray(values, dtype=np.float64).reshape(len(t), -1)
+        v = np.asarray(values, dtype=np.float64)
+        if v.size or len(t):  # a cycle that ended before its first estimate has no rows
+            v = v.reshape(len(t), -1)
+        else:
+            v = v.reshape(0, 6)
         if v.shape[1] != 6:
             raise InputError(f"series {key!r} must have 6 columns, got {v.shape[1]}")
         names += [f"{key}_{a}" for a in AXES]

@@ -216,10 +216,24 @@ class CycleRunner:
             reason, abnormal, cause = f"controller: {no}", True, _cause(no)
         except Exception as exc:  # any other failure: still a named end, never a traceback
             reason, abnormal, cause = f"fault: {type(exc).__name__}: {exc}", True, _cause(exc)
+        behind = self._alarm_behind(reason)
+        if behind is not None:  # what stopped the arm is the cause, whatever the cycle saw next
+            reason, abnormal = f"alarm {behind.code}: {behind.message}", True
         state, reason = self._end(actuator, reason, abnormal)
         if refused is not None:
             raise refused
         return self._result(reason, state, cause)
+
+    def _alarm_behind(self, reason: str) -> ControllerAlarm | None:
+        """An alarm the controller is in at an end that did not name one (the arm stopped by
+        it, the cycle saw only the error it left, or an envelope); best effort: a link that is
+        down answers nothing."""
+        if reason.startswith(("alarm ", "link fault", "refused", "stopped")):
+            return None
+        try:
+            return self.raw_link.alarm()
+        except Exception:  # the link is down: what ended the cycle stands
+            return None
 
     def _end(self, actuator: Actuator, reason: str, abnormal: bool) -> tuple[str, str]:
         """Leave the robot at rest (an orderly end) or held (any other); (state, reason)."""
