@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from engine.geometry import pose_from_xyzwpr_mmdeg, rotation_angle
+from engine.geometry import exp_so3, pose_from_xyzwpr_mmdeg, rotation_angle
 from engine.robot.motion import JointPath, LinearPath, Trapezoid
 
 
@@ -52,6 +52,20 @@ def test_linear_path_is_straight_and_ends_on_target() -> None:
     for t in np.linspace(0, path.profile.duration, 50):
         p = path.pose(t)[:3, 3] - a
         assert np.linalg.norm(p - (p @ u) * u) < 1e-12  # on the line
+
+
+def test_linear_path_pose_is_the_interpolation_formula() -> None:
+    """``p0 + s (p1 − p0)`` and ``exp(s · rotvec) R0`` bit for bit, on the planned and on a
+    slowed profile (the path keeps what every period needs)."""
+    T0 = pose_from_xyzwpr_mmdeg([400, 0, 300, 180, 0, 0])
+    T1 = pose_from_xyzwpr_mmdeg([450, 40, 250, 170, 5, 20])
+    path = LinearPath.plan(T0, T1, 0.1, 0.5, np.radians(30), np.radians(90))
+    for p in (path, path.with_profile(path.profile.scaled(0.5))):
+        for s in np.linspace(0.0, 1.0, 11):
+            T = p.pose_at(float(s))
+            np.testing.assert_array_equal(T[:3, 3], T0[:3, 3] + s * (T1[:3, 3] - T0[:3, 3]))
+            np.testing.assert_array_equal(T[:3, :3], exp_so3(s * p.rotvec) @ T0[:3, :3])
+            np.testing.assert_array_equal(T[3], [0.0, 0.0, 0.0, 1.0])
 
 
 def test_rotation_can_lead() -> None:

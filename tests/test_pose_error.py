@@ -20,6 +20,7 @@ from engine.geometry import (
     rot_z,
     wpr_to_matrix,
 )
+from engine.geometry.pose_error import _apply_pose_error
 
 ONE_DEG = math.radians(1.0)
 
@@ -85,6 +86,18 @@ def test_apply_pose_error_inverts_pose_error() -> None:
         error = np.concatenate([rng.normal(0, 1e-3, 3), rng.normal(0, 1e-2, 3)])
         T_des = apply_pose_error(T_act, error, R_C_U)
         np.testing.assert_allclose(pose_error(T_act, T_des, R_C_U), error, atol=1e-13)
+
+
+def test_an_error_in_the_user_frame_itself_skips_only_the_identity() -> None:
+    """The controller's DPM offsets are applied in U itself (no R_C_U, `_apply_pose_error`
+    with None): bit for bit what the identity frame gives."""
+    rng = np.random.default_rng(25)
+    for _ in range(500):
+        T_act = _random_pose(rng)
+        error = np.concatenate([rng.normal(0, 1e-3, 3), rng.normal(0, 1e-2, 3)])
+        np.testing.assert_array_equal(
+            _apply_pose_error(T_act, error, None), apply_pose_error(T_act, error, np.eye(3))
+        )
 
 
 def test_matches_the_literal_equations() -> None:

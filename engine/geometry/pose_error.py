@@ -86,12 +86,17 @@ def apply_pose_error(T_C_Tact: ArrayLike, error: ArrayLike, R_C_U: ArrayLike) ->
     )
 
 
-def _apply_pose_error(T_act: Array, e: Array, R_C_U: Array) -> Array:
-    """`apply_pose_error` of arrays already checked (the controller's hot path)."""
+def _apply_pose_error(T_act: Array, e: Array, R_C_U: Array | None) -> Array:
+    """`apply_pose_error` of arrays already checked (the controller's hot path); ``None`` for
+    ``R_C_U`` when the pose is given in U itself (the identity's products skipped)."""
     w, p, r = e[3:].tolist()
-    R_U_Tact = R_C_U.T @ T_act[:3, :3]
     T_des = np.empty((4, 4))
+    T_des[3] = _BOTTOM_ROW
+    if R_C_U is None:
+        T_des[:3, :3] = _wpr_to_matrix(w, p, r).dot(T_act[:3, :3])
+        T_des[:3, 3] = T_act[:3, 3] + e[:3]
+        return T_des
+    R_U_Tact = R_C_U.T @ T_act[:3, :3]
     T_des[:3, :3] = R_C_U @ (_wpr_to_matrix(w, p, r) @ R_U_Tact)
     T_des[:3, 3] = T_act[:3, 3] + R_C_U @ e[:3]
-    T_des[3] = _BOTTOM_ROW
     return T_des

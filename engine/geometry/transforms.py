@@ -214,6 +214,11 @@ def rotation_angle(R: ArrayLike) -> float:
 def exp_so3(w_vec: ArrayLike) -> Array:
     """Rotation matrix of the rotation vector ``w_vec`` (axis · angle [rad]), by Rodrigues."""
     x, y, z = _as_array(w_vec, (3,), "w_vec").tolist()
+    return _exp_so3(x, y, z)
+
+
+def _exp_so3(x: float, y: float, z: float) -> Array:
+    """`exp_so3` of the finite rotation vector ``(x, y, z)`` [rad] (the interpolator's path)."""
     th2 = x * x + y * y + z * z
     th = math.sqrt(th2)
     if th < _SERIES_ANGLE:

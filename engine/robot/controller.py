@@ -31,8 +31,6 @@ JOINT_ACCEL_TIME = 0.25  # [s] to full speed in a joint move (FANUC ACC 100 orde
 N_PLAN_SAMPLES = 16  # IK samples that check a linear path before it starts
 # Below this the servo has caught up with its command [rad]: 1e-12 rad is a picometre at 1 m.
 SERVO_AT_REST = 1e-12
-_EYE3 = np.eye(3)
-_EYE3.flags.writeable = False
 
 
 @dataclass(frozen=True)
@@ -192,15 +190,15 @@ class SimController:
 
     def _tool_in_world(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
         """``T_B_T`` of the active tool with the joints at ``q``, by the nominal model."""
-        return self.arm.fk(q) @ self.utools[self.utool]
+        return self.arm.fk(q).dot(self.utools[self.utool])  # ndarray.dot: the cheapest 4x4 product
 
     def _commanded_B_T(self, base_B_T: NDArray[np.float64]) -> NDArray[np.float64]:
         """The base pose with the DPM offsets applied in the active user frame."""
         if not (self.dpm.enabled and self.dpm.total.any()):
             return base_B_T
         T_B_U = self.uframes[self.uframe]
-        T_U_T = self._T_U_B.of(T_B_U) @ base_B_T
-        return T_B_U @ _apply_pose_error(T_U_T, self.dpm.total, _EYE3)  # apply_offset
+        T_U_T = self._T_U_B.of(T_B_U).dot(base_B_T)
+        return T_B_U.dot(_apply_pose_error(T_U_T, self.dpm.total, None))  # apply_offset
 
     def current_pose(self) -> NDArray[np.float64]:
         """Current position ``T_U_T`` in the active frames, from the encoders and the nominal
@@ -296,7 +294,7 @@ class SimController:
             )
 
     def _ik(self, T_B_T: NDArray[np.float64], q0: NDArray[np.float64]) -> NDArray[np.float64]:
-        T_B_F = T_B_T @ self._T_T_F.of(self.utools[self.utool])
+        T_B_F = T_B_T.dot(self._T_T_F.of(self.utools[self.utool]))
         try:
             return self.arm.ik(T_B_F, q0)
         except IkFailure:
@@ -541,7 +539,7 @@ class SimController:
         # Cartesian: the path's pose (or the held pose) with the DPM offsets.
         t0 = self._t_path
         t = t0 if path is None else min(t0 + itp, path.profile.duration)
-        q = self._cartesian_q(path, t)
+        q, base = self._cartesian_q(path, t)
         ratio = self._speed_ratio(q)
         if ratio > 1.0:
             # A joint would exceed its speed (DPM offsets, or between the planning samples):
@@ -551,7 +549,7 @@ class SimController:
                 t = t0 + (t - t0) / ratio
             if step is not None:
                 self.dpm.give_back(step * (1.0 - 1.0 / ratio))
-            q = self._cartesian_q(path, t)
+            q, base = self._cartesian_q(path, t)
             ratio = self._speed_ratio(q)
             if ratio > 1.05:
                 self._raise(
@@ -565,13 +563,16 @@ class SimController:
             )
         self._check_limits(q)
         self._t_path = t
-        if path is not None:
-            self._base_B_T = path.pose(t)
+        self._base_B_T = base
         self.q_cmd = q
 
-    def _cartesian_q(self, path: LinearPath | None, t: float) -> NDArray[np.float64]:
+    def _cartesian_q(
+        self, path: LinearPath | None, t: float
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """The joint values of the path's pose at ``t`` (or of the held pose) with the DPM
+        offsets, and that pose without them."""
         base = self._base_B_T if path is None else path.pose(t)
-        return self._ik(self._commanded_B_T(base), self.q_cmd)
+        return self._ik(self._commanded_B_T(base), self.q_cmd), base
 
     def _speed_ratio(self, q: NDArray[np.float64]) -> float:
         """Largest joint speed of a step from ``q_cmd`` to ``q``, as a fraction of its limit

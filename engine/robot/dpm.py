@@ -93,9 +93,11 @@ class DpmChannel:
         """Apply one interpolation period's share; returns it, or None when nothing is pending."""
         if not self.enabled or not self._busy:
             return None
-        step = np.clip(self.pending, -self.per_itp, self.per_itp)
-        self.pending = self.pending - step
-        self.pending[np.abs(self.pending) < 1e-15] = 0.0
-        self._busy = bool(self.pending.any())
+        # np.clip, written as its two ufuncs: clip's Python wrapper costs more than both.
+        step = np.minimum(np.maximum(self.pending, -self.per_itp), self.per_itp)
+        pending = self.pending - step
+        pending[np.abs(pending) < 1e-15] = 0.0
+        self.pending = pending
+        self._busy = bool(pending.any())
         self.total = self.total + step
         return step

@@ -90,7 +90,7 @@ class ArmModel:
         """Pose of the faceplate in World, ``T_B_F`` (4x4), at URDF joint values ``q``."""
         pin.forwardKinematics(self.model, self.data, q)
         M = pin.updateFramePlacement(self.model, self.data, self.fid_tool0)
-        return self.T_B_root @ M.homogeneous
+        return self.T_B_root.dot(M.homogeneous)  # ndarray.dot: the cheapest 4x4 product
 
     def link_poses(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
         """(L + 1, 4, 4) poses ``T_B_link`` of the links with collision geometry, in the order
@@ -129,7 +129,7 @@ class ArmModel:
             IkFailure: No convergence within ``max_iter`` (out of reach or singular).
         """
         model, data, fid = self.model, self.data, self.fid_tool0
-        target = self.T_root_B @ T_B_F  # solve in the URDF root frame, as pinocchio does
+        target = self.T_root_B.dot(T_B_F)  # solve in the URDF root frame, as pinocchio does
         p_t, R_t = target[:3, 3], target[:3, :3]
         q = q0.copy()
         err = np.empty(6)
@@ -137,8 +137,8 @@ class ArmModel:
             J = pin.computeFrameJacobian(model, data, q, fid, pin.LOCAL_WORLD_ALIGNED)
             M = data.oMf[fid]  # updated by computeFrameJacobian
             err[:3] = p_t - M.translation
-            err[3:] = pin.log3(R_t @ M.rotation.T)
-            if err @ err < tol * tol:
+            err[3:] = pin.log3(R_t.dot(M.rotation.T))  # ndarray.dot: cheaper than @ here
+            if err.dot(err) < tol * tol:
                 return q
             # Eigen's LU through eigenpy (a pinocchio dependency): 1 µs against numpy's 10 µs.
             q += eigenpy.PartialPivLU(J).solve(err)

@@ -9,12 +9,13 @@ period by `engine.robot.controller.SimController`.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
 
-from engine.geometry import exp_so3, log_so3
+from engine.geometry import log_so3
+from engine.geometry.transforms import _BOTTOM_ROW, _exp_so3
 
 
 @dataclass(frozen=True)
@@ -73,6 +74,22 @@ class LinearPath:
     T1: NDArray[np.float64]
     profile: Trapezoid
     rotvec: NDArray[np.float64]  # rotation from T0 to T1, in World (axis × angle) [rad]
+    # What every period's pose needs, computed once: T0's rotation and position, the
+    # displacement to T1 [m] and ``rotvec`` as floats.
+    _R0: NDArray[np.float64] = field(init=False, repr=False, compare=False)
+    _p0: NDArray[np.float64] = field(init=False, repr=False, compare=False)
+    _dp: NDArray[np.float64] = field(init=False, repr=False, compare=False)
+    _w: tuple[float, float, float] = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        x, y, z = self.rotvec.tolist()
+        for name, value in (
+            ("_R0", self.T0[:3, :3].copy()),
+            ("_p0", self.T0[:3, 3].copy()),
+            ("_dp", self.T1[:3, 3] - self.T0[:3, 3]),
+            ("_w", (x, y, z)),
+        ):
+            object.__setattr__(self, name, value)
 
     @staticmethod
     def plan(
@@ -104,9 +121,10 @@ class LinearPath:
     def pose_at(self, s: float) -> NDArray[np.float64]:
         """The tool pose at path parameter ``s`` ∈ [0, 1]."""
         T = np.empty((4, 4))
-        T[3] = (0.0, 0.0, 0.0, 1.0)
-        T[:3, 3] = self.T0[:3, 3] + s * (self.T1[:3, 3] - self.T0[:3, 3])
-        T[:3, :3] = exp_so3(s * self.rotvec) @ self.T0[:3, :3]
+        T[3] = _BOTTOM_ROW
+        T[:3, 3] = self._p0 + s * self._dp
+        x, y, z = self._w
+        T[:3, :3] = _exp_so3(s * x, s * y, s * z).dot(self._R0)  # ndarray.dot: cheaper than @
         return T
 
     def with_profile(self, profile: Trapezoid) -> LinearPath:
