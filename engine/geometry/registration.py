@@ -150,33 +150,36 @@ class MaskedFit:
         self.A = (points_model - self.c_model[:, None]) * w
         self.A_T = np.swapaxes(self.A, 1, 2)
         self.c_model_col = self.c_model[..., None]
+        self._n = self.n[:, 0]
+        self._n_list: list[float] = self._n.tolist()
+        self._T = np.zeros((len(mask), 4, 4))  # a template: the bottom rows
+        self._T[:, 3, 3] = 1.0
 
     def fit(self, points_measured: Array) -> tuple[Array, Array, Array]:
-        """The fits to ``points_measured`` (M, N, 3), any finite value where not selected:
+        """The fits to ``points_measured`` (M, N, 3), zero where not selected:
         ``T_meas_model`` (M, 4, 4), RMS residuals (M,) [m], line spreads (M,) [m]."""
-        w, n = self.w, self.n
-        c_meas = (w * points_measured).sum(axis=1) / n
-        B = (points_measured - c_meas[:, None]) * w
+        c_meas = points_measured.sum(axis=1) / self.n
+        B = (points_measured - c_meas[:, None]) * self.w
         H = self.A_T @ B
         R = np.empty_like(H)
-        s2 = np.empty(len(H))
+        s2 = []
         for k in range(len(H)):  # LAPACK per 3x3 beats numpy's batched svd at these sizes
             U, S, Vt, _ = dgesdd(H[k])
-            s2[k] = S[1]
-            Rk = Vt.T @ U.T
+            s2.append(S.item(1))
+            Rk = Vt.T.dot(U.T)  # ndarray.dot: cheaper than @ for one small product
             (a, b, c), (d, e, f), (g, h, i) = Rk.tolist()
             if a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g) < 0.0:
                 # the best proper rotation: V diag(1, 1, -1) Uᵀ
                 Vt[2] = -Vt[2]
-                Rk = Vt.T @ U.T
+                Rk = Vt.T.dot(U.T)
             R[k] = Rk
         D = self.A @ np.swapaxes(R, 1, 2) - B  # zero rows where not selected
-        rms = np.sqrt((D * D).sum(axis=(1, 2)) / n[:, 0])
-        T = np.zeros((len(R), 4, 4))
+        rms = np.sqrt((D * D).sum(axis=(1, 2)) / self._n)
+        T = self._T.copy()
         T[:, :3, :3] = R
         T[:, :3, 3] = c_meas - (R @ self.c_model_col)[..., 0]
-        T[:, 3, 3] = 1.0
-        return T, rms, np.sqrt(np.maximum(s2, 0.0) / n[:, 0])
+        spread = [math.sqrt(max(s, 0.0) / n) for s, n in zip(s2, self._n_list, strict=True)]
+        return T, rms, np.array(spread)
 
 
 def register_masked(
@@ -199,7 +202,7 @@ def register_masked(
         distance of each model's selected targets from their best-fit line (M,) [m], from the
         singular values of the fit (small: the rotation about that line is undetermined).
     """
-    return MaskedFit(points_model, mask).fit(points_measured)
+    return MaskedFit(points_model, mask).fit(np.where(mask[..., None], points_measured, 0.0))
 
 
 def tre_factor(points_model: ArrayLike, p: ArrayLike) -> float:

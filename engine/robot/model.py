@@ -135,9 +135,11 @@ class ArmModel:
         err = np.empty(6)
         for _ in range(max_iter):
             J = pin.computeFrameJacobian(model, data, q, fid, pin.LOCAL_WORLD_ALIGNED)
-            M = data.oMf[fid]  # updated by computeFrameJacobian
-            err[:3] = p_t - M.translation
-            err[3:] = pin.log3(R_t.dot(M.rotation.T))  # ndarray.dot: cheaper than @ here
+            # The placement computeFrameJacobian left in data.oMf (the same product again:
+            # cheaper than reading the frame vector), as one 4x4 array.
+            M = pin.updateFramePlacement(model, data, fid).homogeneous
+            err[:3] = p_t - M[:3, 3]
+            err[3:] = pin.log3(R_t.dot(M[:3, :3].T))  # ndarray.dot: cheaper than @ here
             if err.dot(err) < tol * tol:
                 return q
             # Eigen's LU through eigenpy (a pinocchio dependency): 1 µs against numpy's 10 µs.

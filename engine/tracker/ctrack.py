@@ -137,10 +137,10 @@ class _Scene:
         self.visible = visible = states == _VISIBLE  # padding rows are never visible
         self.site = tracker.noise.site(pts[visible])
         self.tracked = tracked = visible.sum(axis=1) >= MIN_TARGETS
-        self.all_tracked = bool(tracked.all())
-        self.fit = tracker._fit(tracked, visible) if tracked.any() else None
-        self.visible_3 = visible[..., None]
-        self.visible_tracked_3 = visible[tracked, :, None]
+        tracked_list = tracked.tolist()
+        self.all_tracked = all(tracked_list)
+        self.fit = tracker._fit(tracked, visible) if any(tracked_list) else None
+        self.visible_3 = visible[..., None] if self.all_tracked else visible[tracked, :, None]
         # Per model: its states, and why it is lost when too few targets are visible.
         self.states: list[NDArray[np.int8]] = []
         self.lost: list[str | None] = []
@@ -149,7 +149,9 @@ class _Scene:
             self.states.append(states[k, :n])
             first = int(tracker._offsets[k])
             self.lost.append(
-                None if tracked[k] else lost_reason(states[k, :n], blockers_flat[first : first + n])
+                None
+                if tracked_list[k]
+                else lost_reason(states[k, :n], blockers_flat[first : first + n])
             )
 
     def holds(
@@ -241,7 +243,7 @@ class SimTracker:
             if scene.all_tracked:
                 fitted = np.where(scene.visible_3, measured, 0.0)
             else:
-                fitted = np.where(scene.visible_tracked_3, measured[scene.tracked], 0.0)
+                fitted = np.where(scene.visible_3, measured[scene.tracked], 0.0)
             T_fit, rms, spread = scene.fit.fit(fitted)
         out: dict[str, ModelMeasurement] = {}
         j = 0

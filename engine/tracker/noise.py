@@ -65,7 +65,7 @@ class NoiseModel:
         if self._t_drift is not None and t > self._t_drift:
             phi = math.exp(-(t - self._t_drift) / self.spec.drift_tau)
             self._drift = phi * self._drift + math.sqrt(1 - phi * phi) * self.spec.drift_sigma * (
-                self.rng.normal(size=3)
+                self.rng.standard_normal(3)
             )
         self._t_drift = t
         return self._drift
