@@ -148,7 +148,7 @@ class MaskedFit:
         self.n = w.sum(axis=1)  # (M, 1)
         self.c_model = (w * points_model).sum(axis=1) / self.n
         self.A = (points_model - self.c_model[:, None]) * w
-        self.A_T = np.swapaxes(self.A, 1, 2)
+        self.A_T = self.A.swapaxes(1, 2)
         self.c_model_col = self.c_model[..., None]
         self._n = self.n[:, 0]
         self._n_list: list[float] = self._n.tolist()
@@ -158,10 +158,11 @@ class MaskedFit:
     def fit(self, points_measured: Array) -> tuple[Array, Array, Array]:
         """The fits to ``points_measured`` (M, N, 3), zero where not selected:
         ``T_meas_model`` (M, 4, 4), RMS residuals (M,) [m], line spreads (M,) [m]."""
-        c_meas = points_measured.sum(axis=1) / self.n
+        # Reductions by their ufuncs: ndarray.sum's Python wrapper costs more than the sum.
+        c_meas = np.add.reduce(points_measured, axis=1) / self.n
         B = (points_measured - c_meas[:, None]) * self.w
         H = self.A_T @ B
-        R = np.empty_like(H)
+        R = np.empty(H.shape)
         s2 = []
         for k in range(len(H)):  # LAPACK per 3x3 beats numpy's batched svd at these sizes
             U, S, Vt, _ = dgesdd(H[k])
@@ -173,8 +174,8 @@ class MaskedFit:
                 Vt[2] = -Vt[2]
                 Rk = Vt.T.dot(U.T)
             R[k] = Rk
-        D = self.A @ np.swapaxes(R, 1, 2) - B  # zero rows where not selected
-        rms = np.sqrt((D * D).sum(axis=(1, 2)) / self._n)
+        D = self.A @ R.swapaxes(1, 2) - B  # zero rows where not selected
+        rms = np.sqrt(np.add.reduce(D * D, axis=(1, 2)) / self._n)
         T = self._T.copy()
         T[:, :3, :3] = R
         T[:, :3, 3] = c_meas - (R @ self.c_model_col)[..., 0]

@@ -194,7 +194,7 @@ class SimController:
 
     def _commanded_B_T(self, base_B_T: NDArray[np.float64]) -> NDArray[np.float64]:
         """The base pose with the DPM offsets applied in the active user frame."""
-        if not (self.dpm.enabled and self.dpm.total.any()):
+        if not (self.dpm.enabled and any(self.dpm.total.tolist())):
             return base_B_T
         T_B_U = self.uframes[self.uframe]
         T_U_T = self._T_U_B.of(T_B_U).dot(base_B_T)

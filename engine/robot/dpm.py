@@ -98,6 +98,6 @@ class DpmChannel:
         pending = self.pending - step
         pending[np.abs(pending) < 1e-15] = 0.0
         self.pending = pending
-        self._busy = bool(pending.any())
+        self._busy = any(pending.tolist())  # floats: ndarray.any's wrapper costs more
         self.total = self.total + step
         return step

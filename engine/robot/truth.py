@@ -69,7 +69,7 @@ class TrueArm:
     def effective_q(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
         """The joint values the links really take when the motors are at ``q``."""
         q_eff = q + self.joint_offsets + self.transmission_error(q)
-        if self.compliance.any():
+        if any(self.compliance.tolist()):
             # g(q) is the torque the motors apply to hold the arm; the links, behind an elastic
             # joint, give way by compliance · g in the opposite sense: they sag.
             q_eff = q_eff - self.compliance * self.arm.gravity(q_eff)
@@ -78,7 +78,7 @@ class TrueArm:
     def transmission_error(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
         """The gears' transmission errors [rad] at URDF joint values ``q``."""
         a, ph = self.transmission_amplitude, self.transmission_phase
-        if not a.any():
+        if not any(a.tolist()):
             return np.zeros(6)
         out: NDArray[np.float64] = a * (np.sin(q + ph[0]) + np.sin(2.0 * q + ph[1]))
         return out

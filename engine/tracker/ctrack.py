@@ -123,20 +123,19 @@ class _Scene:
         self.occluders = occluders
         self.volume = tracker.volume
         self.noise_spec = tracker.noise.spec
-        R_t = np.swapaxes(T_C_M[:, :3, :3], 1, 2)
+        R_t = T_C_M[:, :3, :3].swapaxes(1, 2)
         pts = tracker._points @ R_t + T_C_M[:, None, :3, 3]
         nrm = tracker._normals @ R_t
         valid = tracker._valid
         states_flat, blockers_flat = classify(
             pts[valid], nrm[valid], self.volume, occluders, tracker.sight
         )
-        states = np.full(valid.shape, _OUT_OF_VIEW, dtype=np.int8)
+        states = tracker._no_states.copy()
         states[valid] = states_flat
         states.flags.writeable = False  # shared by the frames of this scene
-        self.shape = pts.shape
         self.visible = visible = states == _VISIBLE  # padding rows are never visible
         self.site = tracker.noise.site(pts[visible])
-        self.tracked = tracked = visible.sum(axis=1) >= MIN_TARGETS
+        self.tracked = tracked = np.add.reduce(visible, axis=1, dtype=np.intp) >= MIN_TARGETS
         tracked_list = tracked.tolist()
         self.all_tracked = all(tracked_list)
         self.fit = tracker._fit(tracked, visible) if any(tracked_list) else None
@@ -198,6 +197,9 @@ class SimTracker:
             self._normals[k, : len(m.points)] = m.normals
             self._valid[k, : len(m.points)] = True
         self._offsets = np.cumsum([0] + [len(m.points) for m in models])[:-1]  # in flat order
+        self._no_states = np.full(self._valid.shape, _OUT_OF_VIEW, dtype=np.int8)
+        self._zeros = np.zeros(self._points.shape)
+        self._nans = np.full(self._points.shape, np.nan)  # where no target is measured
         self._scene: _Scene | None = None  # the last frame's
         self.sight = SightMemory()  # the last occlusion test's clearance
         self._fits: dict[bytes, MaskedFit] = {}
@@ -237,11 +239,13 @@ class SimTracker:
         if scene is None or not scene.holds(self, T_C_M, occluders):
             scene = self._scene = _Scene(self, T_C_M, occluders)
         visible = scene.visible
-        measured = np.full(scene.shape, np.nan)
-        measured[visible] = self.noise.measure_site(*scene.site, t_exposure)
+        points = self.noise.measure_site(*scene.site, t_exposure)
+        measured = self._nans.copy()
+        measured[visible] = points
         if scene.fit is not None:
             if scene.all_tracked:
-                fitted = np.where(scene.visible_3, measured, 0.0)
+                fitted = self._zeros.copy()
+                fitted[visible] = points
             else:
                 fitted = np.where(scene.visible_3, measured[scene.tracked], 0.0)
             T_fit, rms, spread = scene.fit.fit(fitted)

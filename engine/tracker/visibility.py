@@ -79,10 +79,10 @@ class Occluders:
 T_EPS = 1e-9  # segments start just off the target
 SIGHT_SAFETY = 1e-6  # [m] taken off a remembered clearance, far above its rounding error
 _ONES3 = np.ones(3)
-_VISIBLE, _OUT_OF_VIEW, _BAD_INCIDENCE = (
-    int(TargetState.VISIBLE),
-    int(TargetState.OUT_OF_VIEW),
-    int(TargetState.BAD_INCIDENCE),
+_VISIBLE8, _OUT_OF_VIEW8, _BAD_INCIDENCE8 = (
+    np.int8(TargetState.VISIBLE),
+    np.int8(TargetState.OUT_OF_VIEW),
+    np.int8(TargetState.BAD_INCIDENCE),
 )
 
 
@@ -186,7 +186,8 @@ class SightMemory:
             return False
         da = points_C - self._points_C
         dc = occluders.bound_c - self._centres_C
-        moved = math.sqrt(((da * da) @ _ONES3).max()) + math.sqrt(((dc * dc) @ _ONES3).max())
+        moved = math.sqrt(np.maximum.reduce((da * da) @ _ONES3))
+        moved += math.sqrt(np.maximum.reduce((dc * dc) @ _ONES3))
         return moved < self.margin
 
     def remember(
@@ -236,12 +237,12 @@ def classify(
     d = volume.cameras_C[None] - points_C[:, None]
     dist2 = (d * d) @ _ONES3
     cos_inc = (normals_C[:, None] * d) @ _ONES3
-    facing = (cos_inc >= volume.cos_max_incidence * np.sqrt(dist2)).all(axis=1)
-    state = np.where(in_view, np.where(facing, _VISIBLE, _BAD_INCIDENCE), _OUT_OF_VIEW)
-    state = state.astype(np.int8)
+    # Reductions by their ufuncs: ndarray.all's Python wrapper costs more than the test.
+    facing = np.logical_and.reduce(cos_inc >= volume.cos_max_incidence * np.sqrt(dist2), axis=1)
+    state = np.where(in_view, np.where(facing, _VISIBLE8, _BAD_INCIDENCE8), _OUT_OF_VIEW8)
     blocker: list[str | None] = [None] * n
     candidates = in_view & facing
-    if occluders is None or not candidates.any():
+    if occluders is None or not np.logical_or.reduce(candidates):
         return state, blocker
     if memory is not None and memory.clear(points_C, candidates, volume, occluders):
         return state, blocker
