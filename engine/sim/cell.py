@@ -25,6 +25,8 @@ from engine.tracker.frame import TrackerFrame
 from engine.tracker.visibility import Occluders
 
 FRAME_QUEUE = 256  # delivered frames kept for readers (about 9 s at 29 Hz)
+_T_B_WORLD = np.eye(4)  # the pose of World in World, for models fixed in the cell
+_T_B_WORLD.flags.writeable = False
 
 
 def perturb(
@@ -119,7 +121,7 @@ class SimCell:
         """True pose in World of each model's frame (``T_B_T``: the true tool, if known)."""
         if T_B_T is None:
             T_B_T = self.true_tool_pose()
-        frames = {"tool": T_B_T, "workpiece": self.T_B_W, "world": np.eye(4)}
+        frames = {"tool": T_B_T, "workpiece": self.T_B_W, "world": _T_B_WORLD}
         return {m.name: frames[m.attached_to] for m in self.spec.models}
 
     def move_workpiece(self, T_B_W: NDArray[np.float64]) -> None:
@@ -148,7 +150,7 @@ class SimCell:
 
     def _expose(self, t: float) -> TrackerFrame:
         T_B_F, occluders = self._posed_arm()
-        T_B_T = T_B_F @ self.T_F_T_true
+        T_B_T = T_B_F.dot(self.T_F_T_true)  # ndarray.dot: cheaper than @ for one 4x4 product
         return self.tracker.measure(self._exposures, t, self.true_model_poses(T_B_T), occluders)
 
     def advance_to(self, t: float) -> None:

@@ -248,7 +248,8 @@ class SimTracker:
                 fitted[visible] = points
             else:
                 fitted = np.where(scene.visible_3, measured[scene.tracked], 0.0)
-            T_fit, rms, spread = scene.fit.fit(fitted)
+            T_fit, rms_all, spread_all = scene.fit.fit(fitted)
+            rms, spread = rms_all.tolist(), spread_all.tolist()  # floats for the frame
         out: dict[str, ModelMeasurement] = {}
         j = 0
         for k, model in enumerate(self.models):
@@ -257,7 +258,7 @@ class SimTracker:
             if reason is None:
                 if spread[j] >= MIN_SPREAD:
                     out[model.name] = ModelMeasurement(
-                        model.name, T_fit[j], float(rms[j]), scene.states[k], measured[k, :n], None
+                        model.name, T_fit[j], rms[j], scene.states[k], measured[k, :n], None
                     )
                 else:
                     reason = (
