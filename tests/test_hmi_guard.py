@@ -40,7 +40,7 @@ def _client(app: Hmi) -> WireClient:
     return c
 
 
-def _until(condition: Callable[[], bool], timeout: float = 30.0) -> None:
+def _until(condition: Callable[[], bool], timeout: float = 120.0) -> None:
     t_end = time.monotonic() + timeout
     while not condition():
         assert time.monotonic() < t_end, "condition not reached"

@@ -197,6 +197,12 @@ def test_operator_calibrates(hmi_url: str) -> None:
             field = _field(page, label)
             field.fill(str(value))
             field.press("Enter")
+            # viser's browser client sends one message per 50 ms and keeps only the latest
+            # pending one, whichever widget it is from: a field typed within 50 ms of the one
+            # before replaces that one's update, which never reaches the server (the start is
+            # then refused, with a notification naming the value in force). An operator never
+            # types three fields that fast; the test waits as they would.
+            page.wait_for_timeout(200)
         _click(page, "Start / continue calibration")
         page.get_by_text("rank 27", exact=False).first.wait_for(timeout=120_000)
         text = page.inner_text("body")
