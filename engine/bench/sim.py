@@ -78,6 +78,9 @@ def run_scenario(cell: SimCell, seconds: float) -> dict:
     }
 
 
+QUIET_CPU_REFERENCE = 0.028  # [s] `cpu_reference` on the 2-core Xeon of 2026-12-13, quiet
+
+
 def cpu_reference() -> float:
     """Seconds for a fixed pure-Python loop (10⁶ additions): the machine's speed at the time
     of the run, so that results from a slow and a fast moment can be compared."""
@@ -109,13 +112,17 @@ def bench_sim(
         if pinned:
             os.sched_setaffinity(0, cpus)
     factors = [info["sim_seconds"] / w for w in walls]
+    # As on a quiet machine: each run's factor scaled by the speed measured just before it.
+    normalised = [f * r / QUIET_CPU_REFERENCE for f, r in zip(factors, refs, strict=True)]
     return {
         "item": "bench sim",
         "robot": robot,
         "realtime_factor": round(float(np.median(factors)), 1),
         "realtime_factor_best": round(max(factors), 1),
+        "realtime_factor_normalised": round(float(np.median(normalised)), 1),
         "wall_seconds": [round(w, 4) for w in walls],
         "cpu_reference_s": round(float(np.median(refs)), 4),
+        "quiet_cpu_reference_s": QUIET_CPU_REFERENCE,
         "target": 100.0,
         **info,
         "python": platform.python_version(),
