@@ -5,14 +5,12 @@ from __future__ import annotations
 
 import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 
 import numpy as np
 import pytest
-import viser
 
 from engine.dpc.settings import DEFAULT_ALGORITHM
-from engine.session import Session
 from engine.sim.experiment import run_experiment
 from hmi.app import Hmi
 from hmi.markdown import plain
@@ -27,21 +25,6 @@ COMPARED = (
     "final_error_true",
     "trical_mm",
 )
-
-
-@pytest.fixture
-def hmi() -> Iterator[Hmi]:
-    session = Session(seed=5, realtime=False)
-    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
-    app = Hmi(server, session)
-    stop = threading.Event()
-    loop = threading.Thread(target=app.run, args=(stop,), daemon=True)
-    loop.start()
-    yield app
-    stop.set()
-    loop.join(timeout=5)
-    session.close()
-    server.stop()
 
 
 def _client(app: Hmi) -> WireClient:

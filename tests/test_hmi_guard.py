@@ -6,32 +6,16 @@ from __future__ import annotations
 import random
 import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 
 import msgspec
 import pytest
 import viser
 
-from engine.session import Session
 from hmi.app import Hmi
 from hmi.wire_client import WireClient
 from hmi.wire_fuzz import fuzz, widgets
 from hmi.wire_guard import WireGuard
-
-
-@pytest.fixture
-def hmi() -> Iterator[Hmi]:
-    session = Session(seed=5, realtime=False)
-    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
-    app = Hmi(server, session)
-    stop = threading.Event()
-    loop = threading.Thread(target=app.run, args=(stop,), daemon=True)
-    loop.start()
-    yield app
-    stop.set()
-    loop.join(timeout=5)
-    session.close()
-    server.stop()
 
 
 def _client(app: Hmi) -> WireClient:
