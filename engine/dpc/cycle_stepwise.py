@@ -50,10 +50,12 @@ from engine.dpc.rest_estimate import (
 )
 from engine.dpc.settings import DpcSettings
 from engine.dpc.strategy import Cycle, Estimate, Execution, Observation
+from engine.dpc.target_set import noise_ratio
 from engine.errors import InputError
 from engine.filters.static_model import StaticModelFilter
 from engine.robot.motion import Trapezoid
 from engine.tracker.frame import TrackerFrame
+from engine.tracker.visibility import TargetState
 
 MIN_FRAMES = 2  # at rest, before any decision
 MIN_TEACH_FRAMES = 10  # a taught pose's standard error needs a scatter to come from
@@ -178,6 +180,10 @@ class StepwiseCycle(Cycle):
         # and the commanded pose's error it aimed at.
         self.path: tuple[NDArray[np.float64], ...] | None = None
         self.move: MoveModel | None = None  # a PR move's execution, modelled
+        # The tool's targets seen: the most seen so far (their points in C and the TCP, the
+        # floor's reference) and the set of the frames now counted.
+        self.full: tuple[NDArray[np.intp], NDArray[np.float64], NDArray[np.float64]] | None = None
+        self.seen: tuple[int, ...] = ()
         self.basis = (
             f"|error| + {CONFIDENCE:g}σ inside the tolerance on every axis (σ: the estimate's "
             f"standard error and the taught pose's)"
@@ -219,6 +225,8 @@ class StepwiseCycle(Cycle):
             if obs.T_C_T is None or W is None
             else cycle_error(obs.T_C_T, W, self.taught, self.R_C_U)
         )
+        if obs.T_C_T is not None:
+            self._targets(frame, obs.T_C_T)
         if self.workpiece.epoch != self.epoch:
             # The workpiece moved, or left the taught average: what was measured against the
             # old estimate of it no longer counts.
@@ -233,6 +241,26 @@ class StepwiseCycle(Cycle):
             return None
         mean, self.var, self.n = measured
         return self._estimate(frame, mean)
+
+    def _targets(self, frame: TrackerFrame, T_C_T: NDArray[np.float64]) -> None:
+        """A change of the tool's targets seen: a pose from fewer is noisier (the floor grows
+        by `noise_ratio`) and biased otherwise: what was measured with the others no longer
+        counts."""
+        tool = frame.models["tool"]
+        seen = np.flatnonzero(tool.states == TargetState.VISIBLE)
+        if self.full is None or len(seen) > len(self.full[0]):
+            self.full = (seen, tool.points_C.copy(), T_C_T[:3, 3].copy())
+        key = tuple(int(i) for i in seen)
+        if key == self.seen:
+            return
+        first, self.seen = not self.seen, key
+        full, points, tcp = self.full
+        ratio = 1.0
+        if set(key) <= {int(i) for i in full}:
+            ratio = noise_ratio(points, full, seen, tcp)
+        self.sigma_frame = self.facts.sigma_frame * ratio
+        if not first:
+            self._forget()
 
     def _executing(
         self, frame: TrackerFrame, e: NDArray[np.float64] | None, execution: Execution
@@ -399,7 +427,7 @@ class StepwiseCycle(Cycle):
         after ``applied`` on the same path."""
         f = self.facts
         return MovingEstimate(
-            u, t_begin, f.itp, self.dpm_rate, f.servo_tau, f.lever, f.sigma_frame, self.still,
+            u, t_begin, f.itp, self.dpm_rate, f.servo_tau, f.lever, self.sigma_frame, self.still,
             prior, applied,
         )  # fmt: skip
 
