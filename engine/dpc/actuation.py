@@ -75,7 +75,7 @@ class GuardedLink:
             except ControllerAlarm:
                 raise
             except RobotError as refused:
-                alarm = self._alarm_after(refused)
+                alarm = self.alarm_now()
                 if alarm is not None:
                     raise alarm from refused
                 raise
@@ -90,11 +90,12 @@ class GuardedLink:
             except Exception as exc:  # the OS's (connection reset, broken pipe) or a driver's
                 raise LinkFault(f"{what}: {type(exc).__name__}: {exc}") from exc
 
-    def _alarm_after(self, refused: RobotError) -> ControllerAlarm | None:
-        """The alarm behind a refusal, if the controller is in one (best effort)."""
+    def alarm_now(self) -> ControllerAlarm | None:
+        """The alarm the controller is in, if any, best effort: a link that is down answers
+        nothing (None), and the failure that brought the caller here stands."""
         try:
             return self.link.alarm()
-        except Exception:  # the link is down too: the refusal stands
+        except Exception:  # the link is down too: what the caller saw stands
             return None
 
     def alarm(self) -> ControllerAlarm | None:

@@ -175,7 +175,6 @@ class StepwiseCycle(Cycle):
         self.sem = np.full(6, np.inf)
         self.sigma_taught = np.full(6, np.inf)
         self.n = 0
-        self.u: NDArray[np.float64] | None = None  # the correction decided, to be sent
         # A correction's path: the error and variance it was decided on, the correction,
         # and the commanded pose's error it aimed at.
         self.path: tuple[NDArray[np.float64], ...] | None = None
@@ -375,7 +374,6 @@ class StepwiseCycle(Cycle):
         u = np.clip(self.mean if self.dpm else self.aim_mean, -u_max, u_max)
         if self.dpm:  # within what DPM still allows on this path
             u = np.clip(u, -u_max - self.total, u_max - self.total)
-        self.u = u
         return u
 
     def sent(self, execution: Execution) -> None:

@@ -230,10 +230,7 @@ class CycleRunner:
         down answers nothing."""
         if reason.startswith(("alarm ", "link fault", "refused", "stopped")):
             return None
-        try:
-            return self.raw_link.alarm()
-        except Exception:  # the link is down: what ended the cycle stands
-            return None
+        return self.link.alarm_now()
 
     def _end(self, actuator: Actuator, reason: str, abnormal: bool) -> tuple[str, str]:
         """Leave the robot at rest (an orderly end) or held (any other); (state, reason)."""
@@ -278,10 +275,13 @@ class CycleRunner:
         stream = self.stream
         newest = stream.latest()
         backlog: list[TrackerFrame] = []
+        # The queue is read within a second of the clock, whatever the stream returns (a
+        # stream stuck on an old frame would never reach the newest).
+        deadline = stream.now() + SILENCE_LIMIT
         if newest is None:
             catch_up(stream)
         else:
-            while True:
+            while stream.now() < deadline:
                 try:
                     frame = stream.next_frame(timeout=SILENCE_LIMIT)
                 except TrackerTimeout:
@@ -366,9 +366,7 @@ class CycleRunner:
             if not self.in_flight.timed:
                 self.t_fresh = now
             self.t_still = now + SETTLE_TAUS * self.facts.servo_tau
-            self.in_flight = Execution(
-                self.in_flight.u, self.in_flight.t_sent, self.in_flight.timed, True
-            )
+            self.in_flight = replace(self.in_flight, done=True)
 
     def _judged(
         self, obs: Observation, est: Estimate, cycle: Cycle, actuator: Actuator
