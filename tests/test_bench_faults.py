@@ -135,3 +135,25 @@ def test_a_slice_of_the_suite_runs_every_fault_class() -> None:
     assert [s["runs"] for s in result["summary"]] == [2 * len(FAULTS)] * 2
     table = format_table(result)
     assert table.count("\n") == len(rows) + 5 and "stuck" in table and "fault runs by" in table
+
+
+@pytest.mark.parametrize(
+    ("fault", "robot", "mode", "k"),
+    [
+        # The heartbeat's call timed out for 0.42 s while a DPM correction ran: the arm's
+        # settling was counted from the frame that poll came with, not from when the offset
+        # was seen consumed, and the frames of its servo decay were averaged as at rest
+        # (true W −0.070°, certified inside).
+        ("timeout", "m20ia", "dpm", 27),
+        # Four of the tool's eight targets hidden during a DPM correction: its model went on
+        # weighing the noisier frames by the eight targets' floor (true Y −0.056 mm).
+        ("occlusion_min", "lrmate200ic", "dpm", 28),
+    ],
+)
+def test_runs_that_once_passed_falsely_now_end_truly_inside(
+    fault: str, robot: str, mode: str, k: int
+) -> None:
+    from engine.bench.fault_trial import SeedTask, run_seed, seed_of
+
+    (run,) = run_seed(SeedTask(robot, mode, seed_of(robot, mode, k), ((fault, "best"),)))
+    assert run.hit and run.end == "converged" and not run.false_pass, run

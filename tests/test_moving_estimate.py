@@ -311,3 +311,50 @@ def test_the_servo_tail_of_a_simulated_linear_move_ends_where_the_move_does() ->
     value = tail.value()
     assert value is not None and tail.frames >= 3
     assert np.all(np.abs(value[0]) <= STILL), value[0] / STILL
+
+
+def test_a_fine_stops_error_stays_through_the_next_move_until_that_moves_stop() -> None:
+    # Why the servo tail's end is uncertain by two stops' scatter, not one: the arm's true
+    # pose through the tail still carries the last FINE stop's error (a joint's offset on the
+    # load side), and the move's own stop replaces it by a new one. Fitted on the true TCP
+    # (no tracker noise), where the arm stands after the stop differs from the tail's end by
+    # the difference of two independent stops: √2 times one stop's scatter per axis.
+    from engine.dpc.moving_estimate import ServoTail
+    from engine.geometry import apply_pose_error
+    from engine.robot.motion import Trapezoid
+
+    cell = SimCell("m20ia", seed=4)
+    link, ctl = SimRobotLink(cell), cell.spec.controller
+    sigma = cell.controller.sigma_stop
+    ends = []
+    for k in range(30):
+        u = np.array([(-1) ** k * 12e-3, 4e-3, -3e-3, 0.0, 0.0, 0.0])
+        target = apply_pose_error(link.read_pose(), u, np.eye(3))
+        t0 = cell.now
+        link.write_pr(1, target)
+        link.move_pr(1, 0.1)
+        lin = Trapezoid.plan(float(np.linalg.norm(u[:3])), 0.1, ctl.linear_accel)
+        tail = ServoTail(t0 + lin.duration + 2 * ctl.itp, ctl.servo_tau, FLOOR)
+        t = t0 + 0.01
+        while cell.controller.moving:
+            cell.advance_to(t)
+            if cell.controller.moving:
+                tail.add(t, cell.true_tool_pose()[:3, 3].tolist() + [0.0] * 3)
+            t += 1 / 29
+        value = tail.value()
+        assert value is not None
+        ends.append(cell.true_tool_pose()[:3, 3] - value[0][:3])
+    spread = float(np.std(np.array(ends)))  # 90 samples: ±8 % on the spread
+    assert 0.85 * np.sqrt(2) * sigma < spread < 1.15 * np.sqrt(2) * sigma, (spread, sigma)
+
+
+def test_frames_with_other_targets_are_weighed_by_their_own_noise() -> None:
+    # A pose from fewer of the tool's targets is noisier: once cleared for them, the frames
+    # count by the new floor, not by the one the estimate began with.
+    u = np.array([1e-3, 0, 0, 0, 0, 0])
+    est = MovingEstimate(u, 0.0, 0.008, RATE, TAU, 1.8, FLOOR, STILL)
+    est.clear(forget_prior=True, floor=3 * FLOOR)
+    for t in (1.0, 1.0 + 1 / 29):  # two frames at rest: too few for a scatter of their own
+        est.add(t, np.zeros(6))
+    _, var = est.value()
+    np.testing.assert_allclose(var, (3 * FLOOR) ** 2 / 2 + STILL**2, rtol=1e-6)

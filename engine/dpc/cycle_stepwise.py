@@ -208,7 +208,7 @@ class StepwiseCycle(Cycle):
     def _forget(self) -> None:
         self.estimate = RestEstimate(self.sigma_frame)
         if self.moving is not None:
-            self.moving.clear(forget_prior=True)
+            self.moving.clear(forget_prior=True, floor=self.sigma_frame)
         self.tail = None
         self.aim = (np.zeros(6), np.full(6, np.inf))
 
@@ -282,9 +282,12 @@ class StepwiseCycle(Cycle):
                 if self.tail is not None:
                     self.tail.add(frame.t_exposure, e)
             return False
-        self.t_ready = frame.t_delivery + self.settle_time(execution.u)
+        # Done at the latest when the runner saw it (after a stall, long after this frame).
+        assert execution.t_done is not None
+        end = max(frame.t_delivery, execution.t_done)
+        self.t_ready = end + self.settle_time(execution.u)
         if not self.dpm:  # what the move took beside its motion: calls, FINE, polling
-            took = frame.t_delivery - execution.t_sent - self.move_time(execution.u)
+            took = end - execution.t_sent - self.move_time(execution.u)
             self.fine_overhead = max(took, 0.0)
         if self.tail is not None:
             # Where the move ended but for the FINE stop's scatter, which the frames at rest
@@ -293,10 +296,15 @@ class StepwiseCycle(Cycle):
             fitted = self.tail.value() if execution.timed else None
             self.tail = None
             if fitted is not None:
-                self.aim = fitted  # the commanded pose's error: where the move ended
+                # The tail's frames see the arm with the last stop's error still in it (a
+                # joint's offset, kept until the next FINE stop draws a new one): the
+                # commanded pose's error is the fit less that error, one stop's scatter, and
+                # where the arm now stands has a new one in its place, another.
+                end, var = fitted
+                self.aim = (end, var + self.stop_var)
                 self.estimate = RestEstimate(self.sigma_frame)
-                self.estimate.prior = fitted[0]
-                self.estimate.prior_var = fitted[1] + self.stop_var
+                self.estimate.prior = end
+                self.estimate.prior_var = var + 2 * self.stop_var
                 self.decide_now = True
         return True
 

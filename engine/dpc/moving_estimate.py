@@ -134,11 +134,16 @@ class MovingEstimate:
         self.prior = prior if prior is not None else (np.zeros(6), np.full(6, np.inf))
         self.clear()
 
-    def clear(self, forget_prior: bool = False) -> None:
+    def clear(
+        self, forget_prior: bool = False, floor: NDArray[np.float64] | None = None
+    ) -> None:
         """Forget the frames (and the prior): they were measured against a workpiece
-        estimate now gone."""
+        estimate now gone, or with other targets; ``floor``: the noise of the frames to come,
+        if it changed (a pose from fewer targets is noisier)."""
         if forget_prior:
             self.prior = (np.zeros(6), np.full(6, np.inf))
+        if floor is not None:
+            self.floor = floor
         # Per axis: the normal equations of that axis's equations over the 19 parameters.
         self._A = np.zeros((6, N_PARAMS, N_PARAMS))
         self._c = np.zeros((6, N_PARAMS))

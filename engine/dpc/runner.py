@@ -366,7 +366,7 @@ class CycleRunner:
             if not self.in_flight.timed:
                 self.t_fresh = now
             self.t_still = now + SETTLE_TAUS * self.facts.servo_tau
-            self.in_flight = replace(self.in_flight, done=True)
+            self.in_flight = replace(self.in_flight, t_done=now)
 
     def _judged(
         self, obs: Observation, est: Estimate, cycle: Cycle, actuator: Actuator
@@ -405,7 +405,7 @@ class CycleRunner:
         self.envelope.add(u)
         self.log.correction(u)
         self.judge.reset()
-        self.in_flight = Execution(np.asarray(u, dtype=np.float64), t0, timed, False)
+        self.in_flight = Execution(np.asarray(u, dtype=np.float64), t0, timed)
         self.moving_u = self.in_flight.u
         cycle.sent(self.in_flight)
 

@@ -47,13 +47,20 @@ class Execution:
         t_sent: The PC's clock when the call that sent it began [s].
         timed: False when that call took far longer than a call takes (a stall): when the
             controller began executing it is unknown within the call's duration.
-        done: The controller has reported it executed (seen at this frame's poll).
+        t_done: The PC's clock when the runner saw it executed [s] (None while in flight):
+            the controller finished it at the latest then (after a stall, perhaps long after
+            the frame that poll came with).
     """
 
     u: NDArray[np.float64]
     t_sent: float
     timed: bool
-    done: bool
+    t_done: float | None = None
+
+    @property
+    def done(self) -> bool:
+        """The controller has reported it executed."""
+        return self.t_done is not None
 
 
 @dataclass(frozen=True)
