@@ -9,6 +9,7 @@ from dataclasses import replace
 from typing import TYPE_CHECKING, Any
 
 from engine.cell.description import cell_path, load_cell
+from engine.dpc.rest_estimate import CONFIDENCE
 from engine.errors import InputError
 from engine.session import Snapshot
 from engine.session.session import AXES, JOG_FRAMES, WORKPIECE_METHODS
@@ -394,7 +395,11 @@ class ResultPanel:
                 + _error_table(
                     [
                         ("measured (mm, °)", r["final_error_measured"]),
-                        *([("bound, 3σ (mm, °)", bound)] if (bound := r["verdict_bound"]) else []),
+                        *(
+                            [(f"bound, {CONFIDENCE:g}σ (mm, °)", bound)]
+                            if (bound := r["verdict_bound"])
+                            else []
+                        ),
                         ("true (mm, °)", r["final_error_true"]),
                     ]
                 )

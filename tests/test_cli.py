@@ -7,6 +7,7 @@ import json
 import pytest
 
 from engine.cli.main import main
+from engine.dpc.rest_estimate import CONFIDENCE
 
 
 def test_reproduce_noise_json(capsys: pytest.CaptureFixture[str]) -> None:
@@ -82,7 +83,8 @@ def test_run_json(tmp_path, capsys: pytest.CaptureFixture[str]) -> None:
     assert "kp" not in run["settings"] and run["settings"]["gains"].startswith("none")
     assert run["teach_frames"] == 300
     # What the verdict rests on, and where the robot was left.
-    assert out["verdict_basis"].startswith("|error| + 3σ") and len(out["verdict_bound"]) == 6
+    basis = f"|error| + {CONFIDENCE:g}σ"
+    assert out["verdict_basis"].startswith(basis) and len(out["verdict_bound"]) == 6
     assert out["safe_state"] == "at rest" and out["cause"] is None
 
 

@@ -7,7 +7,7 @@ import pytest
 
 from engine.dpc.cycle_paper import PairEstimate
 from engine.dpc.error import cycle_error, teach
-from engine.dpc.rest_estimate import EXECUTION, RestEstimate, frames_to_confirm
+from engine.dpc.rest_estimate import CONFIDENCE, EXECUTION, RestEstimate, frames_to_confirm
 from engine.dpc.settings import DpcSettings
 from engine.filters.static_model import StaticModelFilter
 from engine.sim.cell import SimCell
@@ -63,9 +63,12 @@ def test_frames_to_confirm_by_hand() -> None:
     sigma_frame, fixed = np.full(6, 30e-6), np.full(6, 5e-6)
     error = np.array([20e-6, 0, 0, 0, 0, 0])
     var = np.full(6, (30e-6) ** 2 / 2)  # two frames so far
-    # X: (50 - 20)/3 = 10 µm of room; 10² - 5² = 75 µm² for the frames: 900/75 = 12 frames
-    # in all, 10 more than the two.
-    assert frames_to_confirm(error, var, sigma_frame, fixed, tol) == pytest.approx(10.0)
+    # X: (50 - 20)/k µm of room; room² - 5² µm² for the frames, of 30² each: at k = 3.5,
+    # 8.571² - 25 = 48.47 µm², 900/48.47 = 18.57 frames in all, 16.57 more than the two.
+    room = 30.0 / CONFIDENCE
+    expected = 900.0 / (room**2 - 25.0) - 2.0
+    assert CONFIDENCE != 3.5 or expected == pytest.approx(16.57, abs=0.01)
+    assert frames_to_confirm(error, var, sigma_frame, fixed, tol) == pytest.approx(expected)
     assert frames_to_confirm(np.full(6, 40e-6), var, sigma_frame, fixed, tol) == np.inf
 
 
@@ -226,3 +229,35 @@ def test_the_look_ahead_takes_the_landings_variance_from_its_own_terms() -> None
         choice = another_stop_sooner(mean, var, landing, 7.0, sigma, fixed, tol, landing_after)
     assert choice is True  # outside, the aim already good: stop again now
     assert np.all(landing_after(8) <= landing_after(0)) and np.all(landing_after(8) > stop)
+
+
+def _sequential_false_accept(k: float, prior_sd: float | None, looks: int) -> float:
+    """How often a verdict tested at every frame, from the second to the last of ``looks`` + 1,
+    accepts a pose just outside the tolerance: frames of the LR Mate's X noise (0.030 mm),
+    the truth 1 % beyond 0.050 mm, and a carried estimate of ``prior_sd`` (None: none),
+    combined by inverse variance as `RestEstimate` does; |mean| + k·σ inside is a pass."""
+    rng = np.random.default_rng(7)
+    m_runs, tol, sd, truth = 300_000, 0.050, 0.030, 0.0505
+    w_p = 0.0 if prior_sd is None else 1 / prior_sd**2
+    prior = truth + rng.normal(0.0, prior_sd or 1.0, m_runs)
+    total = np.zeros(m_runs)
+    passed = np.zeros(m_runs, dtype=bool)
+    for n in range(1, looks + 2):
+        total += truth + rng.normal(0.0, sd, m_runs)
+        w = w_p + n / sd**2
+        mean = (prior * w_p + total / sd**2) / w
+        if n >= 2:
+            passed |= np.abs(mean) + k / np.sqrt(w) <= tol
+    return float(passed.mean())
+
+
+@pytest.mark.parametrize("prior_sd", [None, 0.012])
+def test_the_verdicts_bound_holds_its_risk_over_every_look(prior_sd: float | None) -> None:
+    # One 3σ test accepts a pose at the tolerance's edge 0.135 % of the time; tested at every
+    # frame it does so several times as often, and CONFIDENCE brings the risk over the looks
+    # of a cycle back to that of one test (±5 % of Monte Carlo error at 300 000 runs).
+    from engine.dpc.rest_estimate import SEQUENTIAL_LOOKS
+
+    one_test = 0.00135
+    assert _sequential_false_accept(3.0, prior_sd, SEQUENTIAL_LOOKS) > 3 * one_test
+    assert _sequential_false_accept(CONFIDENCE, prior_sd, SEQUENTIAL_LOOKS) < 1.2 * one_test

@@ -67,6 +67,9 @@ SETTLED = 0.05
 # correction: its execution (1 %, `EXECUTION`) and W, P, R composed by DPM rather than added
 # (0.1° over 8°, about 1 %).
 PATH_SHARE = 0.02
+# And beyond what the decision's estimate was unsure of, in its standard errors: a gate on one
+# frame at a time, not the verdict (whose bound is the sequential `CONFIDENCE`).
+PATH_SIGMAS = 3.0
 
 Aim = tuple[NDArray[np.float64], NDArray[np.float64]]
 
@@ -185,7 +188,8 @@ class StepwiseCycle(Cycle):
         self.seen: tuple[int, ...] = ()
         self.basis = (
             f"|error| + {CONFIDENCE:g}σ inside the tolerance on every axis (σ: the estimate's "
-            f"standard error and the taught pose's)"
+            f"standard error and the taught pose's; {CONFIDENCE:g}: tested at every frame, with "
+            f"the risk of one 3σ test)"
         )
 
     # -- the cycle's start ----------------------------------------------------------------
@@ -353,14 +357,14 @@ class StepwiseCycle(Cycle):
         start's timing (a period either way, at the schedule's rate). Without: the error less
         the share of the move executed (`MoveModel`: the profile through the servo), the old
         stop's error going with it, within the start's window and four stops' scatter. Both
-        within what the decision's estimate was unsure of (3σ) and 2 % of the correction
+        within what the decision's estimate was unsure of (`PATH_SIGMAS`) and 2 % of the correction
         (its execution, W, P, R composed rather than added, a rotation's lever)."""
         path = self.path
         if path is None or (self.dpm and self.moving is None):
             return None
         mean, var, u, aim = path
         size = np.repeat([np.linalg.norm(u[:3]), np.linalg.norm(u[3:])], 3)
-        width = CONFIDENCE * np.sqrt(var) + PATH_SHARE * size
+        width = PATH_SIGMAS * np.sqrt(var) + PATH_SHARE * size
         width[:3] += ROTATION_LEVER * size[3]  # a rotation moves the TCP through the tool frame
         if self.moving is not None:
             width += 2 * self.dpm_rate * self.facts.itp

@@ -134,9 +134,7 @@ class MovingEstimate:
         self.prior = prior if prior is not None else (np.zeros(6), np.full(6, np.inf))
         self.clear()
 
-    def clear(
-        self, forget_prior: bool = False, floor: NDArray[np.float64] | None = None
-    ) -> None:
+    def clear(self, forget_prior: bool = False, floor: NDArray[np.float64] | None = None) -> None:
         """Forget the frames (and the prior): they were measured against a workpiece
         estimate now gone, or with other targets; ``floor``: the noise of the frames to come,
         if it changed (a pose from fewer targets is noisier)."""

@@ -29,8 +29,9 @@ DIVERGENCE = (1.0, 100.0)  # [-] times the first error
 PR_SPEED = (1e-4, 2.0)  # [m/s] the corrective move's speed
 PR_SETTLE = (0.0, 10.0)  # [s]
 
-# The cycle every entry point starts with: the project's, whose "converged" rests on a 3σ
-# bound per axis on fresh frames (the paper's stops on the first block of frames inside).
+# The cycle every entry point starts with: the project's, whose "converged" rests on a bound
+# per axis on fresh frames (`engine.dpc.rest_estimate.CONFIDENCE` standard errors); the
+# paper's stops on the first block of frames inside.
 DEFAULT_ALGORITHM = "best"
 
 
