@@ -304,11 +304,11 @@ class StepwiseCycle(Cycle):
                 # joint's offset, kept until the next FINE stop draws a new one): the
                 # commanded pose's error is the fit less that error, one stop's scatter, and
                 # where the arm now stands has a new one in its place, another.
-                end, var = fitted
-                self.aim = (end, var + self.stop_var)
+                ended, fit_var = fitted
+                self.aim = (ended, fit_var + self.stop_var)
                 self.estimate = RestEstimate(self.sigma_frame)
-                self.estimate.prior = end
-                self.estimate.prior_var = var + 2 * self.stop_var
+                self.estimate.prior = ended
+                self.estimate.prior_var = fit_var + 2 * self.stop_var
                 self.decide_now = True
         return True
 
