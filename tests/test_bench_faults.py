@@ -148,6 +148,9 @@ def test_a_slice_of_the_suite_runs_every_fault_class() -> None:
         # Four of the tool's eight targets hidden during a DPM correction: its model went on
         # weighing the noisier frames by the eight targets' floor (true Y −0.056 mm).
         ("occlusion_min", "lrmate200ic", "dpm", 28),
+        # A frame of the tool 5 mm off during a PR move's servo tail leant the tail's fit
+        # 0.3 mm off, and every estimate after carried it (true Y −0.061 mm).
+        ("outlier_mm", "lrmate200ic", "pr", 1),
     ],
 )
 def test_runs_that_once_passed_falsely_now_end_truly_inside(

@@ -358,3 +358,20 @@ def test_frames_with_other_targets_are_weighed_by_their_own_noise() -> None:
         est.add(t, np.zeros(6))
     _, var = est.value()
     np.testing.assert_allclose(var, (3 * FLOOR) ** 2 / 2 + STILL**2, rtol=1e-6)
+
+
+def test_a_servo_tail_with_a_frame_the_decay_does_not_explain_gives_no_end() -> None:
+    # One frame of the tail 3 mm off (a bad frame the gate let through during the move): a
+    # line through four or five frames would lean far off; none is given, and the frames at
+    # rest tell where the move ended.
+    from engine.dpc.moving_estimate import ServoTail
+
+    rng = np.random.default_rng(3)
+    a, c = np.full(6, 20e-6), np.full(6, 0.8e-3)
+    clean, bad = ServoTail(0.0, TAU, FLOOR), ServoTail(0.0, TAU, FLOOR)
+    for k, t in enumerate(np.arange(0.06, 0.3, 1 / 29)):
+        e = a + c * np.exp(-t / TAU) + rng.normal(0.0, FLOOR)
+        clean.add(t, e)
+        bad.add(t, e + (np.array([3e-3, 0, 0, 0, 0, 0]) if k == 1 else 0.0))
+    assert clean.frames == bad.frames >= 4
+    assert clean.value() is not None and bad.value() is None

@@ -261,3 +261,25 @@ def test_the_verdicts_bound_holds_its_risk_over_every_look(prior_sd: float | Non
     one_test = 0.00135
     assert _sequential_false_accept(3.0, prior_sd, SEQUENTIAL_LOOKS) > 3 * one_test
     assert _sequential_false_accept(CONFIDENCE, prior_sd, SEQUENTIAL_LOOKS) < 1.2 * one_test
+
+
+def test_what_was_carried_gives_way_to_frames_that_disagree_with_it() -> None:
+    # Carried over a correction: 0.002 ± 0.012 mm. Frames at 0.150 mm (a fit a bad frame had
+    # leant on) are 5σ of their difference away after two frames: the carried estimate is
+    # not what they measure. Frames at 0.030 mm (1.4σ) agree with it.
+    from engine.dpc.rest_estimate import PRIOR_CONFLICT
+
+    floor = np.full(6, 30e-6)
+    for level, conflict in ((150e-6, True), (30e-6, False)):
+        est = RestEstimate(floor)
+        est.prior, est.prior_var = np.full(6, 2e-6), np.full(6, (12e-6) ** 2)
+        est.add(np.full(6, level))
+        assert not est.conflicts()  # one frame: no test yet
+        est.add(np.full(6, level))
+        gap = (level - 2e-6) / np.hypot(30e-6 / np.sqrt(2), 12e-6)
+        assert est.conflicts() == conflict == (gap > PRIOR_CONFLICT)
+        if conflict:
+            est.forget_prior()
+            mean, sem = est.value()
+            np.testing.assert_allclose(mean, level)
+            np.testing.assert_allclose(sem, 30e-6 / np.sqrt(2))

@@ -156,32 +156,17 @@ class Actuator:
 
 
 class DpmActuator(Actuator):
-    """Offsets through DPM, inside the TP program's tracking (DI start / DO ready, DI finish).
-
-    Args:
-        link, stream: The guarded link and the tracker's stream (its clock).
-        io: The TP program's handshake signals.
-        heartbeat_period: How often DI[heartbeat] is toggled [s, the stream's clock] (0: at
-            every frame): `heartbeat_period` of the TP program's watchdog.
-    """
+    """Offsets through DPM, inside the TP program's tracking (DI start / DO ready, DI finish)."""
 
     mode = "dpm"
 
-    def __init__(
-        self, link: GuardedLink, stream: TrackerStream, io: IoMap, heartbeat_period: float = 0.0
-    ) -> None:
+    def __init__(self, link: GuardedLink, stream: TrackerStream, io: IoMap) -> None:
         super().__init__(link, stream)
-        self.io, self.period = io, heartbeat_period
+        self.io = io
         self.beat = False
-        self.t_beat = -np.inf
 
     def heartbeat(self) -> None:
-        """Toggle DI[heartbeat] once a period: the TP program ends tracking if it stops (its
-        watchdog)."""
-        now = self.stream.now()
-        if now - self.t_beat < self.period:
-            return
-        self.t_beat = now
+        """Toggle DI[heartbeat]: the TP program ends tracking if it stops (its watchdog)."""
         self.beat = not self.beat
         n, beat = self.io.di_heartbeat, self.beat
         self.link.call(f"DI[{n}]", lambda: self.link.link.set_di(n, beat))
@@ -276,18 +261,6 @@ def safe_end(
     if not failed:
         return state
     return f"{state} NOT reached: " + "; ".join(f"{w} failed ({e})" for w, e in failed.items())
-
-
-# The PC toggles DI[heartbeat] this many times within the TP program's watchdog limit: often
-# enough that a stall shorter than the limit never trips it (3 s: every 0.25 s), without a
-# call at every frame on the link that carries the offsets.
-HEARTBEATS_PER_WATCHDOG = 12
-
-
-def heartbeat_period(watchdog: float) -> float:
-    """How often the PC toggles the heartbeat for a TP program watching it with ``watchdog``
-    seconds [s]."""
-    return watchdog / HEARTBEATS_PER_WATCHDOG
 
 
 def _attempt(steps: dict[str, Callable[[], None]]) -> dict[str, str]:

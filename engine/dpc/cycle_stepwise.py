@@ -330,6 +330,11 @@ class StepwiseCycle(Cycle):
         if frame.t_exposure < self.t_ready:
             return None  # no decision on a moving arm
         self.estimate.add(e)
+        if self.estimate.conflicts():
+            # What was carried is not what the frames measure: neither it nor the aim built
+            # on the same chain counts any more.
+            self.estimate.forget_prior()
+            self.aim = (np.zeros(6), np.full(6, np.inf))
         if self.estimate.frames < MIN_FRAMES:
             return None
         mean, sem = self.estimate.value()

@@ -15,7 +15,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from engine.cell.description import RP_PER_SIGMA, CellSpec, IoMap
-from engine.dpc.actuation import Actuator, DpmActuator, PrActuator, heartbeat_period
+from engine.dpc.actuation import Actuator, DpmActuator, PrActuator
 from engine.dpc.cycle_paper import PaperCycle
 from engine.dpc.cycle_stepwise import StepwiseCycle, StepwiseFacts
 from engine.dpc.error import TaughtPose
@@ -52,7 +52,6 @@ class CellFacts:
             (a PR move's duration).
         fine_settle: The controller's settling at the end of a FINE move [s].
         call_time: What one call to the controller takes [s] (a call far longer stalled).
-        heartbeat_period: How often the PC toggles the TP program's heartbeat [s].
         envelope_margin: The envelope's margin over a cycle's first error, per axis.
     """
 
@@ -68,7 +67,6 @@ class CellFacts:
     move_limits: tuple[float, float, float] | None = None
     fine_settle: float = 0.0
     call_time: float = 0.0
-    heartbeat_period: float = 0.0
     envelope_margin: NDArray[np.float64] = field(default_factory=lambda: ENVELOPE_MARGIN)
 
     @classmethod
@@ -89,7 +87,6 @@ class CellFacts:
             move_limits=(ctl.linear_accel, ctl.rotation_speed, ctl.rotation_accel),
             fine_settle=ctl.settle_time,
             call_time=ctl.pc_latency,
-            heartbeat_period=heartbeat_period(ctl.heartbeat_timeout),
         )
 
     def per_correction_limit(self, settings: DpcSettings) -> NDArray[np.float64]:
@@ -191,7 +188,7 @@ def run_cycle(
     )
     actuator: Actuator
     if settings.mode == "dpm":
-        actuator = DpmActuator(runner.link, stream, facts.io, facts.heartbeat_period)
+        actuator = DpmActuator(runner.link, stream, facts.io)
     else:
         actuator = PrActuator(runner.link, stream, settings.pr_speed)
     return runner.run(cycle, actuator)

@@ -292,6 +292,11 @@ class MovingEstimate:
 # its size at the end (a few µm at most: 2.6 µm for the M-20iA's 0.2°, measured).
 TAIL_SHARE = 0.3
 TAIL_FRAMES = 3  # a line through fewer is no fit
+# A tail frame this many of its noise's standard deviations off the fitted decay is not the
+# arm's (a bad frame that got through the gate during the move, which leans a fit of three to
+# five frames far off): no fit, and the frames at rest tell where the move ended. For Gaussian
+# frames a residual beyond it comes once in 10⁹.
+TAIL_OUTLIER = 6.0
 
 
 class ServoTail:
@@ -329,12 +334,18 @@ class ServoTail:
 
     def value(self) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
         """The error where the move ends (before its FINE stop) and its variance per axis,
-        or None with too few frames."""
+        or None with too few frames or a frame the decay does not explain (`TAIL_OUTLIER`)."""
         if len(self._x) < TAIL_FRAMES:
             return None
         X = np.column_stack([np.ones(len(self._x)), self._x])
         XtX_inv = np.linalg.inv(X.T @ X)
-        coef = XtX_inv @ X.T @ np.array(self._y)
+        Y = np.array(self._y)
+        coef = XtX_inv @ X.T @ Y
+        # Each residual's own standard deviation: the floor less what the fit took of it.
+        leverage = np.einsum("ij,jk,ik->i", X, XtX_inv, X)
+        spread = np.sqrt(np.maximum(1.0 - leverage, 1e-12))[:, None] * self.floor
+        if np.any(np.abs(Y - X @ coef) > TAIL_OUTLIER * spread):
+            return None
         a: NDArray[np.float64] = coef[0]
         return a, XtX_inv[0, 0] * self.floor**2
 

@@ -31,6 +31,11 @@ SEQUENTIAL_LOOKS = 29  # frames 2 to 30 after a correction: the looks CONFIDENCE
 # 1 µm, and what was measured before it still counts; a 20 mm one is not, and starts afresh.
 EXECUTION = 0.01
 ROTATION_LEVER = 1e-3  # [m/rad]
+# What was carried over a correction this many standard errors from the frames since (their
+# difference's, on some axis) is not what they measure: a fit a bad frame leant on, a model
+# that did not hold. It is dropped and the frames stand alone. A true one is that far once in
+# 16 000 per axis.
+PRIOR_CONFLICT = 4.0
 
 
 def frames_to_confirm(
@@ -203,6 +208,20 @@ class RestEstimate:
         if n > 2:
             sd = np.sqrt(np.maximum(self._sum_sq - n * d_mean**2, 0.0) / (n - 1))
         return self._first + d_mean, np.maximum(sd, self.floor) ** 2 / n
+
+    def conflicts(self) -> bool:
+        """The frames since the last correction disagree with what was carried over it
+        (`PRIOR_CONFLICT`); from two frames on."""
+        if self._n < 2 or not np.any(np.isfinite(self.prior_var)):
+            return False
+        m_f, v_f = self.frames_only()
+        gap = np.abs(m_f - self.prior)
+        with np.errstate(invalid="ignore"):
+            return bool(np.any(gap > PRIOR_CONFLICT * np.sqrt(v_f + self.prior_var)))
+
+    def forget_prior(self) -> None:
+        """The frames stand alone."""
+        self.prior, self.prior_var = np.zeros(6), np.full(6, np.inf)
 
     def corrected(self, u: NDArray[np.float64], stop_sigma: float = 0.0) -> None:
         """A correction ``u`` was executed: what was known moves by it, made uncertain by its
