@@ -298,3 +298,13 @@ def test_a_workpiece_moved_far_ends_at_the_envelope(mode: str) -> None:
     assert not result.converged and result.reason.startswith("envelope"), result.reason
     assert result.envelope is not None
     _safe(exp)
+
+
+def test_a_timeout_names_the_axis_the_verdict_could_not_confirm() -> None:
+    # 0.5 s is too short for the first correction (17.5 mm on Y): the last estimate was still
+    # the first, and the timeout says which axis's bound was furthest outside, and by how much.
+    exp = _setup()
+    result = _run(exp, "best", "pr", timeout=0.5)
+    assert not result.converged
+    assert result.reason.startswith("timeout: not confirmed inside the tolerance: on Y, "), result
+    assert "> 0.050 mm" in result.reason

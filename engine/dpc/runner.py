@@ -251,7 +251,7 @@ class CycleRunner:
         while True:
             obs = self._next()
             if obs is None:
-                return "timeout"
+                return self._timed_out()
             actuator.heartbeat()
             if self.in_flight is not None:
                 self._poll(actuator)
@@ -268,6 +268,23 @@ class CycleRunner:
             reason = self._judged(obs, est, cycle, actuator)
             if reason is not None:
                 return reason
+
+    def _timed_out(self) -> str:
+        """The timeout, with what kept the verdict from being reached: the axis whose bound
+        was furthest outside its tolerance (a model lost at the end says so instead)."""
+        est = self.estimate
+        if self.log.lost is not None or est is None or est.sigma is None:
+            return "timeout"
+        tol = self.settings.tolerance
+        reach = np.abs(est.mean) + Judge.bound(est)
+        i = int(np.argmax(reach / tol))
+        if reach[i] <= tol[i]:
+            return "timeout"
+        unit, scale = ("mm", 1e3) if i < 3 else ("deg", 180 / np.pi)
+        return (
+            f"timeout: not confirmed inside the tolerance: on {'XYZWPR'[i]}, |error| + "
+            f"{CONFIDENCE:g}σ = {reach[i] * scale:.3f} {unit} > {tol[i] * scale:.3f} {unit}"
+        )
 
     def _start(self, cycle: Cycle) -> None:
         """The frames queued before the start go to the cycle as its backlog; the clock starts
