@@ -124,6 +124,21 @@ def _click(page: Page, name: str) -> None:
     page.get_by_role("button", name=name, exact=True).first.click()
 
 
+def _click_until(page: Page, name: str, done: Locator, tries: int = 3) -> None:
+    """Click ``name`` until ``done`` is enabled, as an operator clicks again when nothing
+    happened: viser's browser client keeps only the latest pending message (one per 50 ms),
+    so a click that races another message can be the one it drops. A refused command
+    (a notification) is not retried into success: ``done`` never becomes enabled."""
+    for _ in range(tries):
+        _click(page, name)
+        try:
+            expect(done).to_be_enabled(timeout=10_000)
+            return
+        except AssertionError:
+            continue
+    expect(done).to_be_enabled(timeout=1_000)
+
+
 def _field(page: Page, label: str) -> Locator:
     """The text input of the field labelled ``label`` (viser's text inputs carry no id for
     their label: the input of the row the label heads)."""
@@ -200,10 +215,14 @@ def test_operator_calibrates(hmi_url: str) -> None:
             # viser's browser client sends one message per 50 ms and keeps only the latest
             # pending one, whichever widget it is from: a field typed within 50 ms of the one
             # before replaces that one's update, which never reaches the server (the start is
-            # then refused, with a notification naming the value in force). An operator never
-            # types three fields that fast; the test waits as they would.
+            # then refused, with a notification naming the value in force). Leaving a field
+            # sends its value again, so a click that leaves it races that message and may be
+            # the one dropped (the start never arrives). An operator never types three fields
+            # and clicks that fast; the test leaves each field and waits as they would.
+            field.blur()
             page.wait_for_timeout(200)
-        _click(page, "Start / continue calibration")
+        stop = page.get_by_role("button", name="Stop (keeps what was measured)", exact=True)
+        _click_until(page, "Start / continue calibration", stop.first)
         page.get_by_text("rank 27", exact=False).first.wait_for(timeout=120_000)
         text = page.inner_text("body")
         assert "15 poses identified, 25 validated" in text
