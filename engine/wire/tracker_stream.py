@@ -97,7 +97,11 @@ class TcpTrackerStream:
             self._frames.clear()
 
     def close(self) -> None:
-        """Close the connection; the reader stops."""
+        """Close the connection; the reader stops, and nothing more is read from the stream."""
+        with self._cond:
+            self._ended = "closed by the PC"
+            self._frames.clear()
+            self._cond.notify_all()
         try:
             self._sock.shutdown(socket.SHUT_RDWR)
         except OSError:
@@ -117,7 +121,7 @@ class TcpTrackerStream:
         except (OSError, EOFError, WireFormatError) as exc:
             why = str(exc) or type(exc).__name__
             with self._cond:
-                self._ended = why
+                self._ended = self._ended or why
                 self._cond.notify_all()
 
     def _exactly(self, n: int) -> bytes:
@@ -134,6 +138,8 @@ class TcpTrackerStream:
         """The frame's exposure on the PC's clock (the module's docstring), queued."""
         seen = frame.t_delivery - frame.t_exposure - self._latency
         with self._cond:
+            if self._ended is not None:  # closed by the PC: nothing more is read
+                return
             self._offset = seen if self._offset is None else min(self._offset, seen)
             frame = replace(frame, t_exposure=frame.t_exposure + self._offset)
             self._frames.append(frame)
