@@ -5,6 +5,7 @@ the publisher."""
 from __future__ import annotations
 
 import socket
+import threading
 import time
 
 import pytest
@@ -59,10 +60,14 @@ def test_a_client_that_never_reads_holds_nobody_up() -> None:
         idle.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
         reader = TcpTrackerStream("127.0.0.1", server.port, rate=29.0, latency=0.03)
         _wait(lambda: server.clients == 2)
-        t0 = time.monotonic()
-        for _ in range(20 * CLIENT_QUEUE):  # far more than the idle one's buffers hold
-            server.publish(frame)
-        assert time.monotonic() - t0 < 5.0  # publishing never waited for the idle client
+        # Far more than the idle one's buffers hold: a publish that waited for it would never
+        # return (the thread would still be alive).
+        flood = threading.Thread(
+            target=lambda: [server.publish(frame) for _ in range(20 * CLIENT_QUEUE)], daemon=True
+        )
+        flood.start()
+        flood.join(timeout=30.0)
+        assert not flood.is_alive()
         _wait(lambda: reader.latest() is not None)
         reader.drain()
         server.publish(frame)

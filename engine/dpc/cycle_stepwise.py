@@ -287,8 +287,8 @@ class StepwiseCycle(Cycle):
                     self.tail.add(frame.t_exposure, e)
             return False
         # Done at the latest when the runner saw it (after a stall, long after this frame).
-        assert execution.t_done is not None
-        end = max(frame.t_delivery, execution.t_done)
+        end = execution.t_done
+        assert end is not None
         self.t_ready = end + self.settle_time(execution.u)
         if not self.dpm:  # what the move took beside its motion: calls, FINE, polling
             took = end - execution.t_sent - self.move_time(execution.u)

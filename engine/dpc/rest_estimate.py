@@ -16,14 +16,15 @@ import numpy as np
 from numpy.typing import NDArray
 
 # k: converged when |mean| + k·sem <= tolerance on every axis. The verdict is tested at every
-# frame after a correction, up to the cap of 30 frames: a sequential test, and one repeated at
-# every look accepts a pose just outside its tolerance more often than a single test does. At
-# 3σ, 0.5–0.8 % of the time over the cap's 29 looks, not the 0.135 % of one 3σ test. 3.5 is the
-# constant bound whose risk over those looks is that of one 3σ test, 0.13–0.15 % (Pocock's
-# design: one boundary for a fixed number of looks; simulated with Gaussian frames, with and
-# without a carried estimate: tests/test_rest_estimate.py).
+# frame after a correction, up to the cycle's cap of frames: a sequential test, and one
+# repeated at every look accepts a pose just outside its tolerance more often than a single
+# test does. At 3σ, 0.66–0.78 % of the time over the LR Mate's 29 looks (a cap of 30 frames)
+# and 0.99–1.17 % over the M-20iA's 89 (a cap of 90), not the 0.135 % of one 3σ test. 3.5 is
+# the constant bound whose risk over 29 looks is that of one 3σ test, 0.13–0.15 % (Pocock's
+# design: one boundary for a fixed number of looks); over 89 it is 0.19–0.23 %, 1.4–1.7 times
+# that (3.6 would match it there). Simulated with Gaussian frames, with and without a carried
+# estimate: tests/test_rest_estimate.py.
 CONFIDENCE = 3.5
-SEQUENTIAL_LOOKS = 29  # frames 2 to 30 after a correction: the looks CONFIDENCE is for
 # How well a correction is executed, as a bound: to 1 % of its size on every axis (the
 # controller's user frame is taught to 0.05–0.1°, 0.1–0.2 %, and the arm's kinematic errors
 # add a few 0.1 % over a small move), and a rotation moves the TCP by up to 1 mm per radian

@@ -58,6 +58,7 @@ _FRAME_HEAD = struct.Struct("<QdH")
 _POSE = struct.Struct("<12d")
 _F64 = struct.Struct("<d")
 _U16 = struct.Struct("<H")
+_TARGET = np.dtype([("state", "u1"), ("point", "<f8", 3)])  # 25 bytes: a state, a point
 _STATES = frozenset(int(s) for s in TargetState)
 
 
@@ -98,7 +99,7 @@ def _encode_model(model: ModelMeasurement) -> bytes:
         out.append(_POSE.pack(*T[:3, :3].ravel(), *T[:3, 3]))
     out.append(_F64.pack(model.rms_residual))
     out.append(_U16.pack(n))
-    targets = np.empty(n, dtype=[("state", "u1"), ("point", "<f8", 3)])
+    targets = np.empty(n, dtype=_TARGET)
     targets["state"] = model.states
     targets["point"] = model.points_C
     out.append(targets.tobytes())
@@ -173,8 +174,8 @@ def _decode_model(reader: _Reader, k: int) -> ModelMeasurement:
     (n,) = reader.unpack(_U16, f"{where} target count")
     if n > MAX_TARGETS:
         raise WireFormatError(f"{where} target count: {n}, at most {MAX_TARGETS}")
-    raw = reader.take(25 * n, f"{where} targets")
-    targets = np.frombuffer(raw, dtype=[("state", "u1"), ("point", "<f8", 3)])
+    raw = reader.take(_TARGET.itemsize * n, f"{where} targets")
+    targets = np.frombuffer(raw, dtype=_TARGET)
     states = targets["state"].astype(np.int8)
     bad = set(np.unique(targets["state"]).tolist()) - _STATES
     if bad:

@@ -84,7 +84,7 @@ class _Client:
 
     def __init__(self, conn: socket.socket) -> None:
         self.conn = conn
-        self.queue: queue.Queue[bytes | None] = queue.Queue(maxsize=CLIENT_QUEUE)
+        self.queue: queue.Queue[bytes] = queue.Queue(maxsize=CLIENT_QUEUE)
         self.alive = True
         self.thread = threading.Thread(target=self._send, name="tracker-client", daemon=True)
         self.thread.start()
@@ -100,7 +100,7 @@ class _Client:
 
     def close(self) -> None:
         self.alive = False
-        self.put(b"")  # wakes the sender, which then stops
+        self.put(b"")  # an empty message wakes the sender, which then stops
         with contextlib.suppress(OSError):
             self.conn.shutdown(socket.SHUT_RDWR)
         self.conn.close()

@@ -25,7 +25,6 @@ from collections.abc import Callable
 from dataclasses import replace
 
 from engine.errors import TrackerTimeout
-from engine.interfaces import TrackerStream
 from engine.tracker.frame import TrackerFrame
 from engine.wire.tracker_format import HEADER, WireFormatError, decode_frame, read_header
 
@@ -145,8 +144,3 @@ class TcpTrackerStream:
             self._frames.append(frame)
             self._latest = frame
             self._cond.notify_all()
-
-
-def _is_a_tracker_stream(stream: TcpTrackerStream) -> TrackerStream:
-    """(For the type checker: the class implements the engine's interface.)"""
-    return stream
