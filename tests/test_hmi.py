@@ -4,11 +4,11 @@ wire as a browser drives it (no browser: `hmi.wire_client`)."""
 from __future__ import annotations
 
 import threading
-import time
 from collections.abc import Callable
 
 import numpy as np
 import pytest
+from waiting import until
 
 from engine.dpc.settings import DEFAULT_ALGORITHM
 from engine.sim.experiment import run_experiment
@@ -43,10 +43,7 @@ def _in_control(app: Hmi) -> WireClient:
 
 def _until(condition: Callable[[], bool], timeout: float = 10.0) -> None:
     """Wait until ``condition()`` (a state the HMI reaches after a message)."""
-    t_end = time.monotonic() + timeout
-    while not condition():
-        assert time.monotonic() < t_end, "condition not reached"
-        threading.Event().wait(0.01)
+    until(condition, timeout)
 
 
 def _notified(client: WireClient, title: str, timeout: float = 10.0) -> dict:

@@ -4,13 +4,12 @@ browser keeps its E-STOP. Driven through the wire (`hmi.wire_client`), seeded.""
 from __future__ import annotations
 
 import random
-import threading
-import time
 from collections.abc import Callable
 
 import msgspec
 import pytest
 import viser
+from waiting import until
 
 from hmi.app import Hmi
 from hmi.wire_client import WireClient
@@ -25,10 +24,7 @@ def _client(app: Hmi) -> WireClient:
 
 
 def _until(condition: Callable[[], bool], timeout: float = 120.0) -> None:
-    t_end = time.monotonic() + timeout
-    while not condition():
-        assert time.monotonic() < t_end, "condition not reached"
-        threading.Event().wait(0.01)
+    until(condition, timeout)
 
 
 def _labels(c: WireClient) -> set[str]:

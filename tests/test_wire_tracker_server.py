@@ -9,19 +9,13 @@ import threading
 import time
 
 import pytest
+from waiting import until
 
 from engine.errors import TrackerTimeout
 from engine.sim.cell import SimCell
 from engine.sim.links import SimTrackerStream
 from engine.wire.tracker_server import CLIENT_QUEUE, TrackerServer
 from engine.wire.tracker_stream import TcpTrackerStream
-
-
-def _wait(condition, timeout: float = 5.0) -> None:  # type: ignore[no-untyped-def]
-    deadline = time.monotonic() + timeout
-    while not condition():
-        assert time.monotonic() < deadline, "condition not reached"
-        time.sleep(0.01)
 
 
 def test_every_client_gets_every_frame_in_order_and_a_dead_one_is_dropped() -> None:
@@ -31,7 +25,7 @@ def test_every_client_gets_every_frame_in_order_and_a_dead_one_is_dropped() -> N
         a = TcpTrackerStream("127.0.0.1", server.port, rate=29.0, latency=0.03)
         b = TcpTrackerStream("127.0.0.1", server.port, rate=29.0, latency=0.03)
         gone = socket.create_connection(("127.0.0.1", server.port))
-        _wait(lambda: server.clients == 3)
+        until(lambda: server.clients == 3, 5.0)
         gone.close()
         sent = [source.next_frame() for _ in range(30)]
         for frame in sent:
@@ -44,7 +38,7 @@ def test_every_client_gets_every_frame_in_order_and_a_dead_one_is_dropped() -> N
                 g.pose("tool").tobytes() == s.pose("tool").tobytes()
                 for g, s in zip(got, sent, strict=True)
             )
-        _wait(lambda: server.clients == 2)  # the one that went away is dropped
+        until(lambda: server.clients == 2, 5.0)  # the one that went away is dropped
         a.close()
         b.close()
     finally:
@@ -59,7 +53,7 @@ def test_a_client_that_never_reads_holds_nobody_up() -> None:
         idle = socket.create_connection(("127.0.0.1", server.port))
         idle.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
         reader = TcpTrackerStream("127.0.0.1", server.port, rate=29.0, latency=0.03)
-        _wait(lambda: server.clients == 2)
+        until(lambda: server.clients == 2, 5.0)
         # Far more than the idle one's buffers hold: a publish that waited for it would never
         # return (the thread would still be alive).
         flood = threading.Thread(
@@ -68,7 +62,7 @@ def test_a_client_that_never_reads_holds_nobody_up() -> None:
         flood.start()
         flood.join(timeout=30.0)
         assert not flood.is_alive()
-        _wait(lambda: reader.latest() is not None)
+        until(lambda: reader.latest() is not None, 5.0)
         reader.drain()
         server.publish(frame)
         assert reader.next_frame(timeout=5.0).index == frame.index

@@ -25,6 +25,7 @@ from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
+from waiting import until
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 ARTIFACTS = Path(__file__).resolve().parents[2] / "build" / "e2e"
@@ -160,10 +161,7 @@ def _x_mm(pendant: str) -> float:
 
 
 def _until(condition: Callable[[], bool], timeout: float = 30.0) -> None:
-    t_end = time.monotonic() + timeout
-    while not condition():
-        assert time.monotonic() < t_end, "condition not reached"
-        time.sleep(0.05)
+    until(condition, timeout, poll=0.05)
 
 
 def _notices(c: WireClient, title: str) -> list[dict]:
