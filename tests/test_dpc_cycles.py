@@ -310,7 +310,7 @@ def test_a_cube_nudged_below_one_frames_noise_is_found_out() -> None:
 
     cell = SimCell("lrmate200ic", seed=1)
     link, stream = SimRobotLink(cell), SimTrackerStream(cell)
-    c = workpiece_centroid(cell)
+    c = workpiece_centroid(cell.spec)
     taught = teach(stream, workpiece_centroid=c)
     T_W_T = invert_transform(cell.T_B_W) @ cell.true_tool_pose()
     axis = np.cross(T_W_T[:3, 3] - c, [0.0, 0.0, 1.0])

@@ -174,7 +174,7 @@ def test_in_the_simulated_cell_the_estimate_while_moving_agrees_with_the_arm_at_
     # taught pose, same workpiece estimate), within 3 standard errors of both.
     cell = SimCell("m20ia", seed=seed, robot_seed=1000 + seed)
     link, stream = SimRobotLink(cell), SimTrackerStream(cell)
-    taught = teach(stream, workpiece_centroid=workpiece_centroid(cell))
+    taught = teach(stream, workpiece_centroid=workpiece_centroid(cell.spec))
     R_C_U = (cell.tracker.T_C_B @ cell.T_B_U_true)[:3, :3]
     e0 = np.array([7e-3, -18e-3, 25e-3, 8 * DEG, -4 * DEG, 2 * DEG])
     move_pr_and_wait(link, stream, 1, displaced(link.read_pose(), e0), 0.1)

@@ -81,7 +81,7 @@ def test_on_the_same_frames_it_beats_equation_5() -> None:
 
     cell = SimCell("lrmate200ic", seed=4)
     stream = SimTrackerStream(cell)
-    taught = teach(stream, workpiece_centroid=workpiece_centroid(cell))
+    taught = teach(stream, workpiece_centroid=workpiece_centroid(cell.spec))
     assert taught.workpiece_centroid is not None
     R_C_U = (cell.tracker.T_C_B @ cell.T_B_U_true)[:3, :3]
     paper = PairEstimate(DpcSettings(filter="block_rms", filter_length=10), taught, R_C_U)

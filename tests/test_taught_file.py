@@ -18,7 +18,7 @@ from engine.sim.links import SimRobotLink, SimTrackerStream
 def _taught() -> list[TaughtPose]:
     cell = SimCell("lrmate200ic", seed=0)
     stream = SimTrackerStream(cell)
-    c = workpiece_centroid(cell)
+    c = workpiece_centroid(cell.spec)
     return [
         teach(stream, 30, link=SimRobotLink(cell), workpiece_centroid=c),
         teach(stream, 1),  # one frame: no standard error, no robot position

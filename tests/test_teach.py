@@ -22,7 +22,7 @@ def test_two_teachings_agree_within_their_standard_errors() -> None:
     for seed in range(12):
         cell = SimCell("lrmate200ic", seed=seed)
         stream = SimTrackerStream(cell)
-        c = workpiece_centroid(cell)
+        c = workpiece_centroid(cell.spec)
         a = teach(stream, 100, workpiece_centroid=c)
         b = teach(stream, 100, workpiece_centroid=c)
         T_C_W = cell.tracker.T_C_B @ cell.T_B_W
@@ -42,7 +42,7 @@ def test_the_taught_workpiece_rotation_cancels_in_the_desired_pose() -> None:
 
     cell = SimCell("lrmate200ic", seed=3)
     stream = SimTrackerStream(cell)
-    taught = teach(stream, workpiece_centroid=workpiece_centroid(cell))
+    taught = teach(stream, workpiece_centroid=workpiece_centroid(cell.spec))
     assert taught.workpiece is not None and taught.workpiece_centroid is not None
     assert taught.workpiece.frames == 300
     held = StaticModelFilter(taught.workpiece_centroid, reference=taught.workpiece)
@@ -78,7 +78,7 @@ def test_a_workpiece_moved_while_teaching_is_refused() -> None:
             return super().next_frame(timeout)
 
     with pytest.raises(TrackerError, match="moved while teaching"):
-        teach(Nudging(cell), workpiece_centroid=workpiece_centroid(cell))
+        teach(Nudging(cell), workpiece_centroid=workpiece_centroid(cell.spec))
 
 
 @pytest.mark.parametrize("frames", [0, -1, 1001, 2.5, True])

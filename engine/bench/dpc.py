@@ -61,7 +61,7 @@ def iteration_time_us(robot: str = "lrmate200ic", n: int = 2000) -> dict[str, fl
     correction's frames, and the decision between confirming and correcting)."""
     cell = SimCell(robot, seed=0)
     stream = SimTrackerStream(cell)
-    taught = teach(stream, workpiece_centroid=workpiece_centroid(cell))
+    taught = teach(stream, workpiece_centroid=workpiece_centroid(cell.spec))
     R_C_U = (cell.tracker.T_C_B @ cell.T_B_U_true)[:3, :3]
     settings = preset(cell.spec, "paper", "dpm")
     pid = Pid(settings.gains, per_correction_limit(cell, settings))

@@ -86,6 +86,29 @@ def apply_offset(T_U_T: NDArray[np.float64], offset: NDArray[np.float64]) -> NDA
     return apply_pose_error(T_U_T, offset, np.eye(3))  # the paper's error, in U itself
 
 
+def reach_problem(
+    arm: ArmModel, T_B_T: NDArray[np.float64], T_F_T: NDArray[np.float64], q0: NDArray[np.float64]
+) -> str | None:
+    """Why the tool ``T_F_T`` cannot stand at ``T_B_T`` with the arm ``arm`` on the branch of
+    URDF joint values ``q0`` (out of reach, a joint beyond its limit, a singularity), or None
+    if it can. Nothing moves."""
+    try:
+        q = arm.ik(T_B_T @ invert_transform(T_F_T), q0)
+    except IkFailure:
+        return f"not reachable: TCP at {np.round(T_B_T[:3, 3] * 1e3, 3)} mm in World"
+    j = urdf_to_fanuc(q)
+    lower, upper = arm.lower, arm.upper
+    for k in range(len(j)):
+        if not lower[k] <= j[k] <= upper[k]:
+            return (
+                f"J{k + 1} would be at {np.degrees(j[k]):.3f} deg, allowed "
+                f"{np.degrees(lower[k]):.3f} to {np.degrees(upper[k]):.3f} deg"
+            )
+    if arm.singularity_measure(q) < SINGULARITY_LIMIT:
+        return "in a singularity"
+    return None
+
+
 class SimController:
     """One simulated controller with its arm.
 
@@ -209,10 +232,21 @@ class SimController:
         """Current joint angles J1..J6 in the FANUC convention [rad]."""
         return urdf_to_fanuc(self.q_servo)
 
-    def write_register(self, i: int, T_U_T: NDArray[np.float64]) -> None:
-        """PR[i] = ``T_U_T``, recorded with the active frame numbers."""
+    def write_register(
+        self,
+        i: int,
+        T_U_T: NDArray[np.float64],
+        uframe: int | None = None,
+        utool: int | None = None,
+    ) -> None:
+        """PR[i] = ``T_U_T``, recorded with its frame numbers (default: the active ones; a
+        frame need not be defined to be named, as on the pendant)."""
         _number(i, 1, 100, "PR number")
-        self.registers[i] = PositionRegister(_pose(T_U_T, f"PR[{i}]"), self.uframe, self.utool)
+        uframe = self.uframe if uframe is None else uframe
+        utool = self.utool if utool is None else utool
+        _number(uframe, 0, 9, "user frame number")
+        _number(utool, 0, 10, "tool frame number")
+        self.registers[i] = PositionRegister(_pose(T_U_T, f"PR[{i}]"), uframe, utool)
 
     def write_register_joints(self, i: int, joints_fanuc: NDArray[np.float64]) -> None:
         """PR[i] = FANUC joint angles [rad] (joint representation); refused outside the
@@ -302,25 +336,24 @@ class SimController:
             self._raise("MOTN-018", f"Position not reachable: TCP at {mm} mm in World")
         raise AssertionError  # unreachable
 
+    def pose_at_joints(self, joints_fanuc: NDArray[np.float64]) -> NDArray[np.float64]:
+        """``T_U_T`` in the active frames with the arm at FANUC joint angles [rad] (nominal
+        model), without moving."""
+        q = fanuc_to_urdf(self.arm.check_q(joints_fanuc))
+        return self._T_U_B.of(self.uframes[self.uframe]) @ self._tool_in_world(q)
+
+    def reach_joints(self, T_U_T: NDArray[np.float64]) -> NDArray[np.float64]:
+        """FANUC joint angles [rad] that put the active tool at ``T_U_T`` in the active user
+        frame, on the arm's present branch (MOTN-018 if there are none)."""
+        T_B_T = self.uframes[self.uframe] @ _pose(T_U_T, "pose to reach")
+        return urdf_to_fanuc(self._ik(T_B_T, self.q_cmd))
+
     def check_reach(self, T_U_T: NDArray[np.float64]) -> str | None:
         """Whether the arm can stand at ``T_U_T`` in the active frames (KAREL's CHECK_EPOS):
         None if it can, else why not (out of reach, a joint beyond its limit, a singularity).
         No alarm is raised and nothing moves."""
-        T_U_T = _pose(T_U_T, "pose to check")
-        T_B_T = self.uframes[self.uframe] @ T_U_T
-        try:
-            q = self.arm.ik(T_B_T @ self._T_T_F.of(self.utools[self.utool]), self.q_cmd)
-        except IkFailure:
-            return f"not reachable: TCP at {np.round(T_B_T[:3, 3] * 1e3, 3)} mm in World"
-        j = urdf_to_fanuc(q)
-        if (k := self._beyond_limits(j.tolist())) is not None:
-            return (
-                f"J{k + 1} would be at {np.degrees(j[k]):.3f} deg, allowed "
-                f"{np.degrees(self.arm.lower[k]):.3f} to {np.degrees(self.arm.upper[k]):.3f} deg"
-            )
-        if self.arm.singularity_measure(q) < SINGULARITY_LIMIT:
-            return "in a singularity"
-        return None
+        T_B_T = self.uframes[self.uframe] @ _pose(T_U_T, "pose to check")
+        return reach_problem(self.arm, T_B_T, self.utools[self.utool], self.q_cmd)
 
     def move_linear(self, T_U_T: NDArray[np.float64], speed: float) -> None:
         """``L P[...] speed FINE`` to ``T_U_T`` in the active frames; speed in m/s.

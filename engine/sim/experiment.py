@@ -31,9 +31,11 @@ from engine.geometry import (
     wpr_to_matrix,
     xyzwpr_from_pose,
 )
+from engine.interfaces import RobotLink, TrackerStream
 from engine.sim.cell import SimCell
 from engine.sim.links import SimRobotLink, SimTrackerStream
 from engine.sim.task import insert_and_extract, jog_to_hole
+from engine.sim.truth_source import CellTruth, TruthSource
 
 MM, DEG = 1e-3, np.pi / 180
 
@@ -57,9 +59,9 @@ def preset(cell: CellSpec, algorithm: str, mode: Mode) -> DpcSettings:
     )
 
 
-def workpiece_centroid(cell: SimCell) -> NDArray[np.float64]:
+def workpiece_centroid(spec: CellSpec) -> NDArray[np.float64]:
     """The centroid of the workpiece model's targets in W (where its position is taken)."""
-    return cell.spec.model("workpiece").points.mean(axis=0)
+    return spec.model("workpiece").points.mean(axis=0)
 
 
 def frame_noise(robot: str | CellSpec, frames: int = 300, seed: int = 0) -> NDArray[np.float64]:
@@ -70,7 +72,7 @@ def frame_noise(robot: str | CellSpec, frames: int = 300, seed: int = 0) -> NDAr
     depth axis is the noisiest, and the user frame's axes see it in different shares)."""
     cell = SimCell(robot, seed=seed)
     stream = SimTrackerStream(cell)
-    taught = teach(stream, workpiece_centroid=workpiece_centroid(cell))
+    taught = teach(stream, workpiece_centroid=workpiece_centroid(cell.spec))
     assert taught.workpiece_centroid is not None
     workpiece = StaticModelFilter(taught.workpiece_centroid, reference=taught.workpiece)
     R_C_U = (cell.tracker.T_C_B @ cell.T_B_U_true)[:3, :3]
@@ -97,59 +99,60 @@ def per_correction_limit(cell: SimCell, settings: DpcSettings) -> NDArray[np.flo
     return CellFacts.of(cell.spec).per_correction_limit(settings)
 
 
-class Experiment:
-    """A simulated cell made ready for correction cycles, with the ground truth the real cell
-    lacks: one set-up path for ``dpc run``, scripts and the HMI's session, so that the same
-    seed and settings give the same result whichever starts the run.
-
-    Args:
-        robot: Cell name, file path or description.
-        seed: Seeds the run (`SimCell`).
-        robot_seed: Seeds the robot's errors (default: the cell file's).
-        realtime: Pace the simulation to the wall clock.
+class CellRun:
+    """A cell made ready for correction cycles, reached through ``link`` and ``stream``: one
+    set-up path for ``dpc run``, scripts and the HMI's session, in process or over the
+    network. What the PC knows of the cell (the user frame in the tracker's frame, the
+    models) is the cell file's; with a truth source (a simulated cell's) the run also knows
+    where the tool truly is, and reports it.
     """
 
     def __init__(
         self,
-        robot: str | CellSpec,
+        spec: CellSpec,
+        link: RobotLink,
+        stream: TrackerStream,
+        truth: TruthSource | None = None,
         *,
-        seed: int = 0,
+        seed: int | None = None,
         robot_seed: int | None = None,
-        realtime: bool = False,
     ) -> None:
-        self.cell = cell = SimCell(robot, seed=seed, robot_seed=robot_seed, realtime=realtime)
+        self.spec = spec
+        self.link, self.stream, self.truth = link, stream, truth
         self.seed, self.robot_seed = seed, robot_seed
-        self.link, self.stream = SimRobotLink(cell), SimTrackerStream(cell)
-        self.T_C_U = cell.tracker.T_C_B @ cell.T_B_U_true  # the user frame as probed in C
+        self.T_C_U = invert_transform(spec.tracker.T_B_C) @ spec.T_B_U  # the probed user frame
         self.taught: TaughtPose | None = None
         self.T_W_T_true: NDArray[np.float64] | None = None  # the true tool where taught
 
     def teach(self, *, with_robot: bool = False) -> TaughtPose:
         """Teach where the tool stands (with ``with_robot``, the robot's position too, for
-        programs), remember where it truly is, zero the TriCal there."""
-        cell = self.cell
+        programs); with a truth source, remember where it truly is and zero the TriCal."""
         self.taught = teach(
             self.stream,
             link=self.link if with_robot else None,
-            workpiece_centroid=workpiece_centroid(cell),
+            workpiece_centroid=workpiece_centroid(self.spec),
         )
-        self.T_W_T_true = invert_transform(cell.T_B_W) @ cell.true_tool_pose()
-        cell.trical_zero()
+        if self.truth is not None:
+            now = self.truth.sample()
+            self.T_W_T_true = invert_transform(now.T_B_W) @ now.T_B_T
+            self.truth.trical_zero()
         return self.taught
 
     def true_error(self) -> NDArray[np.float64]:
         """The true tool's error to where it truly was when taught, on the workpiece as it
         now is (x, y, z [m], w, p, r [rad] in the true user frame)."""
-        if self.T_W_T_true is None:
-            raise InputError("no pose taught yet: teach before asking for the true error")
-        cell = self.cell
-        return pose_error(
-            cell.true_tool_pose(), cell.T_B_W @ self.T_W_T_true, cell.T_B_U_true[:3, :3]
-        )
+        if self.T_W_T_true is None or self.truth is None:
+            raise InputError("no pose taught with a truth source: no true error to give")
+        now = self.truth.sample()
+        return pose_error(now.T_B_T, now.T_B_W @ self.T_W_T_true, now.T_B_U[:3, :3])
 
     def observe(self, *_: object) -> dict[str, NDArray[np.float64]]:
-        """What a cycle records beside its estimates (an `Observer`)."""
-        return {"truth": self.true_error(), "pose": xyzwpr_from_pose(self.cell.true_tool_pose())}
+        """What a cycle records beside its estimates (an `Observer`): the truth, if known."""
+        if self.truth is None or self.T_W_T_true is None:
+            return {}
+        now = self.truth.sample()
+        error = pose_error(now.T_B_T, now.T_B_W @ self.T_W_T_true, now.T_B_U[:3, :3])
+        return {"truth": error, "pose": xyzwpr_from_pose(now.T_B_T)}
 
     def move_away(self, error_mmdeg: NDArray[np.float64], speed: float = 0.1) -> None:
         """Move the robot (PR[1], ``speed`` [m/s]) to where its error is ``error_mmdeg``."""
@@ -157,7 +160,7 @@ class Experiment:
         start = displaced(link.read_pose(), error_mmdeg * np.array([MM] * 3 + [DEG] * 3))
         link.write_pr(1, start)
         link.move_pr(1, speed)
-        wait_motion(link, lambda: self.cell.now)
+        wait_motion(link, self.stream.now)
 
     def correct(
         self,
@@ -186,6 +189,11 @@ class Experiment:
             self.link, self.stream, self.taught, R, settings, facts, observer=observe, stop=stop
         )
 
+    def _insertion(self, result: CycleResult, insert: bool) -> dict | None:
+        """The pin inserted and extracted after a converged cycle: a simulated cell's task
+        (over the network, nothing to insert into)."""
+        return None
+
     def report(
         self,
         result: CycleResult,
@@ -197,28 +205,19 @@ class Experiment:
     ) -> dict:
         """The run's report (``dpc run``'s fields); with ``insert`` and a converged cycle,
         the pin is inserted into the hole and extracted first."""
-        cell = self.cell
-        try:
-            trical = (cell.trical_read() * 1e3).round(3).tolist()
-        except RobotError:  # beyond the indicators' travel: no reading
-            trical = None
-        final_true = self.true_error()
-        insertion = None
-        if insert and result.converged:
+        trical: list[float] | None = None
+        if self.truth is not None:
             try:
-                fit = insert_and_extract(cell, self.link)
-            except ControllerAlarm as alarm:  # an E-STOP, say: the cycle's result stands
-                insertion = {"fits": False, "alarm": str(alarm)}
-            else:
-                insertion = {
-                    "fits": fit.fits,
-                    "max_offset_mm": round(fit.max_offset * 1e3, 4),
-                    "clearance_mm": round(fit.clearance * 1e3, 4),
-                    "tilt_deg": round(float(np.degrees(fit.tilt)), 4),
-                }
+                trical = (self.truth.trical_read() * 1e3).round(3).tolist()
+            except RobotError:  # beyond the indicators' travel: no reading
+                trical = None
+        insertion = self._insertion(result, insert)
+        truth = {}
+        if self.truth is not None:
+            truth["final_error_true"] = (self.true_error() * TO_MM_DEG).round(4).tolist()
         assert self.taught is not None  # correct() ran
         return {
-            "robot": cell.spec.path.stem,
+            "robot": self.spec.path.stem,
             "mode": settings.mode,
             "algorithm": algorithm,
             "seed": self.seed,
@@ -228,7 +227,7 @@ class Experiment:
             "corrections": result.corrections,
             "initial_error": None if initial_error_mmdeg is None else initial_error_mmdeg.tolist(),
             "final_error_measured": (result.final_error * TO_MM_DEG).round(4).tolist(),
-            "final_error_true": (final_true * TO_MM_DEG).round(4).tolist(),
+            **truth,
             "trical_mm": trical,
             "max_offset": (result.max_offset * TO_MM_DEG).round(4).tolist(),
             **verdict_record(result),
@@ -237,6 +236,53 @@ class Experiment:
             "teach_frames": self.taught.frames,
             "settings": settings.as_record(),
             "record": result.record,
+        }
+
+
+class Experiment(CellRun):
+    """A simulated cell in this process made ready for correction cycles, with the ground
+    truth the real cell lacks (`CellTruth`).
+
+    Args:
+        robot: Cell name, file path or description.
+        seed: Seeds the run (`SimCell`).
+        robot_seed: Seeds the robot's errors (default: the cell file's).
+        realtime: Pace the simulation to the wall clock.
+    """
+
+    link: SimRobotLink
+    stream: SimTrackerStream
+
+    def __init__(
+        self,
+        robot: str | CellSpec,
+        *,
+        seed: int = 0,
+        robot_seed: int | None = None,
+        realtime: bool = False,
+    ) -> None:
+        self.cell = cell = SimCell(robot, seed=seed, robot_seed=robot_seed, realtime=realtime)
+        super().__init__(
+            cell.spec,
+            SimRobotLink(cell),
+            SimTrackerStream(cell),
+            CellTruth(cell),
+            seed=seed,
+            robot_seed=robot_seed,
+        )
+
+    def _insertion(self, result: CycleResult, insert: bool) -> dict | None:
+        if not (insert and result.converged):
+            return None
+        try:
+            fit = insert_and_extract(self.cell, self.link)
+        except ControllerAlarm as alarm:  # an E-STOP, say: the cycle's result stands
+            return {"fits": False, "alarm": str(alarm)}
+        return {
+            "fits": fit.fits,
+            "max_offset_mm": round(fit.max_offset * 1e3, 4),
+            "clearance_mm": round(fit.clearance * 1e3, 4),
+            "tilt_deg": round(float(np.degrees(fit.tilt)), 4),
         }
 
 
@@ -341,7 +387,7 @@ def run_cube_test(
     link, stream = SimRobotLink(cell), SimTrackerStream(cell)
     settings = preset(cell.spec, algorithm, cast(Mode, mode))
     jog_to_hole(cell, link)
-    taught = teach(stream, link=link, workpiece_centroid=workpiece_centroid(cell))
+    taught = teach(stream, link=link, workpiece_centroid=workpiece_centroid(cell.spec))
     T_C_U = cell.tracker.T_C_B @ cell.T_B_U_true
     facts = CellFacts.of(cell.spec, algorithm)
     facts.check(settings)

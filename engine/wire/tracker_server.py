@@ -14,6 +14,8 @@ import contextlib
 import queue
 import socket
 import threading
+from collections.abc import Callable
+from typing import Generic, TypeVar
 
 from engine.tracker.frame import TrackerFrame
 from engine.wire.tracker_format import encode_frame
@@ -21,15 +23,21 @@ from engine.wire.tracker_format import encode_frame
 CLIENT_QUEUE = 58  # frames a slow client may be behind: 2 s at 29 Hz
 ACCEPT_POLL = 0.2  # [s] how often the accepting thread looks whether it should stop
 
+M = TypeVar("M")
 
-class TrackerServer:
-    """Frames to every client of ``host:port`` (port 0: one the OS chooses, `port` says which).
+
+class BroadcastServer(Generic[M]):
+    """Messages (``encode(message)``) to every client of ``host:port`` (port 0: one the OS
+    chooses, `port` says which).
 
     Raises:
         OSError: The port cannot be bound.
     """
 
-    def __init__(self, host: str = "127.0.0.1", port: int = 0) -> None:
+    def __init__(
+        self, encode: Callable[[M], bytes], host: str = "127.0.0.1", port: int = 0
+    ) -> None:
+        self._encode = encode
         self._sock = socket.create_server((host, port))
         self._sock.settimeout(ACCEPT_POLL)
         self._clients: list[_Client] = []
@@ -49,9 +57,9 @@ class TrackerServer:
             self._clients = [c for c in self._clients if c.alive]
             return len(self._clients)
 
-    def publish(self, frame: TrackerFrame) -> None:
-        """Send ``frame`` to every client (queued; never waits)."""
-        message = encode_frame(frame)
+    def publish(self, item: M) -> None:
+        """Send ``item`` to every client (queued; never waits)."""
+        message = self._encode(item)
         with self._lock:
             self._clients = [c for c in self._clients if c.alive]
             for client in self._clients:
@@ -77,6 +85,13 @@ class TrackerServer:
                 return  # closed
             with self._lock:
                 self._clients.append(_Client(conn))
+
+
+class TrackerServer(BroadcastServer[TrackerFrame]):
+    """Tracker frames to every client of ``host:port``, in the project's wire format."""
+
+    def __init__(self, host: str = "127.0.0.1", port: int = 0) -> None:
+        super().__init__(encode_frame, host, port)
 
 
 class _Client:
