@@ -67,20 +67,46 @@ def _reproduce(args: argparse.Namespace) -> dict:
     return reproduce_table(args.item, runs=args.repeats or 20, seed=args.seed)
 
 
+def _run_over_wire(args: argparse.Namespace) -> dict:
+    """``dpc run`` on a cell over the network: every option checked before anything
+    connects, every connection closed after."""
+    from engine.cell.description import load_cell
+    from engine.sim.experiment import check_initial_error, resolved_settings
+    from engine.wire.connect import open_run
+
+    if args.controller is None or args.tracker is None:
+        raise InputError("a run over the network needs both --controller and --tracker")
+    if args.insert:
+        raise InputError("--insert is the simulated cell's task: it runs in process only")
+    spec = load_cell(args.robot)
+    e0 = check_initial_error(spec, args.initial_error)
+    settings, facts = resolved_settings(spec, args.mode, args.algorithm, None)
+    run = open_run(
+        spec, controller=args.controller, tracker=args.tracker, truth=args.truth, mode=args.mode
+    )
+    try:
+        return run.run(e0, settings, facts, algorithm=args.algorithm)
+    finally:
+        run.close()
+
+
 def _run(args: argparse.Namespace) -> dict:
     from engine.dpc.records import check_record_root, write_run
     from engine.sim.experiment import run_experiment
 
     if args.record:
         check_record_root(args.record)  # a root that cannot take the run: status 2, no cycle
-    result = run_experiment(
-        args.robot,
-        mode=args.mode,
-        algorithm=args.algorithm,
-        initial_error_mmdeg=args.initial_error,
-        seed=args.seed,
-        insert=args.insert,
-    )
+    if args.controller or args.tracker or args.truth:
+        result = _run_over_wire(args)
+    else:
+        result = run_experiment(
+            args.robot,
+            mode=args.mode,
+            algorithm=args.algorithm,
+            initial_error_mmdeg=args.initial_error,
+            seed=args.seed,
+            insert=args.insert,
+        )
     record = result.pop("record")
     if args.record:
         # The cycle's result is the primary output: a record that still fails after the cycle
@@ -168,6 +194,44 @@ def positive(kind: type, upper: float) -> Callable[[str], float]:
     return parse
 
 
+def port_number(value: str) -> int:
+    """A TCP port 0..65535 (0: one the OS chooses)."""
+    try:
+        port = int(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{value!r} is not a port number") from None
+    if not 0 <= port <= 65535:
+        raise argparse.ArgumentTypeError(f"{value} out of range; allowed 0..65535")
+    return port
+
+
+def add_link_arguments(parser: argparse.ArgumentParser) -> None:
+    """Where the cell is, when it is not the simulation in this process (all optional)."""
+    parser.add_argument(
+        "--controller",
+        metavar="rmi://HOST[:PORT]",
+        help="the controller's RMI (default port 16001)",
+    )
+    parser.add_argument("--tracker", metavar="tcp://HOST:PORT", help="the tracker's frames")
+    parser.add_argument(
+        "--truth", metavar="tcp://HOST:PORT", help="a simulated cell's truth port (true errors)"
+    )
+
+
+def _serve(args: argparse.Namespace) -> None:
+    from engine.wire.serve import Ports, serve
+
+    if args.rmi_port == args.rmi_session_port and args.rmi_port != 0:
+        raise InputError("--rmi-port and --rmi-session-port must differ")
+    ports = Ports(args.rmi_port, args.rmi_session_port, args.tracker_port, args.truth_port)
+    try:
+        status = serve(args.robot, args.seed, args.host, ports)
+    except OSError as exc:
+        raise InputError(f"cannot listen on {args.host}: {exc}") from None
+    if status:
+        raise SystemExit(status)
+
+
 def add_cell_arguments(parser: argparse.ArgumentParser) -> None:
     """``--robot`` and ``--seed``, shared by every subcommand that runs a cell."""
     parser.add_argument(
@@ -242,8 +306,30 @@ def build_parser(argv: Sequence[str] = ()) -> argparse.ArgumentParser:
         const=None,
         help="do not write a run folder",
     )
+    add_link_arguments(run)
     run.add_argument("--json", action="store_true", help="print one JSON object")
     run.set_defaults(run=_run, show=_print_run)
+
+    sim = sub.add_parser("sim", help="the simulated cell on its own")
+    sim_sub = sim.add_subparsers(dest="sim_command", required=True)
+    serve = sim_sub.add_parser(
+        "serve", help="run the simulated cell in real time as a network peer (RMI, tracker, truth)"
+    )
+    add_cell_arguments(serve)
+    serve.add_argument("--host", default="127.0.0.1", help="address to listen on")
+    for name, default, what in (
+        ("rmi-port", 16001, "RMI connect port"),
+        ("rmi-session-port", 16002, "RMI session port"),
+        ("tracker-port", 29000, "tracker frames"),
+        ("truth-port", 29001, "the simulation's truth"),
+    ):
+        serve.add_argument(
+            f"--{name}",
+            type=port_number,
+            default=default,
+            help=f"{what} (0: any; default {default})",
+        )
+    serve.set_defaults(run=_serve, show=None, json=False)
 
     bench = sub.add_parser("bench", help="benchmarks (speed targets)")
     # Other layers add benchmarks through the entry-point group "dpc.benchmarks" (the HMI's

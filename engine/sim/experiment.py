@@ -7,6 +7,8 @@ back; the result carries the measured and the true final error and the TriCal re
 
 from __future__ import annotations
 
+import contextlib
+from collections.abc import Callable
 from dataclasses import replace
 from typing import cast
 
@@ -123,6 +125,7 @@ class CellRun:
         self.T_C_U = invert_transform(spec.tracker.T_B_C) @ spec.T_B_U  # the probed user frame
         self.taught: TaughtPose | None = None
         self.T_W_T_true: NDArray[np.float64] | None = None  # the true tool where taught
+        self.closers: list[Callable[[], None]] = []
 
     def teach(self, *, with_robot: bool = False) -> TaughtPose:
         """Teach where the tool stands (with ``with_robot``, the robot's position too, for
@@ -188,6 +191,36 @@ class CellRun:
         return run_cycle(
             self.link, self.stream, self.taught, R, settings, facts, observer=observe, stop=stop
         )
+
+    def run(
+        self,
+        initial_error_mmdeg: NDArray[np.float64],
+        settings: DpcSettings,
+        facts: CellFacts,
+        *,
+        algorithm: str,
+        insert: bool = False,
+        stop: StopRequest | None = None,
+    ) -> dict:
+        """Teach where the robot stands, move away by the initial error (checked with
+        `check_initial_error`), correct; the report (``dpc run``'s fields)."""
+        self.teach()
+        self.move_away(initial_error_mmdeg)
+        result = self.correct(settings, facts, stop=stop)
+        return self.report(
+            result,
+            settings,
+            algorithm=algorithm,
+            initial_error_mmdeg=initial_error_mmdeg,
+            insert=insert,
+        )
+
+    def close(self) -> None:
+        """Close what the run opened (network links); each is attempted."""
+        for close in self.closers:
+            with contextlib.suppress(Exception):
+                close()
+        self.closers = []
 
     def _insertion(self, result: CycleResult, insert: bool) -> dict | None:
         """The pin inserted and extracted after a converged cycle: a simulated cell's task
@@ -356,14 +389,11 @@ def run_experiment(
     if mode not in MODES:
         raise InputError(f"mode {mode!r} invalid; allowed: {', '.join(MODES)}")
     exp = Experiment(robot, seed=seed, robot_seed=robot_seed)
-    e0 = check_initial_error(exp.cell.spec, initial_error_mmdeg)
-    settings, facts = resolved_settings(exp.cell.spec, mode, algorithm, settings)
+    e0 = check_initial_error(exp.spec, initial_error_mmdeg)
+    settings, facts = resolved_settings(exp.spec, mode, algorithm, settings)
     if insert:
         jog_to_hole(exp.cell, exp.link)
-    exp.teach()
-    exp.move_away(e0)
-    result = exp.correct(settings, facts, stop=stop)
-    return exp.report(result, settings, algorithm=algorithm, initial_error_mmdeg=e0, insert=insert)
+    return exp.run(e0, settings, facts, algorithm=algorithm, insert=insert, stop=stop)
 
 
 def run_cube_test(

@@ -228,13 +228,20 @@ class RmiClient:
             self._done.pop(sequence_id, None)
         self._send({"Instruction": name, "SequenceID": sequence_id, **fields})
 
-    def reply_of(self, sequence_id: int) -> dict[str, Any] | None:
-        """The reply of instruction ``sequence_id`` if it has come (taken once)."""
+    def reply_of(self, sequence_id: int, wait: float = 0.0) -> dict[str, Any] | None:
+        """The reply of instruction ``sequence_id`` if it comes within ``wait`` seconds
+        (taken once), or an ``FRC_SystemFault`` arrives first; else None."""
+        deadline = self.clock() + wait
         with self._cond:
-            reply = self._done.pop(sequence_id, None)
-            if reply is None and self._lost is not None:
-                raise ConnectionError(f"RMI session lost: {self._lost}")
-            return reply
+            faults = len(self.faults)
+            while True:
+                reply = self._done.pop(sequence_id, None)
+                if reply is None and self._lost is not None:
+                    raise ConnectionError(f"RMI session lost: {self._lost}")
+                left = deadline - self.clock()
+                if reply is not None or left <= 0 or len(self.faults) > faults:
+                    return reply
+                self._cond.wait(left)
 
     def _reconnect_if_lost(self) -> None:
         with self._cond:

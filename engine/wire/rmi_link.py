@@ -51,6 +51,9 @@ from engine.wire.rmi_client import DEFAULT_TIMEOUT, RmiClient, RmiRefused
 from engine.wire.rmi_commands import CONFIGURATION
 
 _ALARM = re.compile(r"^([A-Z]{3,5}-\d{3})\s*(.*)$")
+# A poll of a move waits this long for its reply [s]: a poll costs what a round trip to a
+# controller does, and a loop of polls does not spin.
+POLL_WAIT = 0.002
 
 
 def _pose(T: NDArray[np.float64], what: str) -> NDArray[np.float64]:
@@ -213,7 +216,7 @@ class RmiLink:
             self._motion, self._ready_in = None, -1
             alarm = self.alarm()
             raise alarm or RobotError("FRC_SystemFault during the move, and no alarm active")
-        reply = self.rmi.reply_of(self._motion)
+        reply = self.rmi.reply_of(self._motion, wait=POLL_WAIT)
         if reply is None:
             return False
         self._motion = None
@@ -244,9 +247,16 @@ class RmiLink:
     def alarm(self) -> ControllerAlarm | None:
         if self.rmi.command("FRC_GetStatus")["ServoReady"]:
             return None
-        text = str(self.rmi.command("FRC_ReadError", Count=1)["ErrorData"])
-        match = _ALARM.match(text)
-        return ControllerAlarm(*match.groups()) if match else ControllerAlarm("ALARM", text)
+        reply = self.rmi.command("FRC_ReadError", Count=5)
+        texts = [
+            str(reply.get(k, "")) for k in ("ErrorData", *(f"ErrorData{i}" for i in range(2, 6)))
+        ]
+        # The newest that stops servos: RMI's own (RMIT-nnn, a lost session) are warnings.
+        for text in texts:
+            match = _ALARM.match(text)
+            if match and not text.startswith("RMIT-"):
+                return ControllerAlarm(*match.groups())
+        return ControllerAlarm("ALARM", texts[0])
 
     def reset(self) -> None:
         self._ready_in = -1  # an alarm paused RMI_MOVE: the next move makes it afresh
