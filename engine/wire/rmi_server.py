@@ -36,7 +36,7 @@ ACCEPT_POLL = 0.2  # [s] how often an accepting thread looks whether it should s
 GRANT_TIMEOUT = 5.0  # [s] a granted connect must reach the session port within this
 CONNECT_READ_TIMEOUT = 2.0  # [s] for the FRC_Connect line on the connect port
 SEND_TIMEOUT = 2.0  # [s] a PC that reads nothing for this long is gone
-OUTBOX = 256  # replies queued for a PC that is slow to read; beyond, it is dropped
+OUTBOX = 4096  # replies queued for a PC that is slow to read (it pipelines); beyond, it is dropped
 MAX_CONNECTING = 16  # connect-port connections handled at once; more are closed at once
 IDLE_TIMEOUT = 3600.0  # [s] $RMI_CFG.$DISCNT_TIM = 60 min
 
