@@ -15,7 +15,10 @@ import numpy as np
 import pytest
 
 DPC = [sys.executable, "-m", "engine.cli.main"]
-FREE = ["--rmi-port", "0", "--rmi-session-port", "0", "--tracker-port", "0", "--truth-port", "0"]
+FREE = [
+    *("--rmi-port", "0", "--rmi-session-port", "0", "--snpx-port", "0"),
+    *("--tracker-port", "0", "--truth-port", "0"),
+]
 
 
 @contextmanager
@@ -48,7 +51,7 @@ def _run(*args: str, timeout: float = 120) -> subprocess.CompletedProcess[str]:
 
 def test_a_pr_cycle_over_the_wire_converges_onto_the_true_pose() -> None:
     with served("--robot", "lrmate200ic", "--seed", "4") as ports:
-        assert set(ports) == {"rmi", "rmi_session", "tracker", "truth"}
+        assert set(ports) == {"rmi", "rmi_session", "snpx", "tracker", "truth"}
         assert all(0 < p < 65536 for p in ports.values())
         run = _run(
             "--mode",

@@ -82,7 +82,12 @@ def _run_over_wire(args: argparse.Namespace) -> dict:
     e0 = check_initial_error(spec, args.initial_error)
     settings, facts = resolved_settings(spec, args.mode, args.algorithm, None)
     run = open_run(
-        spec, controller=args.controller, tracker=args.tracker, truth=args.truth, mode=args.mode
+        spec,
+        controller=args.controller,
+        dpm=args.dpm,
+        tracker=args.tracker,
+        truth=args.truth,
+        mode=args.mode,
     )
     try:
         return run.run(e0, settings, facts, algorithm=args.algorithm)
@@ -96,7 +101,7 @@ def _run(args: argparse.Namespace) -> dict:
 
     if args.record:
         check_record_root(args.record)  # a root that cannot take the run: status 2, no cycle
-    if args.controller or args.tracker or args.truth:
+    if args.controller or args.tracker or args.truth or args.dpm:
         result = _run_over_wire(args)
     else:
         result = run_experiment(
@@ -212,6 +217,11 @@ def add_link_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="rmi://HOST[:PORT]",
         help="the controller's RMI (default port 16001)",
     )
+    parser.add_argument(
+        "--dpm",
+        metavar="snpx://HOST[:PORT]",
+        help="the controller's SNPX, for the DPM mode (default port 60008)",
+    )
     parser.add_argument("--tracker", metavar="tcp://HOST:PORT", help="the tracker's frames")
     parser.add_argument(
         "--truth", metavar="tcp://HOST:PORT", help="a simulated cell's truth port (true errors)"
@@ -223,7 +233,9 @@ def _serve(args: argparse.Namespace) -> None:
 
     if args.rmi_port == args.rmi_session_port and args.rmi_port != 0:
         raise InputError("--rmi-port and --rmi-session-port must differ")
-    ports = Ports(args.rmi_port, args.rmi_session_port, args.tracker_port, args.truth_port)
+    ports = Ports(
+        args.rmi_port, args.rmi_session_port, args.snpx_port, args.tracker_port, args.truth_port
+    )
     try:
         status = serve(args.robot, args.seed, args.host, ports)
     except OSError as exc:
@@ -320,6 +332,7 @@ def build_parser(argv: Sequence[str] = ()) -> argparse.ArgumentParser:
     for name, default, what in (
         ("rmi-port", 16001, "RMI connect port"),
         ("rmi-session-port", 16002, "RMI session port"),
+        ("snpx-port", 60008, "SNPX (the HMI device)"),
         ("tracker-port", 29000, "tracker frames"),
         ("truth-port", 29001, "the simulation's truth"),
     ):

@@ -150,6 +150,9 @@ class SimController:
         self.registers: dict[int, PositionRegister | JointRegister] = {}
         self.di: dict[int, bool] = {}
         self.do: dict[int, bool] = {}
+        self.numeric_registers: dict[int, float] = {}  # R[i], read and written by the PC
+        # $MCR.$GENOVERRIDE [%]: scales the speeds of the motions the PC commands over RMI.
+        self.override = 100
         self.dpm = DpmChannel(spec.dpm)
         self.alarm: ControllerAlarm | None = None
         self._path: LinearPath | JointPath | None = None

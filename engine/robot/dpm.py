@@ -82,6 +82,20 @@ class DpmChannel:
         self.pending = cut
         self._busy = bool(cut.any())
 
+    def set_channel(self, c: int, value: float) -> None:
+        """``$INI_OFS`` of channel ``c`` (0..5: x, y, z [m], w, p, r [rad]) written, as a PC
+        writes the system variable (SNPX, KAREL): the channel's pending offset becomes
+        ``value`` (not added: the variable is overwritten), cut at the per-path limit. Written
+        while tracking is off, it is dropped when tracking starts (`enable`)."""
+        room_hi = self.per_path[c] - self.total[c]
+        room_lo = -self.per_path[c] - self.total[c]
+        cut = min(max(float(value), room_lo), room_hi)
+        self.clamped |= cut != value
+        pending = self.pending.copy()
+        pending[c] = cut
+        self.pending = pending
+        self._busy = any(pending.tolist())
+
     def give_back(self, part: NDArray[np.float64]) -> None:
         """Return part of the last consumed step to ``$INI_OFS`` (the controller could not
         apply it in this period: a joint would exceed its speed)."""

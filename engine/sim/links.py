@@ -20,7 +20,8 @@ from engine.tracker.frame import TrackerFrame
 R = TypeVar("R")
 
 
-def _signal(n: object, kind: str) -> None:
+def check_signal(n: object, kind: str) -> None:
+    """A signal number DI[n] / DO[n] the controller has, or RobotError."""
     if isinstance(n, bool) or not isinstance(n, int | np.integer) or not 1 <= n <= N_SIGNALS:
         raise RobotError(f"{kind}[{n!r}] invalid; allowed integers 1..{N_SIGNALS}")
 
@@ -94,13 +95,13 @@ class SimRobotLink:
         self._call(self.ctl.dpm_disable)
 
     def set_di(self, n: int, value: bool) -> None:
-        _signal(n, "DI")
+        check_signal(n, "DI")
         if not isinstance(value, bool | np.bool_):
             raise RobotError(f"DI[{n}] value {value!r} invalid; allowed True or False")
         self._call(lambda: self.ctl.di.__setitem__(n, bool(value)))
 
     def get_do(self, n: int) -> bool:
-        _signal(n, "DO")
+        check_signal(n, "DO")
         return self._call(lambda: self.ctl.do.get(n, False))
 
     def hold(self) -> None:

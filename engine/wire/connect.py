@@ -1,6 +1,7 @@
 """Pointing the engine at a cell over the network: addresses, and the links they open.
 
 An address is a URL: ``rmi://HOST[:PORT]`` for the controller's RMI (port 16001 by default),
+``snpx://HOST[:PORT]`` for its SNPX (60008), which the DPM mode needs besides RMI,
 ``tcp://HOST:PORT`` for the tracker's stream and for a simulated cell's truth port. What the
 PC must know of the cell itself (its arm, tracker placement, user frame, target models, the
 cycles' presets) is the cell file's, as for a run in process.
@@ -18,7 +19,8 @@ from engine.cell.description import CellSpec
 from engine.errors import InputError, RobotError
 from engine.robot.model import ArmModel
 from engine.sim.experiment import CellRun
-from engine.wire import rmi_protocol
+from engine.wire import rmi_protocol, snpx_protocol
+from engine.wire.fanuc_link import FanucLink
 from engine.wire.rmi_link import RmiLink
 from engine.wire.tracker_stream import TcpTrackerStream
 from engine.wire.truth import TruthStream
@@ -67,6 +69,7 @@ def open_run(
     *,
     controller: str,
     tracker: str,
+    dpm: str | None = None,
     truth: str | None = None,
     mode: str = "pr",
 ) -> CellRun:
@@ -80,16 +83,33 @@ def open_run(
     rmi = endpoint(controller, "--controller", {"rmi": rmi_protocol.CONNECT_PORT})
     frames = endpoint(tracker, "--tracker", {"tcp": None})
     real = None if truth is None else endpoint(truth, "--truth", {"tcp": None})
-    if mode == "dpm":
+    snpx = None if dpm is None else endpoint(dpm, "--dpm", {"snpx": snpx_protocol.PORT})
+    if mode == "dpm" and snpx is None:
         raise InputError(
-            "the DPM mode over the network needs the controller's SNPX (its offsets and the "
-            "TP program's handshake), which is not connected here: run --mode pr"
+            "the DPM mode over the network needs the controller's SNPX for its offsets and "
+            "the TP program's handshake: give --dpm snpx://HOST[:PORT] (or run --mode pr)"
         )
     closers: list[Callable[[], None]] = []
     try:
-        link = RmiLink(rmi.host, rmi.port, arm=ArmModel(spec.urdf), timeout=TIMEOUT)
-        _named("--controller", rmi, link.connect)
+        arm = ArmModel(spec.urdf)
+        link: RmiLink
+        if snpx is None:
+            link = RmiLink(rmi.host, rmi.port, arm=arm, timeout=TIMEOUT)
+        else:
+            link = FanucLink(
+                rmi.host,
+                rmi.port,
+                snpx.host,
+                snpx.port,
+                arm=arm,
+                io=spec.controller.io,
+                timeout=TIMEOUT,
+            )
+        _named("--controller", rmi, link.rmi.connect)
         closers.append(link.close)
+        if isinstance(link, FanucLink):
+            assert snpx is not None
+            _named("--dpm", snpx, link.snpx.connect)
         stream = _named("--tracker", frames, lambda: _tracker(spec, frames))
         closers.append(stream.close)
         source = None

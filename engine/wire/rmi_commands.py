@@ -159,7 +159,7 @@ def _status(program: RmiProgram, *_: Any) -> dict[str, Any]:
         "NumberUTool": N_UTOOL,
         "NextSequenceID": program.next_sequence,
         "NumberUFrame": N_UFRAME,
-        "Override": program.override,
+        "Override": ctl.override,
     }
 
 
@@ -172,7 +172,7 @@ def _read_error(program: RmiProgram, packet: dict[str, Any], _: float) -> dict[s
 
 
 def _set_override(program: RmiProgram, packet: dict[str, Any], _: float) -> dict[str, Any]:
-    program.override = p.integer(packet, "Value", 1, 100, p.INVALID_OVERRIDE)
+    program.ctl.override = p.integer(packet, "Value", 1, 100, p.INVALID_OVERRIDE)
     return {}
 
 

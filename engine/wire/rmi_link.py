@@ -236,8 +236,12 @@ class RmiLink:
     def get_do(self, n: int) -> bool:
         return bool(self.rmi.command("FRC_ReadIOPort", PortType="DO", PortNumber=n)["PortValue"])
 
-    def hold(self) -> None:
+    def _forget_program(self) -> None:
+        """RMI_MOVE is held or gone: no move in flight, the next one makes it afresh."""
         self._motion, self._ready_in = None, -1
+
+    def hold(self) -> None:
+        self._forget_program()
         try:
             self.rmi.command("FRC_Pause")
         except RmiRefused as refused:
@@ -259,7 +263,7 @@ class RmiLink:
         return ControllerAlarm("ALARM", texts[0])
 
     def reset(self) -> None:
-        self._ready_in = -1  # an alarm paused RMI_MOVE: the next move makes it afresh
+        self._forget_program()  # an alarm paused RMI_MOVE: the next move makes it afresh
         self.rmi.command("FRC_Reset")
 
     # -- DPM: not over RMI -------------------------------------------------------------

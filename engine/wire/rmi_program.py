@@ -108,7 +108,6 @@ class RmiProgram:
         self._continuation: int | None = None  # also accepted first after Initialize
         self.queue: deque[Instruction] = deque()
         self.head: Instruction | None = None
-        self.override = 100  # [%] $MCR.$GENOVERRIDE
         self.errors: deque[str] = deque(maxlen=5)  # alarm history, newest first
         self._alarm: ControllerAlarm | None = None
 
@@ -212,7 +211,7 @@ class RmiProgram:
         """Start ``ins``; False if it could not (an alarm, recorded by the controller and
         seen at the next tick; or a refusal: answered with its error, RMI in HOLD)."""
         try:
-            start_instruction(ins, self.ctl, now, self.override)
+            start_instruction(ins, self.ctl, now, self.ctl.override)
         except ControllerAlarm:
             return False
         except RobotError:

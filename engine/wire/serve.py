@@ -1,9 +1,10 @@
 """``dpc sim serve``: the simulated cell as a network peer, on the ports a real cell uses.
 
-`CellServer` runs a `SimCell` in real time (`CellPeer`) and serves it: the controller's RMI,
-the tracker's frames (`engine.wire.tracker_format`) and the truth port (simulation only,
-`engine.wire.truth`). `serve` is the command: it prints one JSON line naming the ports once
-every one listens, and stops cleanly on SIGTERM or SIGINT.
+`CellServer` runs a `SimCell` in real time (`CellPeer`) and serves it: the controller's RMI
+and SNPX (a *HOLD on SNPX pauses RMI_MOVE too, as on a controller), the tracker's frames
+(`engine.wire.tracker_format`) and the truth port (simulation only, `engine.wire.truth`).
+`serve` is the command: it prints one JSON line naming the ports once every one listens, and
+stops cleanly on SIGTERM or SIGINT.
 """
 
 from __future__ import annotations
@@ -18,9 +19,10 @@ from types import FrameType
 from engine.sim.cell import SimCell
 from engine.sim.truth_source import TruthSample
 from engine.tracker.frame import TrackerFrame
-from engine.wire import rmi_protocol
+from engine.wire import rmi_protocol, snpx_protocol
 from engine.wire.peer import CellPeer
 from engine.wire.rmi_server import RmiServer
+from engine.wire.snpx_server import SnpxServer
 from engine.wire.tracker_server import BroadcastServer, TrackerServer
 from engine.wire.truth import encode_truth
 
@@ -33,6 +35,7 @@ class Ports:
 
     rmi: int = rmi_protocol.CONNECT_PORT
     rmi_session: int = rmi_protocol.SESSION_PORT
+    snpx: int = snpx_protocol.PORT
     tracker: int = TRACKER_PORT
     truth: int = TRUTH_PORT
 
@@ -47,10 +50,19 @@ class CellServer:
     def __init__(self, cell: SimCell, host: str = "127.0.0.1", ports: Ports = Ports()) -> None:
         self.cell = cell
         self.peer = CellPeer(cell)
-        self._servers: list[RmiServer | BroadcastServer] = []
+        self._servers: list[RmiServer | SnpxServer | BroadcastServer] = []
         try:
             self.rmi = RmiServer(self.peer, host, ports.rmi, ports.rmi_session)
             self._servers.append(self.rmi)
+            program = self.rmi.program
+            self.snpx = SnpxServer(
+                self.peer,
+                host,
+                ports.snpx,
+                on_hold=lambda: program.pause() if program.running else None,
+                running=lambda: (program.running, program.paused),
+            )
+            self._servers.append(self.snpx)
             self.tracker: BroadcastServer[TrackerFrame] = TrackerServer(host, ports.tracker)
             self._servers.append(self.tracker)
             self.truth = BroadcastServer(encode_truth, host, ports.truth)
@@ -72,6 +84,7 @@ class CellServer:
         return {
             "rmi": self.rmi.port,
             "rmi_session": self.rmi.session_port,
+            "snpx": self.snpx.port,
             "tracker": self.tracker.port,
             "truth": self.truth.port,
         }
