@@ -49,13 +49,16 @@ def _run(*args: str, timeout: float = 120) -> subprocess.CompletedProcess[str]:
     )
 
 
-def test_a_pr_cycle_over_the_wire_converges_onto_the_true_pose() -> None:
+@pytest.mark.parametrize("mode", ["pr", "dpm"])
+def test_a_cycle_over_the_wire_converges_onto_the_true_pose(mode: str) -> None:
     with served("--robot", "lrmate200ic", "--seed", "4") as ports:
         assert set(ports) == {"rmi", "rmi_session", "snpx", "tracker", "truth"}
         assert all(0 < p < 65536 for p in ports.values())
+        dpm = ["--dpm", f"snpx://127.0.0.1:{ports['snpx']}"] if mode == "dpm" else []
         run = _run(
             "--mode",
-            "pr",
+            mode,
+            *dpm,
             "--controller",
             f"rmi://127.0.0.1:{ports['rmi']}",
             "--tracker",
@@ -78,7 +81,8 @@ def test_bad_addresses_and_modes_are_refused_before_anything_connects() -> None:
         (["--controller", "http://x", "--tracker", "tcp://h:1"], "allowed rmi://HOST"),
         (["--controller", "rmi://h:99999", "--tracker", "tcp://h:1"], "--controller"),
         (["--controller", "rmi://h", "--tracker", "tcp://h"], "a port 1..65535 is needed"),
-        (["--controller", "rmi://h", "--tracker", "tcp://h:1", "--mode", "dpm"], "SNPX"),
+        (["--controller", "rmi://h", "--tracker", "tcp://h:1", "--mode", "dpm"], "--dpm snpx"),
+        (["--controller", "rmi://h", "--tracker", "tcp://h:1", "--dpm", "tcp://h"], "snpx://"),
         (["--controller", "rmi://h", "--tracker", "tcp://h:1", "--insert"], "in process only"),
     ]
     for args, message in cases:
