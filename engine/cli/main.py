@@ -148,11 +148,21 @@ def _print_run(result: dict) -> None:
         print(f"{key:>22}: {value}")
 
 
+# Trials per row of `dpc bench dpc --transport wire`: each runs in real time (about 13 s, the
+# teach's 300 frames at 29 Hz most of it), two at once.
+WIRE_TRIALS = 20
+
+
 def _bench(args: argparse.Namespace) -> dict:
+    if args.item == "dpc" and args.transport == "wire":
+        from engine.bench.wire import bench_wire
+
+        robots = (args.robot,) if args.robot else ("lrmate200ic", "m20ia")
+        return bench_wire(args.trials or WIRE_TRIALS, robots=robots)
     if args.item == "dpc":
         from engine.bench.dpc import bench_dpc
 
-        return bench_dpc(args.trials)
+        return bench_dpc(args.trials or 200)
     if args.item == "calibration":
         from engine.bench.calibration import bench_calibration
 
@@ -237,7 +247,7 @@ def _serve(args: argparse.Namespace) -> None:
         args.rmi_port, args.rmi_session_port, args.snpx_port, args.tracker_port, args.truth_port
     )
     try:
-        status = serve(args.robot, args.seed, args.host, ports)
+        status = serve(args.robot, args.seed, args.host, ports, robot_seed=args.robot_seed)
     except OSError as exc:
         raise InputError(f"cannot listen on {args.host}: {exc}") from None
     if status:
@@ -328,6 +338,12 @@ def build_parser(argv: Sequence[str] = ()) -> argparse.ArgumentParser:
         "serve", help="run the simulated cell in real time as a network peer (RMI, tracker, truth)"
     )
     add_cell_arguments(serve)
+    serve.add_argument(
+        "--robot-seed",
+        type=int,
+        default=None,
+        help="seed of the robot's errors (default: the cell file's)",
+    )
     serve.add_argument("--host", default="127.0.0.1", help="address to listen on")
     for name, default, what in (
         ("rmi-port", 16001, "RMI connect port"),
@@ -360,10 +376,16 @@ def build_parser(argv: Sequence[str] = ()) -> argparse.ArgumentParser:
     )
     bench.add_argument("--repeats", type=positive(int, 1000), default=7)
     bench.add_argument(
+        "--transport",
+        choices=["process", "wire"],
+        default="process",
+        help="dpc: the cell in this process, or served over loopback (dpc sim serve)",
+    )
+    bench.add_argument(
         "--trials",
         type=positive(int, 100_000),
         default=200,
-        help="Monte Carlo trials per row (dpc)",
+        help="Monte Carlo trials per row (dpc: default 200 in process, 20 over the wire)",
     )
     # dpc bench faults: the fault suite's filters (each default: all), its workers, and its
     # own defaults for --robot and --trials (both robots, trials for 2000 fault runs).
@@ -375,7 +397,7 @@ def build_parser(argv: Sequence[str] = ()) -> argparse.ArgumentParser:
     bench.add_argument(
         "--workers", type=positive(int, 64), default=2, help="faults: processes (default 2)"
     )
-    if "bench" in argv and "faults" in argv:
+    if "bench" in argv and ("faults" in argv or "dpc" in argv):
         bench.set_defaults(robot=None, trials=None)
     bench.add_argument("--json", action="store_true", help="print one JSON object")
     bench.set_defaults(

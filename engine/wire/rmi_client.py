@@ -21,6 +21,7 @@ from __future__ import annotations
 import socket
 import threading
 import time
+from collections import deque
 from collections.abc import Callable
 from typing import Any
 
@@ -29,6 +30,7 @@ from engine.wire import rmi_protocol as p
 from engine.wire.rmi_protocol import LineSplitter, LineTooLong, PacketError
 
 DEFAULT_TIMEOUT = 2.0  # [s] per command; the controller answers commands at once
+ROUND_TRIPS = 10_000  # round-trip times kept
 
 
 class RmiRefused(RobotError):
@@ -69,7 +71,8 @@ class RmiClient:
         self.faults: list[int] = []  # SequenceIDs of FRC_SystemFault, in order
         self.connections = 0  # sessions made so far (a reconnect counts)
         self._lost: str | None = "not connected"
-        self.round_trips: list[float] = []  # [s] of each command, for the benchmark
+        # [s] of the latest commands, for the benchmark (bounded: a session may run for days)
+        self.round_trips: deque[float] = deque(maxlen=ROUND_TRIPS)
 
     # -- the session -----------------------------------------------------------------------
 

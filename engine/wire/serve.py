@@ -96,7 +96,7 @@ class CellServer:
         self._servers = []
 
 
-def serve(robot: str, seed: int, host: str, ports: Ports) -> int:
+def serve(robot: str, seed: int, host: str, ports: Ports, *, robot_seed: int | None = None) -> int:
     """Serve until SIGTERM/SIGINT; returns the exit status (1 if the cell's thread failed)."""
     stop = threading.Event()
 
@@ -104,7 +104,7 @@ def serve(robot: str, seed: int, host: str, ports: Ports) -> int:
         stop.set()
 
     previous = {s: signal.signal(s, on_signal) for s in (signal.SIGTERM, signal.SIGINT)}
-    server = CellServer(SimCell(robot, seed=seed), host, ports)
+    server = CellServer(SimCell(robot, seed=seed, robot_seed=robot_seed), host, ports)
     try:
         print(json.dumps(server.ports()), flush=True)
         while not stop.wait(0.5):

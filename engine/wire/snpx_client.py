@@ -19,9 +19,12 @@ from __future__ import annotations
 import socket
 import struct
 import threading
+import time
+from collections import deque
 
 from engine.errors import RobotError
 from engine.wire import snpx_protocol as s
+from engine.wire.rmi_client import ROUND_TRIPS
 
 DEFAULT_TIMEOUT = 2.0  # [s] per request; SNPX answers in about 2 ms (UA)
 DPM_ADDRESS = 1  # %R of DPM's first offset channel
@@ -41,6 +44,7 @@ class SnpxClient:
         self._lock = threading.Lock()
         self._sequence = 0
         self.connections = 0
+        self.round_trips: deque[float] = deque(maxlen=ROUND_TRIPS)  # [s] of each request
 
     def connect(self) -> None:
         """The session and its assignment table.
@@ -116,7 +120,9 @@ class SnpxClient:
         with self._lock:
             if self._sock is None:
                 self.connect()
+            t0 = time.monotonic()
             reply = self._transact(s.request(self._next(), service, segment, index, count, data))
+            self.round_trips.append(time.monotonic() - t0)
         return reply.data
 
     def _command(self, text: str) -> None:
