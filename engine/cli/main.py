@@ -151,6 +151,7 @@ def _print_run(result: dict) -> None:
 # Trials per row of `dpc bench dpc --transport wire`: each runs in real time (about 13 s, the
 # teach's 300 frames at 29 Hz most of it), two at once.
 WIRE_TRIALS = 20
+WIRE_FAULT_TRIALS = 3  # per fault class, robot and mode: 96 runs of about 7 s, two at once
 
 
 def _bench(args: argparse.Namespace) -> dict:
@@ -171,6 +172,15 @@ def _bench(args: argparse.Namespace) -> dict:
         from engine.bench.sim import bench_sim
 
         return bench_sim(args.robot, seconds=args.seconds, repeats=args.repeats, seed=args.seed)
+    if args.item == "faults" and args.transport == "wire":
+        from engine.bench.wire_faults import WIRE_FAULTS, bench_wire_faults
+
+        return bench_wire_faults(
+            args.trials or WIRE_FAULT_TRIALS,
+            robots=(args.robot,) if args.robot else ("lrmate200ic", "m20ia"),
+            modes=(args.mode,) if args.mode else ("dpm", "pr"),
+            faults=(args.fault,) if args.fault else WIRE_FAULTS,
+        )
     if args.item == "faults":
         from engine.bench.faults import run_from_arguments
 
@@ -379,7 +389,7 @@ def build_parser(argv: Sequence[str] = ()) -> argparse.ArgumentParser:
         "--transport",
         choices=["process", "wire"],
         default="process",
-        help="dpc: the cell in this process, or served over loopback (dpc sim serve)",
+        help="dpc, faults: the cell in this process, or served over loopback",
     )
     bench.add_argument(
         "--trials",

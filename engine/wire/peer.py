@@ -63,6 +63,12 @@ class CellPeer:
         with self.lock:
             self._ticks.append(fn)
 
+    def remove_tick(self, fn: Tick) -> None:
+        """Stop running ``fn`` (a server that closed)."""
+        with self.lock:
+            if fn in self._ticks:
+                self._ticks.remove(fn)
+
     def on_frame(self, fn: FrameSink) -> None:
         """Give ``fn`` every tracker frame delivered from now on."""
         with self.lock:

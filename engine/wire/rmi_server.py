@@ -63,8 +63,11 @@ class RmiServer:
         session_port: int = p.SESSION_PORT,
         *,
         idle_timeout: float = IDLE_TIMEOUT,
+        advertise: int | None = None,
     ) -> None:
         self.peer = peer
+        # The session port FRC_Connect names (default: the one bound; a proxy's in a test).
+        self.advertise = advertise
         self.program = RmiProgram(peer.cell.controller)
         self.idle_timeout = idle_timeout
         self.internal_errors: list[str] = []  # defects met while answering (a test reads them)
@@ -106,6 +109,7 @@ class RmiServer:
         live = self.session
         if live is not None:
             live.end()
+        self.peer.remove_tick(self.program.tick)
 
     # -- the connect port ----------------------------------------------------------------
 
@@ -150,7 +154,8 @@ class RmiServer:
             if self._live is not None and self._live.alive:
                 reply["ErrorID"], port = p.ALREADY_CONNECTED, 0
             else:
-                self._granted_until, port = time.monotonic() + GRANT_TIMEOUT, self.session_port
+                self._granted_until = time.monotonic() + GRANT_TIMEOUT
+                port = self.advertise or self.session_port
         return reply | {
             "PortNumber": port,
             "MajorVersion": p.MAJOR_VERSION,

@@ -13,6 +13,7 @@ import json
 import signal
 import sys
 import threading
+import time
 from dataclasses import dataclass
 from types import FrameType
 
@@ -47,22 +48,20 @@ class CellServer:
         OSError: A port cannot be bound (whatever was bound is closed again).
     """
 
-    def __init__(self, cell: SimCell, host: str = "127.0.0.1", ports: Ports = Ports()) -> None:
+    def __init__(
+        self,
+        cell: SimCell,
+        host: str = "127.0.0.1",
+        ports: Ports = Ports(),
+        *,
+        advertise: int | None = None,
+    ) -> None:
         self.cell = cell
         self.peer = CellPeer(cell)
+        self.host = host
         self._servers: list[RmiServer | SnpxServer | BroadcastServer] = []
         try:
-            self.rmi = RmiServer(self.peer, host, ports.rmi, ports.rmi_session)
-            self._servers.append(self.rmi)
-            program = self.rmi.program
-            self.snpx = SnpxServer(
-                self.peer,
-                host,
-                ports.snpx,
-                on_hold=lambda: program.pause() if program.running else None,
-                running=lambda: (program.running, program.paused),
-            )
-            self._servers.append(self.snpx)
+            self._controller(ports, advertise)
             self.tracker: BroadcastServer[TrackerFrame] = TrackerServer(host, ports.tracker)
             self._servers.append(self.tracker)
             self.truth = BroadcastServer(encode_truth, host, ports.truth)
@@ -72,6 +71,37 @@ class CellServer:
             raise
         self.peer.on_frame(self._publish)
         self.peer.start()
+
+    def _controller(self, ports: Ports, advertise: int | None) -> None:
+        """The controller's servers, RMI and SNPX (a *HOLD on SNPX pauses RMI_MOVE too)."""
+        self.rmi = RmiServer(
+            self.peer, self.host, ports.rmi, ports.rmi_session, advertise=advertise
+        )
+        self._servers.append(self.rmi)
+        program = self.rmi.program
+        self.snpx = SnpxServer(
+            self.peer,
+            self.host,
+            ports.snpx,
+            on_hold=lambda: program.pause() if program.running else None,
+            running=lambda: (program.running, program.paused),
+        )
+        self._servers.append(self.snpx)
+
+    def restart_controller(self, down: float) -> None:
+        """The controller's servers closed and, ``down`` seconds later, opened again on the
+        same ports (its interface tasks restarted: RMI_MOVE is gone, SNPX tables cleared);
+        the arm and the tracker go on."""
+        ports = Ports(self.rmi.port, self.rmi.session_port, self.snpx.port, 0, 0)
+        advertise = self.rmi.advertise
+        for server in (self.rmi, self.snpx):
+            server.close()
+            self._servers.remove(server)
+        with self.peer.lock:
+            if self.cell.controller.moving:
+                self.cell.controller.hold()  # its motion ends with the task that ran it
+        time.sleep(down)
+        self._controller(ports, advertise)
 
     def _publish(self, frame: TrackerFrame) -> None:
         self.tracker.publish(frame)

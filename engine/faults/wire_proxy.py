@@ -1,0 +1,94 @@
+"""A TCP proxy that injects the wire's own faults between the PC and a server: late bytes,
+a connection that stalls (lost packets, as TCP shows them: nothing arrives, then everything
+at once, in order), and connections reset.
+
+It forwards every connection to its target, each direction on a thread of its own that
+holds a chunk until it is due (``delay`` after it arrived, and not before a stall ends), so
+the order of the bytes never changes and a faulty proxy never reorders what TCP would not.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import socket
+import struct
+import threading
+import time
+
+ACCEPT_POLL = 0.2
+
+
+class FaultProxy:
+    """``host:port`` (0: free; `port` says which) forwarded to ``target``."""
+
+    def __init__(self, target: tuple[str, int], host: str = "127.0.0.1", port: int = 0) -> None:
+        self.target = target
+        self.delay = 0.0  # [s] every chunk is held this long
+        self._stall_until = 0.0
+        self._sock = socket.create_server((host, port))
+        self._sock.settimeout(ACCEPT_POLL)
+        self._lock = threading.Lock()
+        self._pairs: list[tuple[socket.socket, socket.socket]] = []
+        self._stop = threading.Event()
+        threading.Thread(target=self._accept, name="proxy-accept", daemon=True).start()
+
+    @property
+    def port(self) -> int:
+        return int(self._sock.getsockname()[1])
+
+    def stall(self, seconds: float) -> None:
+        """Nothing passes for ``seconds`` from now (what arrives meanwhile waits)."""
+        self._stall_until = time.monotonic() + seconds
+
+    def reset(self) -> None:
+        """Every connection through the proxy closed at once (new ones are taken)."""
+        with self._lock:
+            pairs, self._pairs = self._pairs, []
+        for a, b in pairs:
+            for s in (a, b):
+                with contextlib.suppress(OSError):
+                    s.setsockopt(socket.SOL_SOCKET, socket.SO_LINGER, struct.pack("ii", 1, 0))
+                    # Shut down first: a close alone waits for the pump blocked in recv.
+                    s.shutdown(socket.SHUT_RDWR)
+                s.close()
+
+    def close(self) -> None:
+        self._stop.set()
+        self._sock.close()
+        self.reset()
+
+    def _accept(self) -> None:
+        while not self._stop.is_set():
+            try:
+                client, _ = self._sock.accept()
+            except TimeoutError:
+                continue
+            except OSError:
+                return
+            try:
+                server = socket.create_connection(self.target, timeout=2.0)
+                server.settimeout(None)
+            except OSError:
+                client.close()
+                continue
+            with self._lock:
+                self._pairs.append((client, server))
+            for a, b in ((client, server), (server, client)):
+                threading.Thread(target=self._pump, args=(a, b), daemon=True).start()
+
+    def _pump(self, src: socket.socket, dst: socket.socket) -> None:
+        try:
+            while True:
+                data = src.recv(65536)
+                if not data:
+                    break
+                due = max(time.monotonic() + self.delay, self._stall_until)
+                while (wait := max(due, self._stall_until) - time.monotonic()) > 0:
+                    time.sleep(min(wait, 0.01))
+                dst.sendall(data)
+        except OSError:
+            pass
+        finally:
+            for s in (src, dst):
+                with contextlib.suppress(OSError):
+                    s.shutdown(socket.SHUT_RDWR)
