@@ -81,6 +81,8 @@ def _wire_trial(robot: str, mode: str, k: int) -> dict:
         proc.wait(timeout=10)
     inside = bool(np.all(np.abs(report["final_error_true"]) <= TOLERANCE))
     return {
+        "seed": k,
+        "reason": report["reason"],
         "converged": report["converged"],
         "success": report["converged"] and inside,
         "time": report["time_to_tolerance_s"],
@@ -106,6 +108,7 @@ def _summary(out: list[dict]) -> dict:
     times = np.array([o["time"] for o in out if o["converged"] and o["time"] is not None])
     n = len(out)
     return {
+        "failures": {o["seed"]: o["reason"] for o in out if not o["success"] and "seed" in o},
         "success_rate": round(sum(o["success"] for o in out) / n, 4),
         "converged_rate": round(sum(o["converged"] for o in out) / n, 4),
         "median_time_s": round(float(np.median(times)), 3) if len(times) else None,
