@@ -252,7 +252,7 @@ def test_what_is_not_simulated_is_refused_by_an_error_id_and_holds() -> None:
     with rmi_cell() as (cell, _, server):
         pc = _initialized(server.port)
         call = pc.ask({"Instruction": "FRC_Call", "SequenceID": 1, "ProgramName": "X"})
-        assert call["ErrorID"] == p.INVALID_INSTRUCTION
+        assert call["ErrorID"] == p.INVALID_PROGRAM  # only STREAM_MOTN can be called
         here = _here(pc)
         cr = motion(1, here) | {"TermType": "CR", "TermValue": 50}
         assert pc.ask({"Command": "FRC_Reset"})["ErrorID"] == 0

@@ -16,7 +16,16 @@ import pytest
 
 DPC = [sys.executable, "-m", "engine.cli.main"]
 FREE = [
-    *("--rmi-port", "0", "--rmi-session-port", "0", "--snpx-port", "0"),
+    *(
+        "--rmi-port",
+        "0",
+        "--rmi-session-port",
+        "0",
+        "--snpx-port",
+        "0",
+        "--stream-motion-port",
+        "0",
+    ),
     *("--tracker-port", "0", "--truth-port", "0"),
 ]
 
@@ -52,7 +61,7 @@ def _run(*args: str, timeout: float = 120) -> subprocess.CompletedProcess[str]:
 @pytest.mark.parametrize("mode", ["pr", "dpm"])
 def test_a_cycle_over_the_wire_converges_onto_the_true_pose(mode: str) -> None:
     with served("--robot", "lrmate200ic", "--seed", "4") as ports:
-        assert set(ports) == {"rmi", "rmi_session", "snpx", "tracker", "truth"}
+        assert set(ports) == {"rmi", "rmi_session", "snpx", "stream_motion", "tracker", "truth"}
         assert all(0 < p < 65536 for p in ports.values())
         dpm = ["--dpm", f"snpx://127.0.0.1:{ports['snpx']}"] if mode == "dpm" else []
         run = _run(

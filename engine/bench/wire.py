@@ -33,7 +33,16 @@ ALGORITHM = "best"
 CONCURRENT = 2  # trials at once: each is paced by the wall clock, not the CPU
 SERVE_TIMEOUT = 60.0  # [s] for a served cell to print its ports
 FREE_PORTS = [
-    *("--rmi-port", "0", "--rmi-session-port", "0", "--snpx-port", "0"),
+    *(
+        "--rmi-port",
+        "0",
+        "--rmi-session-port",
+        "0",
+        "--snpx-port",
+        "0",
+        "--stream-motion-port",
+        "0",
+    ),
     *("--tracker-port", "0", "--truth-port", "0"),
 ]
 

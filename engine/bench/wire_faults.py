@@ -95,7 +95,7 @@ class _Served:
     @classmethod
     def start(cls, exp: Experiment) -> _Served:
         session = FaultProxy(("127.0.0.1", 1))  # its target set once the server has a port
-        server = CellServer(exp.cell, ports=Ports(0, 0, 0, 0, 0), advertise=session.port)
+        server = CellServer(exp.cell, ports=Ports(0, 0, 0, 0, 0, 0), advertise=session.port)
         session.target = ("127.0.0.1", server.rmi.session_port)
         return cls(
             server,

@@ -239,8 +239,8 @@ def add_link_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--dpm",
-        metavar="snpx://HOST[:PORT]",
-        help="the controller's SNPX, for the DPM mode (default port 60008)",
+        metavar="snpx://HOST[:PORT] | stream-motion://HOST[:PORT]",
+        help="for the DPM mode: the controller's SNPX (port 60008) or Stream Motion (60015)",
     )
     parser.add_argument("--tracker", metavar="tcp://HOST:PORT", help="the tracker's frames")
     parser.add_argument(
@@ -254,7 +254,12 @@ def _serve(args: argparse.Namespace) -> None:
     if args.rmi_port == args.rmi_session_port and args.rmi_port != 0:
         raise InputError("--rmi-port and --rmi-session-port must differ")
     ports = Ports(
-        args.rmi_port, args.rmi_session_port, args.snpx_port, args.tracker_port, args.truth_port
+        args.rmi_port,
+        args.rmi_session_port,
+        args.snpx_port,
+        args.stream_motion_port,
+        args.tracker_port,
+        args.truth_port,
     )
     try:
         status = serve(args.robot, args.seed, args.host, ports, robot_seed=args.robot_seed)
@@ -359,6 +364,7 @@ def build_parser(argv: Sequence[str] = ()) -> argparse.ArgumentParser:
         ("rmi-port", 16001, "RMI connect port"),
         ("rmi-session-port", 16002, "RMI session port"),
         ("snpx-port", 60008, "SNPX (the HMI device)"),
+        ("stream-motion-port", 60015, "Stream Motion (UDP)"),
         ("tracker-port", 29000, "tracker frames"),
         ("truth-port", 29001, "the simulation's truth"),
     ):

@@ -153,6 +153,10 @@ class SimController:
         self.numeric_registers: dict[int, float] = {}  # R[i], read and written by the PC
         # $MCR.$GENOVERRIDE [%]: scales the speeds of the motions the PC commands over RMI.
         self.override = 100
+        # Stream Motion (J519): STREAM_MOTN waits at IBGN start (called over RMI), and the
+        # joint command comes from the PC's packets while `streaming`.
+        self.stream_program = False
+        self.streaming = False
         self.dpm = DpmChannel(spec.dpm)
         self.alarm: ControllerAlarm | None = None
         self._path: LinearPath | JointPath | None = None
@@ -298,6 +302,7 @@ class SimController:
         self.q_cmd = self.q_servo.copy()  # servo stop: hold where the motors are
         self.dpm.disable()
         self._tp_tracking = False  # the TP program is aborted with the alarm
+        self.streaming = self.stream_program = False  # and STREAM_MOTN with it
         self.do[self.spec.io.do_ready] = False
         self._base_B_T = self._tool_in_world(self.q_cmd)
         raise self.alarm
@@ -307,6 +312,8 @@ class SimController:
             raise ControllerAlarm(self.alarm.code, f"{self.alarm.message} (reset the alarm first)")
         if self._path is not None:
             raise RobotError("a motion is already in progress")
+        if self.streaming:
+            raise RobotError("Stream Motion commands the arm: end the stream first")
 
     def _beyond_limits(self, j: list[float]) -> int | None:
         """The first FANUC axis (0-based) of joint angles ``j`` [rad] outside its limits (the
@@ -449,6 +456,32 @@ class SimController:
             )
         self.move_linear(pr.T_U_T, speed)
 
+    # -- Stream Motion (J519) ----------------------------------------------------------
+
+    def stream_begin(self) -> None:
+        """STREAM_MOTN past IBGN start: from now on the PC's packets command the joints."""
+        self._check_ready()
+        if not self.stream_program:
+            raise RobotError("Stream Motion refused: STREAM_MOTN is not waiting at IBGN start")
+        if self.dpm.enabled:
+            raise RobotError("Stream Motion refused: DPM tracking is active")
+        self.streaming = True
+
+    def stream_to(self, q_urdf: NDArray[np.float64]) -> None:
+        """One interpolation period's command, URDF joint values [rad]: the servos follow
+        it (MOTN-017 beyond a joint's limits)."""
+        if not self.streaming:
+            raise RobotError("no Stream Motion session commands the arm")
+        q = self.arm.check_q(q_urdf)
+        self._check_limits(q)
+        self.q_cmd = q.copy()
+        self._servo_busy = True
+
+    def stream_end(self) -> None:
+        """IBGN end: the stream stops commanding the arm, which stays where it was sent."""
+        self.streaming = self.stream_program = False
+        self._base_B_T = self._tool_in_world(self.q_cmd)
+
     def estop(self) -> None:
         """Emergency stop: motion stops at once, SRVO-001."""
         with contextlib.suppress(ControllerAlarm):
@@ -470,6 +503,7 @@ class SimController:
         self.q_cmd = self.q_servo.copy()
         self.dpm.disable()
         self._tp_tracking = False
+        self.streaming = self.stream_program = False
         self.do[self.spec.io.do_ready] = False
         self._base_B_T = self._tool_in_world(self.q_cmd)
 

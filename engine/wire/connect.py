@@ -1,7 +1,8 @@
 """Pointing the engine at a cell over the network: addresses, and the links they open.
 
 An address is a URL: ``rmi://HOST[:PORT]`` for the controller's RMI (port 16001 by default),
-``snpx://HOST[:PORT]`` for its SNPX (60008), which the DPM mode needs besides RMI,
+``snpx://HOST[:PORT]`` for its SNPX (60008) or ``stream-motion://HOST[:PORT]`` for Stream
+Motion (UDP 60015), one of which the DPM mode needs besides RMI,
 ``tcp://HOST:PORT`` for the tracker's stream and for a simulated cell's truth port. What the
 PC must know of the cell itself (its arm, tracker placement, user frame, target models, the
 cycles' presets) is the cell file's, as for a run in process.
@@ -19,9 +20,10 @@ from engine.cell.description import CellSpec
 from engine.errors import InputError, RobotError
 from engine.robot.model import ArmModel
 from engine.sim.experiment import CellRun
-from engine.wire import rmi_protocol, snpx_protocol
+from engine.wire import rmi_protocol, snpx_protocol, stmo_protocol
 from engine.wire.fanuc_link import FanucLink
 from engine.wire.rmi_link import RmiLink
+from engine.wire.stmo_link import StreamMotionLink
 from engine.wire.tracker_stream import TcpTrackerStream
 from engine.wire.truth import TruthStream
 
@@ -83,7 +85,11 @@ def open_run(
     rmi = endpoint(controller, "--controller", {"rmi": rmi_protocol.CONNECT_PORT})
     frames = endpoint(tracker, "--tracker", {"tcp": None})
     real = None if truth is None else endpoint(truth, "--truth", {"tcp": None})
-    snpx = None if dpm is None else endpoint(dpm, "--dpm", {"snpx": snpx_protocol.PORT})
+    schemes: dict[str, int | None] = {
+        "snpx": snpx_protocol.PORT,
+        "stream-motion": stmo_protocol.PORT,
+    }
+    snpx = None if dpm is None else endpoint(dpm, "--dpm", schemes)
     if mode == "dpm" and snpx is None:
         raise InputError(
             "the DPM mode over the network needs the controller's SNPX for its offsets and "
@@ -95,6 +101,17 @@ def open_run(
         link: RmiLink
         if snpx is None:
             link = RmiLink(rmi.host, rmi.port, arm=arm, timeout=TIMEOUT)
+        elif snpx.scheme == "stream-motion":
+            link = StreamMotionLink(
+                rmi.host,
+                rmi.port,
+                snpx.host,
+                snpx.port,
+                arm=arm,
+                io=spec.controller.io,
+                dpm=spec.controller.dpm,
+                timeout=TIMEOUT,
+            )
         else:
             link = FanucLink(
                 rmi.host,
@@ -110,6 +127,9 @@ def open_run(
         if isinstance(link, FanucLink):
             assert snpx is not None
             _named("--dpm", snpx, link.snpx.connect)
+        elif isinstance(link, StreamMotionLink):
+            assert snpx is not None
+            _named("--dpm", snpx, link.connect_stream)
         stream = _named("--tracker", frames, lambda: _tracker(spec, frames))
         closers.append(stream.close)
         source = None

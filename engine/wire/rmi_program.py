@@ -13,7 +13,8 @@ the peer's thread once an interpolation period.
 What the simulator does not do, and says so by an error ID rather than pretending: CR
 termination (it needs the Advanced Constant Path option), speeds given as a time
 (``Time``/``mSec``), motion modifiers (offset PRs, ACC, wrist joint, LCB), circular and
-spline motion, payload schedules and ``FRC_Call``. A CNT motion is answered as RMI-MAN says
+spline motion, payload schedules and ``FRC_Call`` of any program but ``STREAM_MOTN`` (Stream
+Motion's, which runs until its stream ends). A CNT motion is answered as RMI-MAN says
 (only once the next motion has arrived, or at once with ``NoBlend``), but the simulated
 planner stops at its point (no blending).
 """
@@ -81,14 +82,14 @@ class Instruction:
 LINEAR = ("FRC_LinearMotion", "FRC_LinearRelative", "FRC_LinearMotionJRep")
 JOINT = ("FRC_JointMotion", "FRC_JointRelative", "FRC_JointMotionJRep", "FRC_JointRelativeJRep")
 MOTIONS = (*LINEAR, "FRC_LinearRelativeJRep", *JOINT)
-OTHERS = ("FRC_WaitTime", "FRC_WaitDIN", "FRC_SetUFrame", "FRC_SetUTool")
+OTHERS = ("FRC_WaitTime", "FRC_WaitDIN", "FRC_SetUFrame", "FRC_SetUTool", "FRC_Call")
+STREAM_PROGRAM = "STREAM_MOTN"  # the one program this controller can call: Stream Motion's
 NOT_SIMULATED = (
     "FRC_CircularMotion",
     "FRC_CircularRelative",
     "FRC_SplineMotion",
     "FRC_SplineMotionJRep",
     "FRC_SetPayLoad",
-    "FRC_Call",
 )
 
 
@@ -232,6 +233,8 @@ class RmiProgram:
             return not self.ctl.moving
         if ins.name == "FRC_WaitTime":
             return now >= ins.t_end
+        if ins.name == "FRC_Call":
+            return not self.ctl.stream_program  # answered once the called program ends
         if ins.name == "FRC_WaitDIN":
             port = int(ins.packet["PortNumber"])
             return self.ctl.di.get(port, False) == (ins.packet["PortValue"] == "ON")
@@ -261,6 +264,9 @@ def check_instruction(ins: Instruction, ctl: SimController) -> None:
         p.integer(packet, "FrameNumber", 0, 9, p.INVALID_UFRAME)
     elif name == "FRC_SetUTool":
         p.integer(packet, "ToolNumber", 0, 10, p.INVALID_UTOOL)
+    elif name == "FRC_Call":
+        if packet.get("ProgramName") != STREAM_PROGRAM:
+            raise PacketError(p.INVALID_PROGRAM, f"only {STREAM_PROGRAM} can be called here")
     else:
         _check_motion(packet, name, ctl)
 
@@ -304,6 +310,8 @@ def start_instruction(ins: Instruction, ctl: SimController, now: float, override
         _select(ctl, int(packet["FrameNumber"]), ctl.utool)
     elif name == "FRC_SetUTool":
         _select(ctl, ctl.uframe, int(packet["ToolNumber"]))
+    elif name == "FRC_Call":
+        ctl.stream_program = True  # STREAM_MOTN waits at IBGN start for the PC's stream
     elif ins.motion:
         _start_motion(ins, ctl, override)
 

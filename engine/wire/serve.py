@@ -1,7 +1,8 @@
 """``dpc sim serve``: the simulated cell as a network peer, on the ports a real cell uses.
 
 `CellServer` runs a `SimCell` in real time (`CellPeer`) and serves it: the controller's RMI
-and SNPX (a *HOLD on SNPX pauses RMI_MOVE too, as on a controller), the tracker's frames
+SNPX (a *HOLD on SNPX pauses RMI_MOVE too, as on a controller) and Stream Motion, the
+tracker's frames
 (`engine.wire.tracker_format`) and the truth port (simulation only, `engine.wire.truth`).
 `serve` is the command: it prints one JSON line naming the ports once every one listens, and
 stops cleanly on SIGTERM or SIGINT.
@@ -20,10 +21,11 @@ from types import FrameType
 from engine.sim.cell import SimCell
 from engine.sim.truth_source import TruthSample
 from engine.tracker.frame import TrackerFrame
-from engine.wire import rmi_protocol, snpx_protocol
+from engine.wire import rmi_protocol, snpx_protocol, stmo_protocol
 from engine.wire.peer import CellPeer
 from engine.wire.rmi_server import RmiServer
 from engine.wire.snpx_server import SnpxServer
+from engine.wire.stmo_server import StmoServer
 from engine.wire.tracker_server import BroadcastServer, TrackerServer
 from engine.wire.truth import encode_truth
 
@@ -37,6 +39,7 @@ class Ports:
     rmi: int = rmi_protocol.CONNECT_PORT
     rmi_session: int = rmi_protocol.SESSION_PORT
     snpx: int = snpx_protocol.PORT
+    stream_motion: int = stmo_protocol.PORT
     tracker: int = TRACKER_PORT
     truth: int = TRUTH_PORT
 
@@ -59,7 +62,7 @@ class CellServer:
         self.cell = cell
         self.peer = CellPeer(cell)
         self.host = host
-        self._servers: list[RmiServer | SnpxServer | BroadcastServer] = []
+        self._servers: list[RmiServer | SnpxServer | StmoServer | BroadcastServer] = []
         try:
             self._controller(ports, advertise)
             self.tracker: BroadcastServer[TrackerFrame] = TrackerServer(host, ports.tracker)
@@ -87,14 +90,16 @@ class CellServer:
             running=lambda: (program.running, program.paused),
         )
         self._servers.append(self.snpx)
+        self.stmo = StmoServer(self.peer, self.host, ports.stream_motion, history=program.errors)
+        self._servers.append(self.stmo)
 
     def restart_controller(self, down: float) -> None:
         """The controller's servers closed and, ``down`` seconds later, opened again on the
         same ports (its interface tasks restarted: RMI_MOVE is gone, SNPX tables cleared);
         the arm and the tracker go on."""
-        ports = Ports(self.rmi.port, self.rmi.session_port, self.snpx.port, 0, 0)
+        ports = Ports(self.rmi.port, self.rmi.session_port, self.snpx.port, self.stmo.port, 0, 0)
         advertise = self.rmi.advertise
-        for server in (self.rmi, self.snpx):
+        for server in (self.rmi, self.snpx, self.stmo):
             server.close()
             self._servers.remove(server)
         with self.peer.lock:
@@ -115,6 +120,7 @@ class CellServer:
             "rmi": self.rmi.port,
             "rmi_session": self.rmi.session_port,
             "snpx": self.snpx.port,
+            "stream_motion": self.stmo.port,
             "tracker": self.tracker.port,
             "truth": self.truth.port,
         }
