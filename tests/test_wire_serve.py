@@ -58,15 +58,16 @@ def _run(*args: str, timeout: float = 120) -> subprocess.CompletedProcess[str]:
     )
 
 
-@pytest.mark.parametrize("mode", ["pr", "dpm"])
-def test_a_cycle_over_the_wire_converges_onto_the_true_pose(mode: str) -> None:
+@pytest.mark.parametrize("link", ["rmi", "snpx", "stream-motion"])
+def test_a_cycle_over_the_wire_converges_onto_the_true_pose(link: str) -> None:
     with served("--robot", "lrmate200ic", "--seed", "4") as ports:
         assert set(ports) == {"rmi", "rmi_session", "snpx", "stream_motion", "tracker", "truth"}
         assert all(0 < p < 65536 for p in ports.values())
-        dpm = ["--dpm", f"snpx://127.0.0.1:{ports['snpx']}"] if mode == "dpm" else []
+        port = ports["stream_motion" if link == "stream-motion" else "snpx"]
+        dpm = [] if link == "rmi" else ["--dpm", f"{link}://127.0.0.1:{port}"]
         run = _run(
             "--mode",
-            mode,
+            "pr" if link == "rmi" else "dpm",
             *dpm,
             "--controller",
             f"rmi://127.0.0.1:{ports['rmi']}",

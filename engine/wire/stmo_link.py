@@ -241,7 +241,7 @@ class _Streamer:
         self._points: deque[NDArray[np.float64]] = deque()
         self._hold = q.copy()
         self._lock = threading.Lock()
-        self._after_last = 0  # statuses since the last point was sent
+        self._after_last = start_move + 1  # statuses since the last point was sent (none yet)
         self._finish = False
         self.finished = False
         self.ready = False
