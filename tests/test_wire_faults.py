@@ -71,10 +71,18 @@ def test_the_proxy_delays_stalls_and_resets_in_order() -> None:
 
 
 @pytest.mark.parametrize(
-    ("fault", "mode"), [("reset", "pr"), ("restart", "dpm"), ("alarm", "pr"), ("stall", "dpm")]
+    ("fault", "via"),
+    [
+        ("reset", "rmi"),
+        ("restart", "snpx"),
+        ("alarm", "rmi"),
+        ("stall", "snpx"),
+        ("stall", "stream-motion"),
+        ("late", "stream-motion"),
+    ],
 )
-def test_a_cycle_over_the_wire_ends_by_name_and_safe_under_a_wire_fault(fault, mode) -> None:
-    out = wire_fault_trial(fault, "lrmate200ic", mode, seed=2)
+def test_a_cycle_over_the_wire_ends_by_name_and_safe_under_a_wire_fault(fault, via) -> None:
+    out = wire_fault_trial(fault, "lrmate200ic", via, seed=2)
     assert "traceback" not in out and not out.get("hang"), out
     assert out["false_pass"] is False and out["recorded"] is True
     assert out["at_rest"] and out["dpm_off"], out

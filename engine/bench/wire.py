@@ -4,10 +4,11 @@ with the same trials in process.
 Each trial is the in-process bench's (`engine.bench.dpc`): the robot, the noise and the
 stops drawn from its seed, an initial error of the paper's size. Over the wire, the cell is
 a ``dpc sim serve`` process of its own on free loopback ports, and the run reaches it through
-RMI (PR mode) or RMI and SNPX (DPM mode), the tracker's stream and the truth port, in real
-time. The in-process run of the same seeds is the reference: success (converged and the
-true final error inside the tolerance) and the median time to tolerance of each transport,
-their ratio, and the round trips of RMI's commands and SNPX's requests (p50, p99).
+RMI (PR mode) or RMI and SNPX or Stream Motion (DPM mode), the tracker's stream and the truth
+port, in real time. The in-process run of the same seeds is the reference: success
+(converged and the true final error inside the tolerance) and the median time to tolerance
+of each transport, their ratio, and the round trips of RMI's commands and SNPX's requests
+(p50, p99).
 """
 
 from __future__ import annotations
@@ -28,7 +29,7 @@ from engine.wire.connect import open_run
 from engine.wire.fanuc_link import FanucLink
 from engine.wire.rmi_link import RmiLink
 
-MODES = ("dpm", "pr")
+LINKS = ("snpx", "stream-motion", "rmi")  # DPM by SNPX or Stream Motion, PR by RMI
 ALGORITHM = "best"
 CONCURRENT = 2  # trials at once: each is paced by the wall clock, not the CPU
 SERVE_TIMEOUT = 60.0  # [s] for a served cell to print its ports
@@ -61,8 +62,10 @@ def _serve(robot: str, k: int) -> tuple[subprocess.Popen[str], dict[str, int]]:
     return proc, json.loads(line)
 
 
-def _wire_trial(robot: str, mode: str, k: int) -> dict:
-    """One trial over the wire: its success, time to tolerance and round trips."""
+def _wire_trial(robot: str, via: str, k: int) -> dict:
+    """One trial over the wire (``via`` one of `LINKS`): its success, time to tolerance and
+    round trips."""
+    mode = "pr" if via == "rmi" else "dpm"
     spec = load_cell(robot)
     e0 = check_initial_error(spec, initial_error(ROBOTS[robot], np.random.default_rng([k, 17])))
     settings, facts = resolved_settings(spec, mode, ALGORITHM, None)
@@ -72,7 +75,7 @@ def _wire_trial(robot: str, mode: str, k: int) -> dict:
         run = open_run(
             spec,
             controller=f"rmi://{at}:{ports['rmi']}",
-            dpm=f"snpx://{at}:{ports['snpx']}" if mode == "dpm" else None,
+            dpm=None if via == "rmi" else f"{via}://{at}:{ports[via.replace('-', '_')]}",
             tracker=f"tcp://{at}:{ports['tracker']}",
             truth=f"tcp://{at}:{ports['truth']}",
             mode=mode,
@@ -137,10 +140,11 @@ def _percentiles_ms(samples: list[float]) -> dict | None:
 
 def bench_wire(trials: int, *, robots: tuple[str, ...] = tuple(ROBOTS)) -> dict:
     rows = []
-    for robot, mode in product(robots, MODES):
+    for robot, via in product(robots, LINKS):
+        mode = "pr" if via == "rmi" else "dpm"
         t0 = time.perf_counter()
         with ThreadPoolExecutor(CONCURRENT) as pool:
-            wire = list(pool.map(_wire_trial, [robot] * trials, [mode] * trials, range(trials)))
+            wire = list(pool.map(_wire_trial, [robot] * trials, [via] * trials, range(trials)))
         wall = time.perf_counter() - t0
         local = [_in_process(robot, mode, k) for k in range(trials)]
         w, p = _summary(wire), _summary(local)
@@ -153,6 +157,7 @@ def bench_wire(trials: int, *, robots: tuple[str, ...] = tuple(ROBOTS)) -> dict:
             {
                 "robot": robot,
                 "mode": mode,
+                "link": via,
                 "algorithm": ALGORITHM,
                 "trials": trials,
                 "wire": w,

@@ -4,8 +4,8 @@ simulated cell served on loopback, measured with the cell's ground truth.
 Each trial sets the cell up as the in-process suite does (taught, moved away by an initial
 error of the paper's size, at full speed), then serves it in real time (`CellServer`) behind
 a `FaultProxy` on each of the controller's connections and on the tracker's, and runs the
-best cycle over RMI (PR mode) or RMI and SNPX (DPM mode). A fault is injected at a seeded
-instant in the cycle's first second:
+best cycle over RMI (PR mode), or RMI and SNPX or Stream Motion (DPM mode). A fault is
+injected at a seeded instant in the cycle's first 0.6 s:
 
 ==================  ==========================================================================
 ``none``            nothing (the baseline)
@@ -40,12 +40,13 @@ import numpy as np
 from engine.bench.dpc import ROBOTS, TOLERANCE, initial_error
 from engine.dpc.records import TO_MM_DEG, write_run
 from engine.errors import InputError
-from engine.faults.wire_proxy import FaultProxy
+from engine.faults.wire_proxy import FaultProxy, UdpFaultProxy
 from engine.sim.experiment import CellRun, Experiment, resolved_settings
 from engine.sim.truth_source import CellTruth, TruthSample
 from engine.wire.fanuc_link import FanucLink
 from engine.wire.rmi_link import RmiLink
 from engine.wire.serve import CellServer, Ports
+from engine.wire.stmo_link import StreamMotionLink
 from engine.wire.tracker_stream import TcpTrackerStream
 
 WIRE_FAULTS = (
@@ -58,7 +59,9 @@ WIRE_FAULTS = (
     "tracker_reset",
     "alarm",
 )
-MODES = ("dpm", "pr")
+# The links a cycle runs over: DPM's offsets by SNPX or streamed by Stream Motion, or the PR
+# mode over RMI alone (RMI carries everything but the offsets in all three).
+LINKS = ("snpx", "stream-motion", "rmi")
 ALGORITHM = "best"
 SETTLE = 5.0  # [s] the cell runs on after the end before its state is read
 HANG = 30.0  # [s] past the cycle's own timeout, on the wall clock: a hang
@@ -90,6 +93,7 @@ class _Served:
     rmi: FaultProxy
     session: FaultProxy
     snpx: FaultProxy
+    stream: UdpFaultProxy
     tracker: FaultProxy
 
     @classmethod
@@ -102,6 +106,7 @@ class _Served:
             FaultProxy(("127.0.0.1", server.rmi.port)),
             session,
             FaultProxy(("127.0.0.1", server.snpx.port)),
+            UdpFaultProxy(("127.0.0.1", server.stmo.port)),
             FaultProxy(("127.0.0.1", server.tracker.port)),
         )
 
@@ -112,6 +117,7 @@ class _Served:
     def close(self) -> None:
         for proxy in (*self.controller, self.tracker):
             proxy.close()
+        self.stream.close()
         self.server.close()
 
 
@@ -124,17 +130,20 @@ def _inject(fault: str, served: _Served, rng: np.random.Generator) -> None:
         served.server.restart_controller(1.0)
         served.session.target = ("127.0.0.1", served.server.rmi.session_port)
     elif fault in ("late", "tracker_late"):
-        proxies = served.controller if fault == "late" else (served.tracker,)
+        late: list[FaultProxy | UdpFaultProxy] = (
+            [*served.controller, served.stream] if fault == "late" else [served.tracker]
+        )
         delay = float(rng.uniform(0.05, 0.3) if fault == "late" else rng.uniform(0.1, 0.5))
-        for proxy in proxies:
-            proxy.delay = delay
+        for each in late:
+            each.delay = delay
         time.sleep(2.0)
-        for proxy in proxies:
-            proxy.delay = 0.0
+        for each in late:
+            each.delay = 0.0
     elif fault == "stall":
         seconds = float(rng.uniform(0.5, 3.0))
         for proxy in served.controller:
             proxy.stall(seconds)
+        served.stream.drop(seconds)  # UDP: lost, not late
     elif fault == "tracker_reset":
         served.tracker.reset()
     elif fault == "alarm":
@@ -142,24 +151,21 @@ def _inject(fault: str, served: _Served, rng: np.random.Generator) -> None:
             served.server.cell.controller.estop()
 
 
-def _links(exp: Experiment, served: _Served, mode: str) -> CellRun:
+def _links(exp: Experiment, served: _Served, via: str) -> CellRun:
     spec = exp.spec
     at = "127.0.0.1"
+    arm, io = exp.cell.nominal, spec.controller.io
     link: RmiLink
-    if mode == "dpm":
-        link = FanucLink(
-            at,
-            served.rmi.port,
-            at,
-            served.snpx.port,
-            arm=exp.cell.nominal,
-            io=spec.controller.io,
-            timeout=TIMEOUT,
-        )
-        link.connect()
+    if via == "snpx":
+        link = FanucLink(at, served.rmi.port, at, served.snpx.port, arm=arm, io=io, timeout=TIMEOUT)
+    elif via == "stream-motion":
+        link = StreamMotionLink(
+            at, served.rmi.port, at, served.stream.port, arm=arm, io=io,
+            dpm=spec.controller.dpm, timeout=TIMEOUT,
+        )  # fmt: skip
     else:
-        link = RmiLink(at, served.rmi.port, arm=exp.cell.nominal, timeout=TIMEOUT)
-        link.connect()
+        link = RmiLink(at, served.rmi.port, arm=arm, timeout=TIMEOUT)
+    link.connect()
     stream = TcpTrackerStream(
         at, served.tracker.port, rate=spec.tracker.rate, latency=spec.tracker.latency
     )
@@ -169,8 +175,9 @@ def _links(exp: Experiment, served: _Served, mode: str) -> CellRun:
     return run
 
 
-def wire_fault_trial(fault: str, robot: str, mode: str, seed: int) -> dict:
-    """One run of the wire's suite (see the module)."""
+def wire_fault_trial(fault: str, robot: str, via: str, seed: int) -> dict:
+    """One run of the wire's suite over ``via`` (one of `LINKS`; see the module)."""
+    mode = "pr" if via == "rmi" else "dpm"
     rng = np.random.default_rng([seed, 29, WIRE_FAULTS.index(fault)])
     exp = Experiment(robot, seed=seed, robot_seed=1000 + seed)
     e0 = initial_error(ROBOTS[robot], np.random.default_rng([seed, 17]))
@@ -178,9 +185,9 @@ def wire_fault_trial(fault: str, robot: str, mode: str, seed: int) -> dict:
     exp.teach()
     exp.move_away(e0)
     served = _Served.start(exp)
-    out: dict = {"fault": fault, "robot": robot, "mode": mode, "seed": seed}
+    out: dict = {"fault": fault, "robot": robot, "link": via, "seed": seed}
     try:
-        run = _links(exp, served, mode)
+        run = _links(exp, served, via)
         box: dict = {}
 
         def cycle() -> None:
@@ -249,26 +256,26 @@ def bench_wire_faults(
     trials: int,
     *,
     robots: tuple[str, ...] = tuple(ROBOTS),
-    modes: tuple[str, ...] = MODES,
+    links: tuple[str, ...] = LINKS,
     faults: tuple[str, ...] = WIRE_FAULTS,
 ) -> dict:
-    """The suite: ``trials`` runs of each fault class on each robot and mode (see the
+    """The suite: ``trials`` runs of each fault class on each robot and link (see the
     module); ``met`` when no run passed falsely, raised, hung, left the arm moving or DPM
     tracking on, or went unrecorded."""
     unknown = [f for f in faults if f not in WIRE_FAULTS]
     if unknown:
         raise InputError(f"wire fault {unknown[0]!r} unknown; allowed: {', '.join(WIRE_FAULTS)}")
-    cases = [(f, r, m, k) for f, r, m in product(faults, robots, modes) for k in range(trials)]
+    cases = [(f, r, v, k) for f, r, v in product(faults, robots, links) for k in range(trials)]
     t0 = time.perf_counter()
     with ThreadPoolExecutor(CONCURRENT) as pool:
         runs = list(pool.map(lambda c: wire_fault_trial(*c), cases))
     rows: list[dict] = []
-    for f, m in product(faults, modes):
-        mine = [r for r in runs if r["fault"] == f and r["mode"] == m]
+    for f, v in product(faults, links):
+        mine = [r for r in runs if r["fault"] == f and r["link"] == v]
         rows.append(
             {
                 "fault": f,
-                "mode": m,
+                "link": v,
                 "runs": len(mine),
                 "converged": sum(bool(r.get("converged")) for r in mine),
                 "false_passes": sum(bool(r.get("false_pass")) for r in mine),

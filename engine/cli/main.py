@@ -178,7 +178,6 @@ def _bench(args: argparse.Namespace) -> dict:
         return bench_wire_faults(
             args.trials or WIRE_FAULT_TRIALS,
             robots=(args.robot,) if args.robot else ("lrmate200ic", "m20ia"),
-            modes=(args.mode,) if args.mode else ("dpm", "pr"),
             faults=(args.fault,) if args.fault else WIRE_FAULTS,
         )
     if args.item == "faults":

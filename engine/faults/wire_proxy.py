@@ -10,6 +10,7 @@ the order of the bytes never changes and a faulty proxy never reorders what TCP 
 from __future__ import annotations
 
 import contextlib
+import queue
 import socket
 import struct
 import threading
@@ -92,3 +93,69 @@ class FaultProxy:
             for s in (src, dst):
                 with contextlib.suppress(OSError):
                     s.shutdown(socket.SHUT_RDWR)
+
+
+class UdpFaultProxy:
+    """UDP ``host:port`` (0: free) relayed to ``target`` and back to the last client heard:
+    each datagram released ``delay`` seconds after it came (late, in order, none lost), or
+    dropped during a `drop` window (lost, as UDP loses them)."""
+
+    def __init__(self, target: tuple[str, int], host: str = "127.0.0.1", port: int = 0) -> None:
+        self.target = target
+        self.delay = 0.0
+        self._drop_until = 0.0
+        self._front = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self._front.bind((host, port))
+        self._back = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self._back.bind((host, 0))
+        self._client: tuple[str, int] | None = None
+        self._stop = threading.Event()
+        self._due: queue.Queue[tuple[float, bytes, bool]] = queue.Queue()
+        for src, upstream in ((self._front, True), (self._back, False)):
+            src.settimeout(ACCEPT_POLL)
+            threading.Thread(target=self._receive, args=(src, upstream), daemon=True).start()
+        threading.Thread(target=self._release, daemon=True).start()
+
+    @property
+    def port(self) -> int:
+        return int(self._front.getsockname()[1])
+
+    def drop(self, seconds: float) -> None:
+        """Every datagram either way is lost for ``seconds`` from now."""
+        self._drop_until = time.monotonic() + seconds
+
+    def close(self) -> None:
+        self._stop.set()
+        self._front.close()
+        self._back.close()
+
+    def _receive(self, src: socket.socket, upstream: bool) -> None:
+        while not self._stop.is_set():
+            try:
+                data, addr = src.recvfrom(65536)
+            except TimeoutError:
+                continue
+            except OSError:
+                return
+            now = time.monotonic()
+            if now < self._drop_until:
+                continue
+            if upstream:
+                self._client = addr
+            self._due.put((now + self.delay, data, upstream))
+
+    def _release(self) -> None:
+        while not self._stop.is_set():
+            try:
+                due, data, upstream = self._due.get(timeout=ACCEPT_POLL)
+            except queue.Empty:
+                continue
+            if (wait := due - time.monotonic()) > 0:
+                time.sleep(wait)
+            try:
+                if upstream:
+                    self._back.sendto(data, self.target)
+                elif self._client is not None:
+                    self._front.sendto(data, self._client)
+            except OSError:
+                return
