@@ -17,8 +17,8 @@ from engine import SimCell, SimRobotLink, SimTrackerStream
 from engine.dpc.cycles import CellFacts, run_cycle
 from engine.dpc.error import teach
 from engine.dpc.loop import wait_motion
-from engine.dpc.settings import DEFAULT_ALGORITHM
-from engine.sim.experiment import displaced, preset
+from engine.dpc.settings import DEFAULT_ALGORITHM, preset
+from engine.sim.experiment import displaced
 
 MM, DEG = 1e-3, np.pi / 180
 

@@ -19,7 +19,8 @@ import numpy as np
 from engine.bench.dpc import ROBOTS, TOLERANCE, initial_error
 from engine.cell.description import load_cell
 from engine.control import PidGains
-from engine.sim.experiment import preset, run_experiment
+from engine.dpc.settings import preset
+from engine.sim.experiment import run_experiment
 
 
 def main(

@@ -232,7 +232,7 @@ def test_a_desired_pose_out_of_reach_is_refused_before_anything_moves(
     mode: str, algorithm: str
 ) -> None:
     from engine.dpc.cycles import CellFacts, run_cycle
-    from engine.sim.experiment import preset
+    from engine.dpc.settings import preset
 
     cell = SimCell("lrmate200ic", seed=0)
     link, stream = SimRobotLink(cell), SimTrackerStream(cell)
@@ -305,8 +305,9 @@ def test_a_cube_nudged_below_one_frames_noise_is_found_out() -> None:
     # the old pose; the cycle's frames depart from it, the cycle averages afresh, and ends
     # with the true tool inside the tolerance of the nudged cube.
     from engine.dpc.cycles import CellFacts, run_cycle
+    from engine.dpc.settings import preset
     from engine.geometry import exp_so3, invert_transform, make_transform, pose_error
-    from engine.sim.experiment import displaced, preset, workpiece_centroid
+    from engine.sim.experiment import displaced, workpiece_centroid
 
     cell = SimCell("lrmate200ic", seed=1)
     link, stream = SimRobotLink(cell), SimTrackerStream(cell)
@@ -329,7 +330,7 @@ def test_a_cube_nudged_below_one_frames_noise_is_found_out() -> None:
 
 def test_the_stepwise_cycle_refuses_a_pose_taught_over_too_few_frames() -> None:
     from engine.dpc.cycles import CellFacts, run_cycle
-    from engine.sim.experiment import preset
+    from engine.dpc.settings import preset
 
     cell = SimCell("lrmate200ic", seed=0)
     link, stream = SimRobotLink(cell), SimTrackerStream(cell)
@@ -346,7 +347,7 @@ def test_a_cycle_holds_while_the_workpiece_is_hidden_and_resumes(algorithm: str)
     # Someone walks between the tracker and the cube for a second, early in the cycle: no
     # correction is sent on the frames without it, and the cycle carries on once it is back.
     from engine.dpc.cycles import CellFacts, run_cycle
-    from engine.sim.experiment import preset
+    from engine.dpc.settings import preset
 
     cell, link, _stream, taught, R_C_U = _away_from_taught(6)
     here, away = cell.T_B_W.copy(), cell.T_B_W @ pose_from_xyzwpr_mmdeg([0, 0, -3000, 0, 0, 0])
@@ -386,8 +387,8 @@ def test_the_stepwise_cycle_holds_a_dwell() -> None:
 
     e0 = initial_error(ROBOTS["lrmate200ic"], np.random.default_rng([0, 17]))
     base = run_experiment("lrmate200ic", algorithm="best", initial_error_mmdeg=e0, seed=0)
+    from engine.dpc.settings import preset
     from engine.sim.cell import SimCell as _Cell
-    from engine.sim.experiment import preset
 
     settings = replace(preset(_Cell("lrmate200ic").spec, "best", "dpm"), dwell=0.5)
     held = run_experiment(
@@ -439,8 +440,8 @@ def test_a_cycle_whose_corrections_make_it_worse_aborts(algorithm: str) -> None:
     # ends "diverged", or at its envelope (the first error plus 5 mm), whichever comes first,
     # instead of driving the tool away until the timeout.
     from engine.dpc.cycles import CellFacts, run_cycle
+    from engine.dpc.settings import preset
     from engine.geometry import rot_z
-    from engine.sim.experiment import preset
 
     cell, link, stream, taught, R_C_U = _away_from_taught(7, e0_mmdeg=(2, 3, 0, 0, 0, 0))
     wrong = R_C_U @ rot_z(np.pi)
@@ -461,7 +462,7 @@ def test_the_operators_stop_ends_a_cycle_at_the_next_frame(mode: str, algorithm:
     import threading
 
     from engine.dpc.cycles import CellFacts, run_cycle
-    from engine.sim.experiment import preset
+    from engine.dpc.settings import preset
 
     cell, link, stream, taught, R_C_U = _away_from_taught(3, e0_mmdeg=(2, 3, -1, 0.3, 0, 0))
     stop = threading.Event()

@@ -9,10 +9,11 @@ from engine.dpc.cycles import CellFacts
 from engine.dpc.error import TaughtPose, teach
 from engine.dpc.loop import move_pr_and_wait
 from engine.dpc.program import check_program, run_program
+from engine.dpc.settings import preset
 from engine.errors import InputError
 from engine.geometry import pose_from_xyzwpr_mmdeg
 from engine.sim.cell import SimCell
-from engine.sim.experiment import preset, run_cube_test
+from engine.sim.experiment import run_cube_test
 from engine.sim.links import SimRobotLink, SimTrackerStream
 
 

@@ -11,9 +11,10 @@ import pytest
 
 from engine.dpc.cycles import CellFacts, run_cycle
 from engine.dpc.result import CycleResult
+from engine.dpc.settings import preset
 from engine.errors import TrackerTimeout
 from engine.geometry import pose_from_xyzwpr_mmdeg
-from engine.sim.experiment import Experiment, preset
+from engine.sim.experiment import Experiment
 from engine.sim.links import SimRobotLink, SimTrackerStream
 from engine.tracker.frame import TrackerFrame
 

@@ -750,7 +750,8 @@ def test_estop_during_reset_is_applied_to_the_new_cell() -> None:
 def test_an_alarm_in_the_insertion_keeps_the_cycles_result() -> None:
     """The insertion after a converged cycle stopped by an alarm: the report keeps the
     cycle's result and says why the insertion has none."""
-    from engine.sim.experiment import Experiment, preset, resolved_settings
+    from engine.dpc.settings import preset
+    from engine.sim.experiment import Experiment, resolved_settings
     from engine.sim.task import insertion_fit, jog_to_hole
 
     exp = Experiment("lrmate200ic", seed=0)

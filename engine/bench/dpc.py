@@ -25,11 +25,11 @@ from engine.dpc.guards import FrameGuard
 from engine.dpc.moving_estimate import MovingEstimate
 from engine.dpc.rest_estimate import RestEstimate, frames_to_confirm
 from engine.dpc.runner import MODELS
-from engine.dpc.settings import DpcSettings
+from engine.dpc.settings import DpcSettings, preset
 from engine.filters.static_model import StaticModelFilter
 from engine.reproduce.tables import TABLE_1, TABLE_3
 from engine.sim.cell import SimCell
-from engine.sim.experiment import per_correction_limit, preset, run_experiment, workpiece_centroid
+from engine.sim.experiment import per_correction_limit, run_experiment, workpiece_centroid
 from engine.sim.links import SimTrackerStream
 
 ROBOTS = {"lrmate200ic": TABLE_1, "m20ia": TABLE_3}

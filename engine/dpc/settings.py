@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import TYPE_CHECKING, Literal, cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -13,6 +13,9 @@ from engine.control import PidGains, closed_loop_radius
 from engine.control.pid import DERIVATIVE_TAU
 from engine.errors import InputError
 from engine.filters import BlockRms, PoseFilter, SlidingAverage
+
+if TYPE_CHECKING:
+    from engine.cell.description import CellSpec
 
 Mode = Literal["dpm", "pr"]
 FilterKind = Literal["block_rms", "sliding", "stepwise"]
@@ -204,3 +207,23 @@ class DpcSettings:
             f"filter {self.filter!r} is not a pose filter: run it with "
             f"engine.dpc.cycle_stepwise.StepwiseCycle"
         )
+
+
+def preset(cell: CellSpec, algorithm: str, mode: Mode) -> DpcSettings:
+    """The settings of an algorithm from the cell file's ``[dpc.<algorithm>]`` preset (in
+    ``mode``: the PR mode takes its own proportional gain)."""
+    p = cell.dpc.get(algorithm)
+    if p is None:
+        raise InputError(
+            f"algorithm {algorithm!r} unknown for {cell.name}; allowed: {', '.join(cell.dpc)}"
+        )
+    gains = PidGains(kp=p.kp if mode == "dpm" else p.kp_pr, ki=p.ki, kd=p.kd)
+    return DpcSettings(
+        mode=mode,
+        filter=cast(FilterKind, p.filter),
+        filter_length=p.filter_length,
+        gains=gains,
+        dwell=p.dwell,
+        pr_speed=p.pr_speed,
+        pr_settle=p.pr_settle,
+    )

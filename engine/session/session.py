@@ -32,7 +32,7 @@ from engine.dpc.cycles import CellFacts
 from engine.dpc.error import TaughtPose, cycle_error
 from engine.dpc.loop import move_pr_and_wait, pause
 from engine.dpc.records import TO_MM_DEG, write_run
-from engine.dpc.settings import DEFAULT_ALGORITHM, MODES, DpcSettings
+from engine.dpc.settings import DEFAULT_ALGORITHM, MODES, DpcSettings, preset
 from engine.errors import DpcError, InputError
 from engine.geometry import pose_from_xyzwpr_mmdeg
 from engine.session.history import RunHistory, verdict
@@ -45,12 +45,7 @@ from engine.session.metrology import (
     check_calibration_request,
 )
 from engine.session.snapshot import Event, Operator, Snapshot, take_snapshot
-from engine.sim.experiment import (
-    TABLE1_INITIAL_ERROR,
-    Experiment,
-    check_initial_error,
-    preset,
-)
+from engine.sim.experiment import TABLE1_INITIAL_ERROR, Experiment, check_initial_error
 from engine.sim.frames import (
     ProbedFrame,
     pivot_tcp,

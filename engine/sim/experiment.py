@@ -16,14 +16,13 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from engine.cell.description import CellSpec
-from engine.control import PidGains
 from engine.dpc.cycles import CellFacts, run_cycle
 from engine.dpc.error import TaughtPose, cycle_error, teach
 from engine.dpc.loop import Observer, StopRequest, wait_motion
 from engine.dpc.program import run_program
 from engine.dpc.records import TO_MM_DEG
 from engine.dpc.result import CycleResult
-from engine.dpc.settings import DEFAULT_ALGORITHM, MODES, DpcSettings, FilterKind, Mode
+from engine.dpc.settings import DEFAULT_ALGORITHM, MODES, DpcSettings, Mode, preset
 from engine.errors import ControllerAlarm, InputError, RobotError
 from engine.filters.static_model import StaticModelFilter
 from engine.geometry import (
@@ -40,25 +39,6 @@ from engine.sim.task import insert_and_extract, jog_to_hole
 from engine.sim.truth_source import CellTruth, TruthSource
 
 MM, DEG = 1e-3, np.pi / 180
-
-
-def preset(cell: CellSpec, algorithm: str, mode: Mode) -> DpcSettings:
-    """The settings of an algorithm from the cell file's ``[dpc.<algorithm>]`` preset."""
-    p = cell.dpc.get(algorithm)
-    if p is None:
-        raise InputError(
-            f"algorithm {algorithm!r} unknown for {cell.name}; allowed: {', '.join(cell.dpc)}"
-        )
-    gains = PidGains(kp=p.kp if mode == "dpm" else p.kp_pr, ki=p.ki, kd=p.kd)
-    return DpcSettings(
-        mode=mode,
-        filter=cast(FilterKind, p.filter),
-        filter_length=p.filter_length,
-        gains=gains,
-        dwell=p.dwell,
-        pr_speed=p.pr_speed,
-        pr_settle=p.pr_settle,
-    )
 
 
 def workpiece_centroid(spec: CellSpec) -> NDArray[np.float64]:
