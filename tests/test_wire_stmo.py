@@ -96,6 +96,8 @@ def test_statuses_come_every_period_and_motion_needs_stream_motn() -> None:
         pc = Pc(server.stmo.port)
         cap = sm.parse_capability(pc.ask(sm.capability_request()))
         assert (cap["sampling_rate"], cap["available_version"]) == (8, 3)
+        setting = struct.pack(">IIIIIII", sm.SET_CAPABILITY, 3, 1, 0, 4, 0, 0)
+        assert sm.parse_capability(pc.ask(setting))["start_move"] == 4 == server.stmo.start_move
         axis, kind, vmax = sm.parse_threshold(pc.ask(sm.threshold_request(2, 0)))
         assert (axis, kind) == (2, 0) and vmax > 0
         pc.sock.send(sm.simple(sm.START_V3))

@@ -80,7 +80,9 @@ _ECHO = ("RegisterNumber", "PortNumber", "PortType", "FrameNumber", "ToolNumber"
 
 
 def answer(program: RmiProgram, packet: dict[str, Any], now: float) -> dict[str, Any]:
-    """The reply to a command packet."""
+    """The reply to a command packet (an alarm raised since the last period is seen first:
+    a status never reads ServoReady 0 with the error history not yet holding why)."""
+    program.note_alarm()
     name = packet["Command"]
     reply: dict[str, Any] = {"Command": name, "ErrorID": 0}
     handler = HANDLERS.get(name)

@@ -183,16 +183,7 @@ class RmiProgram:
     def tick(self, now: float) -> None:
         """Watch for an alarm (pause, ``FRC_SystemFault``), then run the program: complete
         the head instruction if it has executed, start the next."""
-        alarm = self.ctl.alarm
-        if alarm is not None and alarm is not self._alarm:
-            self.errors.appendleft(str(alarm))
-            if self.running:
-                sid = self.head.sequence_id if self.head is not None else 0
-                if self.head is not None:
-                    self.head.started = False
-                self.paused, self.status = True, 1
-                self.reply({"Communication": "FRC_SystemFault", "SequenceID": sid})
-        self._alarm = alarm
+        alarm = self.note_alarm()
         if not self.running or self.paused or alarm is not None:
             return
         while True:
@@ -207,6 +198,22 @@ class RmiProgram:
                 return
             self.head = None
             self.reply(head.reply())
+
+    def note_alarm(self) -> ControllerAlarm | None:
+        """The controller's alarm, a new one recorded in the error history, RMI_MOVE paused
+        and ``FRC_SystemFault`` pushed with the instruction it stopped (at the period it is
+        raised, or earlier if a command asks first)."""
+        alarm = self.ctl.alarm
+        if alarm is not None and alarm is not self._alarm:
+            self.errors.appendleft(str(alarm))
+            if self.running:
+                sid = self.head.sequence_id if self.head is not None else 0
+                if self.head is not None:
+                    self.head.started = False
+                self.paused, self.status = True, 1
+                self.reply({"Communication": "FRC_SystemFault", "SequenceID": sid})
+        self._alarm = alarm
+        return alarm
 
     def _start(self, ins: Instruction, now: float) -> bool:
         """Start ``ins``; False if it could not (an alarm, recorded by the controller and

@@ -15,10 +15,10 @@ the stream itself (there is no DPM program on the controller, only STREAM_MOTN):
                        command, MOTN-603 posted)
 ``set_di(heartbeat)``  nothing: the stream is the heartbeat (the controller stops a starved one)
 ``dpm_write(u)``       the offset ``u`` (x, y, z, w, p, r in the user frame, as DPM takes it)
-                       turned into a joint target by the arm's nominal model, and streamed at
-                       DPM's own rate (the cell's max offset per period) through two 4-period
-                       moving averages, which bound its acceleration and jerk; slowed further
-                       if the controller's published thresholds need it
+                       applied as DPM applies it, each axis at the cell's max offset per
+                       period, through two 4-period moving averages (which bound acceleration
+                       and jerk), each period's pose turned into joints by the arm's nominal
+                       model; slowed if the controller's published thresholds need it
 ``dpm_consumed``       every point streamed and taken by the controller
 ``hold``               Stop, and RMI's ``FRC_Pause``
 =====================  ========================================================================
@@ -177,36 +177,40 @@ class StreamMotionLink(RmiLink):
             raise DpmRefused("offset refused: the stream is not open (motion not possible)")
         if not stream.consumed():
             raise DpmRefused("offset refused: the previous offset is not consumed yet")
-        q0 = stream.goal
-        q1 = self._target(q0, d)
-        stream.send(self._profile(q0, q1, d))
-
-    def _target(self, q0: NDArray[np.float64], offset: NDArray[np.float64]) -> NDArray[np.float64]:
-        T_B_U, T_F_T = self._frames_BU_FT
-        T_U_T = invert_transform(T_B_U) @ self.arm.fk(q0) @ T_F_T
-        T_B_F = T_B_U @ apply_offset(T_U_T, offset) @ invert_transform(T_F_T)
-        try:
-            return self.arm.ik(T_B_F, q0)
-        except IkFailure as exc:
-            raise DpmRefused(f"offset refused: its pose is out of reach ({exc})") from None
+        stream.send(self._profile(stream.goal, d))
 
     def _profile(
-        self, q0: NDArray[np.float64], q1: NDArray[np.float64], offset: NDArray[np.float64]
+        self, q0: NDArray[np.float64], offset: NDArray[np.float64]
     ) -> list[NDArray[np.float64]]:
-        """Joint targets, one a period, from ``q0`` to ``q1``: DPM's rate, smoothed, within
-        the thresholds (slower if they need it)."""
-        steps = max(1, math.ceil(float(np.max(np.abs(offset) / self.per_itp))))
+        """Joint targets, one a period, that apply ``offset`` from ``q0`` as DPM applies it:
+        each axis at its own per-period limit (x, y, z, w, p, r in the user frame, about the
+        TCP), through two moving averages, each pose reached by the nominal model's IK;
+        slower if the controller's thresholds need it."""
+        T_B_U, T_F_T = self._frames_BU_FT
+        T_U_T0 = invert_transform(T_B_U) @ self.arm.fk(q0) @ T_F_T
+        T_T_F = invert_transform(T_F_T)
+        dpm_steps = steps = max(1, math.ceil(float(np.max(np.abs(offset) / self.per_itp))))
         while True:
-            s = np.concatenate([np.zeros(1), np.linspace(1 / steps, 1.0, steps)])
-            for box in BOXES:  # moving averages over the path's fraction
-                s = np.convolve(
-                    np.concatenate([np.zeros(box - 1), s, np.ones(box - 1)]),
-                    np.ones(box) / box,
-                    mode="valid",
+            k = np.arange(steps + 1)[:, None]
+            rate = self.per_itp * dpm_steps / steps
+            applied = np.sign(offset) * np.minimum(np.abs(offset), k * rate)
+            for box in BOXES:  # moving averages over each axis's applied offset
+                padded = np.vstack(
+                    [applied[:1]] * (box - 1) + [applied] + [applied[-1:]] * (box - 1)
                 )
-            points = q0 + np.outer(s, q1 - q0)
-            if self._within(np.vstack([q0, q0, q0, points])):
-                return list(points[1:])
+                kernel = np.ones(box) / box
+                applied = np.column_stack(
+                    [np.convolve(padded[:, c], kernel, mode="valid") for c in range(6)]
+                )
+            points, q = [], q0
+            try:
+                for o in applied[1:]:
+                    q = self.arm.ik(T_B_U @ apply_offset(T_U_T0, o) @ T_T_F, q)
+                    points.append(q)
+            except IkFailure as exc:
+                raise DpmRefused(f"offset refused: its path leaves the reach ({exc})") from None
+            if self._within(np.vstack([q0, q0, q0, *points])):
+                return points
             steps = math.ceil(steps * 1.25)
 
     def _within(self, q: NDArray[np.float64]) -> bool:

@@ -160,8 +160,9 @@ def capability_request(version: int = VERSION) -> bytes:
     return _CAPABILITY.pack(CAPABILITY, version, 1, 0, 0, 0, 0)
 
 
-def capability(version: int, start_move: int) -> bytes:
-    return _CAPABILITY.pack(CAPABILITY, version, 1, SAMPLING_MS, start_move, VERSION, 0)
+def capability(version: int, start_move: int, packet_type: int = CAPABILITY) -> bytes:
+    """A capability result (7, or 8 answering a set)."""
+    return _CAPABILITY.pack(packet_type, version, 1, SAMPLING_MS, start_move, VERSION, 0)
 
 
 def parse_capability(data: bytes) -> dict[str, int]:

@@ -83,6 +83,7 @@ class StmoServer:
         self.vmax = round(ctl.spec.linear_speed * 1e3)  # [mm/s]
         self.dropped = 0  # datagrams that were not packets
         self.session: _Session | None = None
+        self.start_move = START_MOVE
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self._sock.bind((host, port))
         self._sock.settimeout(RECV_POLL)
@@ -136,7 +137,13 @@ class StmoServer:
     def _answer(self, t: int, n: int, data: bytes, addr: tuple[str, int]) -> None:
         """The requests answered at once: capability, version, threshold, command position."""
         if t == sm.CAPABILITY and n == 28:
-            reply = sm.capability(sm.VERSION, START_MOVE)
+            reply = sm.capability(sm.VERSION, self.start_move)
+        elif t == sm.SET_CAPABILITY and n == 28:
+            asked = sm.parse_capability(data)["start_move"]
+            if not 0 <= asked <= 9:
+                raise sm.StmoError(f"start_move {asked}; allowed 0..9")
+            self.start_move = asked  # $STMO.$START_MOVE, for the sessions that follow
+            reply = sm.capability(sm.VERSION, self.start_move, sm.SET_CAPABILITY)
         elif t == sm.VERSION_REQ and n == 8:
             reply = sm.simple(sm.VERSION_REQ, sm.VERSION)
         elif t == sm.THRESHOLD and n == 16:
@@ -146,7 +153,10 @@ class StmoServer:
             ctl = self.peer.cell.controller
             pose, joints = self._pose_joints(ctl, ctl.q_cmd)
             reply = sm.command_position(sm.VERSION, self._ms(), pose, joints)
-        elif t in (sm.START, sm.START_V3, sm.STOP, sm.CAPABILITY, sm.VERSION_REQ, sm.THRESHOLD):
+        elif t in (
+            sm.START, sm.START_V3, sm.STOP, sm.CAPABILITY, sm.SET_CAPABILITY, sm.VERSION_REQ,
+            sm.THRESHOLD,
+        ):  # fmt: skip
             raise sm.StmoError(f"type {t} of {n} bytes")  # a known type, a wrong length
         else:
             self._alarm("HOST-380", "System error 0x19,0x0")  # an unknown packet type
@@ -199,7 +209,7 @@ class StmoServer:
 
     def _consume(self, s: _Session, ctl: SimController) -> None:
         if not s.executing:
-            if len(s.queue) < START_MOVE:
+            if len(s.queue) < max(self.start_move, 1):
                 return
             ctl.stream_begin()
             s.executing, s.q = True, ctl.q_cmd.copy()
