@@ -99,8 +99,11 @@ def test_the_command_line_defaults_to_every_robot_and_the_default_trials() -> No
         None,
         2,
     )
-    other = build_parser(["bench", "dpc"]).parse_args(["bench", "dpc"])
+    other = build_parser(["bench", "sim"]).parse_args(["bench", "sim"])
     assert (other.robot, other.trials) == ("lrmate200ic", 200)  # the other benchmarks' own
+    # dpc's trials depend on its transport (200 in process, 20 over the wire): left to it.
+    dpc = build_parser(["bench", "dpc"]).parse_args(["bench", "dpc", "--transport", "wire"])
+    assert (dpc.robot, dpc.trials, dpc.transport) == (None, None, "wire")
 
 
 def test_the_command_line_runs_one_row_in_a_pool(capsys: pytest.CaptureFixture[str]) -> None:

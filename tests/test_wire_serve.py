@@ -14,20 +14,10 @@ from contextlib import contextmanager
 import numpy as np
 import pytest
 
+from engine.bench.wire import FREE_PORTS
+
 DPC = [sys.executable, "-m", "engine.cli.main"]
-FREE = [
-    *(
-        "--rmi-port",
-        "0",
-        "--rmi-session-port",
-        "0",
-        "--snpx-port",
-        "0",
-        "--stream-motion-port",
-        "0",
-    ),
-    *("--tracker-port", "0", "--truth-port", "0"),
-]
+FREE = FREE_PORTS
 
 
 @contextmanager

@@ -43,10 +43,8 @@ from engine.errors import InputError
 from engine.faults.wire_proxy import FaultProxy, UdpFaultProxy
 from engine.sim.experiment import CellRun, Experiment, resolved_settings
 from engine.sim.truth_source import CellTruth, TruthSample
-from engine.wire.fanuc_link import FanucLink
-from engine.wire.rmi_link import RmiLink
+from engine.wire.connect import Endpoint, controller_link
 from engine.wire.serve import CellServer, Ports
-from engine.wire.stmo_link import StreamMotionLink
 from engine.wire.tracker_stream import TcpTrackerStream
 
 WIRE_FAULTS = (
@@ -66,7 +64,6 @@ ALGORITHM = "best"
 SETTLE = 5.0  # [s] the cell runs on after the end before its state is read
 HANG = 30.0  # [s] past the cycle's own timeout, on the wall clock: a hang
 CONCURRENT = 2
-TIMEOUT = 2.0  # [s] each request's deadline, as `dpc run` has it
 
 
 class _LockedTruth(CellTruth):
@@ -154,17 +151,10 @@ def _inject(fault: str, served: _Served, rng: np.random.Generator) -> None:
 def _links(exp: Experiment, served: _Served, via: str) -> CellRun:
     spec = exp.spec
     at = "127.0.0.1"
-    arm, io = exp.cell.nominal, spec.controller.io
-    link: RmiLink
-    if via == "snpx":
-        link = FanucLink(at, served.rmi.port, at, served.snpx.port, arm=arm, io=io, timeout=TIMEOUT)
-    elif via == "stream-motion":
-        link = StreamMotionLink(
-            at, served.rmi.port, at, served.stream.port, arm=arm, io=io,
-            dpm=spec.controller.dpm, timeout=TIMEOUT,
-        )  # fmt: skip
-    else:
-        link = RmiLink(at, served.rmi.port, arm=arm, timeout=TIMEOUT)
+    arm = exp.cell.nominal
+    rmi = Endpoint("rmi", at, served.rmi.port)
+    dpm = {"snpx": served.snpx.port, "stream-motion": served.stream.port}.get(via)
+    link = controller_link(spec, arm, rmi, None if dpm is None else Endpoint(via, at, dpm))
     link.connect()
     stream = TcpTrackerStream(
         at, served.tracker.port, rate=spec.tracker.rate, latency=spec.tracker.latency

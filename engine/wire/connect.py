@@ -97,31 +97,7 @@ def open_run(
         )
     closers: list[Callable[[], None]] = []
     try:
-        arm = ArmModel(spec.urdf)
-        link: RmiLink
-        if snpx is None:
-            link = RmiLink(rmi.host, rmi.port, arm=arm, timeout=TIMEOUT)
-        elif snpx.scheme == "stream-motion":
-            link = StreamMotionLink(
-                rmi.host,
-                rmi.port,
-                snpx.host,
-                snpx.port,
-                arm=arm,
-                io=spec.controller.io,
-                dpm=spec.controller.dpm,
-                timeout=TIMEOUT,
-            )
-        else:
-            link = FanucLink(
-                rmi.host,
-                rmi.port,
-                snpx.host,
-                snpx.port,
-                arm=arm,
-                io=spec.controller.io,
-                timeout=TIMEOUT,
-            )
+        link = controller_link(spec, ArmModel(spec.urdf), rmi, snpx)
         _named("--controller", rmi, link.rmi.connect)
         closers.append(link.close)
         if isinstance(link, FanucLink):
@@ -145,6 +121,22 @@ def open_run(
     run = CellRun(spec, link, stream, source)
     run.closers = closers
     return run
+
+
+def controller_link(
+    spec: CellSpec, arm: ArmModel, rmi: Endpoint, dpm: Endpoint | None, timeout: float = TIMEOUT
+) -> RmiLink:
+    """The robot link to a controller (not connected yet): RMI alone, or with SNPX or Stream
+    Motion for the DPM mode (``dpm``'s scheme says which)."""
+    io = spec.controller.io
+    if dpm is None:
+        return RmiLink(rmi.host, rmi.port, arm=arm, timeout=timeout)
+    if dpm.scheme == "stream-motion":
+        return StreamMotionLink(
+            rmi.host, rmi.port, dpm.host, dpm.port, arm=arm, io=io, dpm=spec.controller.dpm,
+            timeout=timeout,
+        )  # fmt: skip
+    return FanucLink(rmi.host, rmi.port, dpm.host, dpm.port, arm=arm, io=io, timeout=timeout)
 
 
 def _tracker(spec: CellSpec, at: Endpoint) -> TcpTrackerStream:
