@@ -195,3 +195,28 @@ def test_the_link_streams_a_correction_within_the_thresholds() -> None:
             moved = ctl.current_pose()[:3, 3] - p0
         np.testing.assert_allclose(moved, [2e-3, -1e-3, 0.5e-3], atol=1e-5)
         link.close()
+
+
+def test_random_datagrams_move_nothing_and_the_next_peer_is_served() -> None:
+    import random
+
+    rng = random.Random(11)
+    with served() as server:
+        ctl = server.cell.controller
+        q0 = ctl.q_cmd.copy()
+        pc = Pc(server.stmo.port)
+        for _ in range(300):
+            kind = rng.choice([0, 1, 2, 3, 4, 5, 6, 7, 8, 200, 201, 202, 999])
+            length = rng.choice([0, 3, 8, 16, 28, 64, 104, 132, 344, 388, 1200])
+            body = struct.pack(">II", kind, 3) + bytes(rng.randrange(256) for _ in range(length))
+            pc.sock.send(body[: max(length, 1)])
+        time.sleep(0.3)
+        # Whatever alarms the storm raised (HOST-380 for unknown types), nothing moved, and
+        # the server still answers.
+        assert np.array_equal(ctl.q_cmd, q0) and not ctl.streaming
+        with server.peer.lock:
+            ctl.reset()
+        fresh = Pc(server.stmo.port)
+        cap = sm.parse_capability(fresh.ask(sm.capability_request()))
+        assert cap["sampling_rate"] == 8
+        assert server.stmo.dropped > 0 and server.peer.alive
