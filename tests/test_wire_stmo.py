@@ -5,6 +5,7 @@ what a controller refuses, and the link's corrections streamed within the thresh
 
 from __future__ import annotations
 
+import json
 import socket
 import struct
 import time
@@ -220,3 +221,48 @@ def test_random_datagrams_move_nothing_and_the_next_peer_is_served() -> None:
         cap = sm.parse_capability(fresh.ask(sm.capability_request()))
         assert cap["sampling_rate"] == 8
         assert server.stmo.dropped > 0 and server.peer.alive
+
+
+def test_fanuc_ucl_streams_through_the_server() -> None:
+    """fanuc_ucl 2.0.2's classic-family driver (it dials 60015 only). Its joints go on the
+    wire as given, so they are given in Stream Motion's convention (J3 = RMI's J3 + J2, the
+    reference's, measured on a controller and FANUC's own client's): fanuc_ucl's 'Fanuc'
+    format does not convert J3 (a disagreement among the sources, kept in the README)."""
+    stmo = pytest.importorskip("fanuc_ucl.stmo")
+    from fanuc_ucl import JointFormat, JointTemplate
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+        try:
+            probe.bind(("127.0.0.1", sm.PORT))
+        except OSError:
+            pytest.skip("fanuc_ucl dials port 60015, in use here")
+    server = CellServer(SimCell("lrmate200ic", seed=5), ports=Ports(0, 0, 0, sm.PORT, 0, 0))
+    try:
+        driver = stmo.StreamMotionDriver("127.0.0.1", 2)  # $STMO.$START_MOVE = 2
+        driver.connect()
+        driver.start(2.0)
+        _call_stream_motn(server)
+        until(lambda: any(s.status_bits().ready_for_commands() for s in driver.pull_states()), 2.0)
+        limits = json.loads(driver.fetch_movement_limits().as_json())
+        assert limits["vmax"] == round(server.cell.spec.controller.linear_speed * 1e3)
+        v1 = np.degrees(server.stmo.v_limit[0])
+        assert limits["joints"][0]["velocity"]["no_payload"][0] == pytest.approx(v1, rel=1e-6)
+        q0 = np.degrees(server.cell.controller.q_cmd)
+        tau = np.linspace(0, 1, 80)
+        path = 0.5 * (10 * tau**3 - 15 * tau**4 + 6 * tau**5)  # 0.5° on J1, at rest at both ends
+        packets = [
+            stmo.MotionCommandPacket.try_from_joints(
+                JointFormat.FanucDeg, JointTemplate.SIX, list(q0 + np.array([s, 0, 0, 0, 0, 0]))
+            )
+            for s in path
+        ]
+        driver.command_motion(packets).wait_timeout(5.0)
+        ctl = server.cell.controller
+        until(lambda: abs(np.degrees(ctl.q_cmd)[0] - q0[0] - 0.5) < 1e-6 or ctl.alarm, 3.0)
+        assert ctl.alarm is None
+        moved = np.degrees(server.cell.controller.q_cmd) - q0
+        np.testing.assert_allclose(moved, [0.5, 0, 0, 0, 0, 0], atol=1e-6)
+        driver.stop()
+        driver.disconnect()
+    finally:
+        server.close()
