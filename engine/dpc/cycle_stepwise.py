@@ -99,6 +99,8 @@ class StepwiseFacts:
             the first guess of a move's time beyond its motion, until one is measured.
         rate: The tracker's frame rate [Hz].
         call_time: What one call to the controller takes [s].
+        dpm_start: How long after a DPM offset is sent the controller begins applying it [s]
+            (`CellFacts.dpm_start`).
     """
 
     u_max: NDArray[np.float64]
@@ -111,7 +113,8 @@ class StepwiseFacts:
     move_limits: tuple[float, float, float] | None
     fine_settle: float
     rate: float
-    call_time: float = 0.0
+    call_time: float
+    dpm_start: float
 
 
 class StepwiseCycle(Cycle):
@@ -417,10 +420,7 @@ class StepwiseCycle(Cycle):
                 u, t0, window, self.settings.pr_speed, facts.move_limits, facts.servo_tau, facts.itp
             )
         if self.dpm:
-            # Applied from the next interpolation period: a quarter period after sending,
-            # give or take one (the write's transit, the period's phase; a servo updated once
-            # a period leads a continuous one by up to one).
-            t_begin = execution.t_sent + facts.itp / 4
+            t_begin = execution.t_sent + facts.dpm_start  # applied from then on
             moved = (self.estimate.prior, self.estimate.prior_var)
             self.moving = self.begin_model(u, t_begin, moved, applied)
         elif EXECUTION * np.linalg.norm(u[:3]) >= facts.stop_sigma:

@@ -53,6 +53,9 @@ class CellFacts:
         fine_settle: The controller's settling at the end of a FINE move [s].
         call_time: What one call to the controller takes [s] (a call far longer stalled).
         envelope_margin: The envelope's margin over a cycle's first error, per axis.
+        dpm_delay: How long after a DPM offset is sent the controller begins applying it
+            [s] (None: a quarter period, the controller's own DPM; a link that shapes the
+            offsets, Stream Motion's, is later).
     """
 
     io: IoMap
@@ -68,6 +71,13 @@ class CellFacts:
     fine_settle: float = 0.0
     call_time: float = 0.0
     envelope_margin: NDArray[np.float64] = field(default_factory=lambda: ENVELOPE_MARGIN)
+    dpm_delay: float | None = None
+
+    @property
+    def dpm_start(self) -> float:
+        """`dpm_delay`, or a quarter period: the write's transit and the period's phase, give
+        or take one (a servo updated once a period leads a continuous one by up to one)."""
+        return self.itp / 4 if self.dpm_delay is None else self.dpm_delay
 
     @classmethod
     def of(cls, spec: CellSpec, algorithm: str = "paper") -> CellFacts:
@@ -149,6 +159,7 @@ def make_cycle(
         fine_settle=facts.fine_settle,
         rate=facts.rate,
         call_time=facts.call_time,
+        dpm_start=facts.dpm_start,
     )
     return StepwiseCycle(settings, taught, R_C_U, stepwise)
 

@@ -84,6 +84,15 @@ class StreamMotionLink(RmiLink):
         self._stream: _Streamer | None = None
         self._frames_BU_FT = (np.eye(4), np.eye(4))  # the user frame and tool of the stream
 
+    @property
+    def dpm_delay(self) -> float:
+        """How long after `dpm_write` the controller begins to apply it, as the cycle's model
+        of the motion counts it [s]: the commands queued before it (``$STMO.$START_MOVE``),
+        the moving averages' delay ((n - 1) / 2 periods each), and the quarter period of the
+        controller's own DPM."""
+        periods = self.start_move + sum((box - 1) / 2 for box in BOXES)
+        return (periods + 0.25) * self.itp
+
     def connect(self) -> None:
         """RMI, then Stream Motion (`connect_stream`)."""
         self.rmi.connect()
