@@ -86,3 +86,24 @@ def test_fanuc_ucl_brings_up_reads_moves_and_sees_a_system_fault() -> None:
             waiting.wait_timeout(3.0)
         assert server.internal_errors == []
         driver.disconnect()
+
+
+def test_airo_fanuc_brings_up_with_connect_stmo_and_calls_stream_motn() -> None:
+    """airo_fanuc 0.1.0's RMI client (written against a real CRX): FRC_Connect_STMO, its
+    Initialize ladder with the sequence ID re-read, reads, and FRC_Call of STREAM_MOTN."""
+    rmi_client = pytest.importorskip("airo_fanuc.rmi_client")
+    with rmi_cell() as (cell, _, server):
+        client = rmi_client.RmiClient("127.0.0.1", server.port, request_timeout=2.0)
+        client.start()
+        assert client.get_status().servo_ready
+        client.initialize()
+        joints = client.read_joint_angles()
+        np.testing.assert_allclose(
+            joints[:6], np.degrees(cell.controller.joints_fanuc()), atol=1e-4
+        )
+        assert client.read_cartesian_position().uframe_number == 1
+        assert client.read_error().messages[0] == "No Error"
+        client.program_call("STREAM_MOTN")
+        until(lambda: cell.controller.stream_program, 2.0)
+        client.stop()
+        assert server.internal_errors == []

@@ -266,3 +266,29 @@ def test_fanuc_ucl_streams_through_the_server() -> None:
         driver.disconnect()
     finally:
         server.close()
+
+
+def test_airo_fanuc_streams_a_servo_move_through_the_server() -> None:
+    """airo_fanuc 0.1.0's real-time core, the 200-series family (Stop, GetCapability, Start,
+    201 commands), with the thresholds the server publishes as its envelope."""
+    core = pytest.importorskip("airo_fanuc._core")
+    with served() as server:
+        config = core.RtCoreConfig()
+        stream = server.stmo
+        config.velocity_limits = list(stream.v_limit)
+        config.acceleration_limits = list(stream.a_limit)
+        config.jerk_limits = list(stream.j_limit)
+        config.itp_s = server.cell.spec.controller.itp
+        config.sched_fifo, config.mlock, config.rt_priority = False, False, 0
+        _call_stream_motn(server)
+        client = core.StreamCore("127.0.0.1", stream.port, config)
+        assert client.start()
+        assert client.wait_ready(3.0)
+        assert (client.sm_negotiated_version, client.sm_sampling_rate_ms) == (3, 8)
+        ctl = server.cell.controller
+        q0 = ctl.q_cmd.copy()
+        client.submit_servo(list(q0 + np.radians([0.5, 0, 0, 0, 0, 0])), 1.0)
+        until(lambda: abs(np.degrees(ctl.q_cmd[0] - q0[0]) - 0.5) < 1e-6 or ctl.alarm, 4.0)
+        assert ctl.alarm is None
+        np.testing.assert_allclose(np.degrees(ctl.q_cmd - q0), [0.5, 0, 0, 0, 0, 0], atol=1e-6)
+        client.stop()
