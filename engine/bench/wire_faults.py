@@ -36,8 +36,10 @@ from dataclasses import dataclass
 from itertools import product
 
 import numpy as np
+from numpy.typing import NDArray
 
 from engine.bench.dpc import ROBOTS, TOLERANCE, initial_error
+from engine.cell.description import IoMap
 from engine.dpc.records import TO_MM_DEG, write_run
 from engine.errors import InputError
 from engine.faults.wire_proxy import FaultProxy, UdpFaultProxy
@@ -77,7 +79,7 @@ class _LockedTruth(CellTruth):
         with self.lock:
             return super().sample()
 
-    def trical_read(self):  # type: ignore[no-untyped-def]
+    def trical_read(self) -> NDArray[np.float64]:
         with self.lock:
             return super().trical_read()
 
@@ -232,7 +234,7 @@ def _outcome(box: dict, hung: bool, wall: float) -> dict:
     }
 
 
-def _cell_state(server: CellServer, io) -> dict:  # type: ignore[no-untyped-def]
+def _cell_state(server: CellServer, io: IoMap) -> dict:
     with server.peer.lock:
         ctl = server.cell.controller
         return {

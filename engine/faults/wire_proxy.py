@@ -12,11 +12,10 @@ from __future__ import annotations
 import contextlib
 import queue
 import socket
-import struct
 import threading
 import time
 
-ACCEPT_POLL = 0.2
+from engine.wire import sockets
 
 
 class FaultProxy:
@@ -26,12 +25,16 @@ class FaultProxy:
         self.target = target
         self.delay = 0.0  # [s] every chunk is held this long
         self._stall_until = 0.0
-        self._sock = socket.create_server((host, port))
-        self._sock.settimeout(ACCEPT_POLL)
+        self._sock = sockets.listen(host, port)
         self._lock = threading.Lock()
         self._pairs: list[tuple[socket.socket, socket.socket]] = []
         self._stop = threading.Event()
-        threading.Thread(target=self._accept, name="proxy-accept", daemon=True).start()
+        threading.Thread(
+            target=sockets.accept_loop,
+            args=(self._sock, self._stop, self._take),
+            name="proxy-accept",
+            daemon=True,
+        ).start()
 
     @property
     def port(self) -> int:
@@ -46,36 +49,24 @@ class FaultProxy:
         with self._lock:
             pairs, self._pairs = self._pairs, []
         for a, b in pairs:
-            for s in (a, b):
-                with contextlib.suppress(OSError):
-                    s.setsockopt(socket.SOL_SOCKET, socket.SO_LINGER, struct.pack("ii", 1, 0))
-                    # Shut down first: a close alone waits for the pump blocked in recv.
-                    s.shutdown(socket.SHUT_RDWR)
-                s.close()
+            sockets.close(a, reset=True)
+            sockets.close(b, reset=True)
 
     def close(self) -> None:
         self._stop.set()
         self._sock.close()
         self.reset()
 
-    def _accept(self) -> None:
-        while not self._stop.is_set():
-            try:
-                client, _ = self._sock.accept()
-            except TimeoutError:
-                continue
-            except OSError:
-                return
-            try:
-                server = socket.create_connection(self.target, timeout=2.0)
-                server.settimeout(None)
-            except OSError:
-                client.close()
-                continue
-            with self._lock:
-                self._pairs.append((client, server))
-            for a, b in ((client, server), (server, client)):
-                threading.Thread(target=self._pump, args=(a, b), daemon=True).start()
+    def _take(self, client: socket.socket) -> None:
+        try:
+            server = sockets.connect(*self.target, timeout=2.0)
+        except OSError:
+            client.close()
+            return
+        with self._lock:
+            self._pairs.append((client, server))
+        for a, b in ((client, server), (server, client)):
+            threading.Thread(target=self._pump, args=(a, b), daemon=True).start()
 
     def _pump(self, src: socket.socket, dst: socket.socket) -> None:
         try:
@@ -112,7 +103,7 @@ class UdpFaultProxy:
         self._stop = threading.Event()
         self._due: queue.Queue[tuple[float, bytes, bool]] = queue.Queue()
         for src, upstream in ((self._front, True), (self._back, False)):
-            src.settimeout(ACCEPT_POLL)
+            src.settimeout(sockets.ACCEPT_POLL)
             threading.Thread(target=self._receive, args=(src, upstream), daemon=True).start()
         threading.Thread(target=self._release, daemon=True).start()
 
@@ -147,7 +138,7 @@ class UdpFaultProxy:
     def _release(self) -> None:
         while not self._stop.is_set():
             try:
-                due, data, upstream = self._due.get(timeout=ACCEPT_POLL)
+                due, data, upstream = self._due.get(timeout=sockets.ACCEPT_POLL)
             except queue.Empty:
                 continue
             if (wait := due - time.monotonic()) > 0:

@@ -27,6 +27,7 @@ from typing import Any
 
 from engine.errors import RobotError
 from engine.wire import rmi_protocol as p
+from engine.wire import sockets
 from engine.wire.rmi_protocol import LineSplitter, LineTooLong, PacketError
 
 DEFAULT_TIMEOUT = 2.0  # [s] per command; the controller answers commands at once
@@ -99,8 +100,7 @@ class RmiClient:
         if isinstance(port, bool) or not isinstance(port, int) or not 0 < port < 65536:
             raise ConnectionError(f"FRC_Connect: PortNumber {port!r} is not a port")
         self.version = (int(reply.get("MajorVersion", 0)), int(reply.get("MinorVersion", 0)))
-        sock = socket.create_connection((self.host, port), timeout=self.timeout)
-        sock.settimeout(None)
+        sock = sockets.connect(self.host, port, self.timeout)
         with self._cond:
             self._sock, self._lost = sock, None
             self._command_reply, self._done, self.faults = None, {}, []
@@ -115,11 +115,7 @@ class RmiClient:
             self._lost = self._lost or "closed by the PC"
             self._cond.notify_all()
         if sock is not None:
-            try:
-                sock.shutdown(socket.SHUT_RDWR)
-            except OSError:
-                pass
-            sock.close()
+            sockets.close(sock)
 
     def disconnect(self) -> None:
         """``FRC_Disconnect`` (RMI_MOVE ends) and close."""

@@ -305,7 +305,8 @@ def _write_dout(program: RmiProgram, packet: dict[str, Any], _: float) -> dict[s
 
 def _read_io(program: RmiProgram, packet: dict[str, Any], _: float) -> dict[str, Any]:
     kind, n = packet.get("PortType"), _port(packet)
-    signals = {"DI": program.ctl.di, "DO": program.ctl.do}.get(kind)  # type: ignore[arg-type]
+    tables = {"DI": program.ctl.di, "DO": program.ctl.do}
+    signals = tables.get(kind) if isinstance(kind, str) else None
     if signals is None:
         raise PacketError(p.INVALID_PORT, f"PortType {kind!r}; allowed DI, DO")
     return {"PortType": kind, "PortNumber": n, "PortValue": int(signals.get(n, False))}

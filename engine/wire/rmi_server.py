@@ -31,20 +31,14 @@ from engine.wire.peer import CellPeer
 from engine.wire.rmi_commands import answer
 from engine.wire.rmi_program import RmiProgram
 from engine.wire.rmi_protocol import LineSplitter, LineTooLong, PacketError
+from engine.wire.sockets import accept_loop, listen
 
-ACCEPT_POLL = 0.2  # [s] how often an accepting thread looks whether it should stop
 GRANT_TIMEOUT = 5.0  # [s] a granted connect must reach the session port within this
 CONNECT_READ_TIMEOUT = 2.0  # [s] for the FRC_Connect line on the connect port
 SEND_TIMEOUT = 2.0  # [s] a PC that reads nothing for this long is gone
 OUTBOX = 4096  # replies queued for a PC that is slow to read (it pipelines); beyond, it is dropped
 MAX_CONNECTING = 16  # connect-port connections handled at once; more are closed at once
 IDLE_TIMEOUT = 3600.0  # [s] $RMI_CFG.$DISCNT_TIM = 60 min
-
-
-def _listen(host: str, port: int) -> socket.socket:
-    sock = socket.create_server((host, port))
-    sock.settimeout(ACCEPT_POLL)
-    return sock
 
 
 class RmiServer:
@@ -71,8 +65,8 @@ class RmiServer:
         self.program = RmiProgram(peer.cell.controller)
         self.idle_timeout = idle_timeout
         self.internal_errors: list[str] = []  # defects met while answering (a test reads them)
-        self._connect = _listen(host, port)
-        self._session = _listen(host, session_port)
+        self._connect = listen(host, port)
+        self._session = listen(host, session_port)
         self._lock = threading.Lock()
         self._granted_until = 0.0
         self._live: RmiSession | None = None
@@ -114,17 +108,13 @@ class RmiServer:
     # -- the connect port ----------------------------------------------------------------
 
     def _accept_connects(self) -> None:
-        while not self._stop.is_set():
-            try:
-                conn, _ = self._connect.accept()
-            except TimeoutError:
-                continue
-            except OSError:
-                return
-            if not self._connecting.acquire(blocking=False):
-                conn.close()
-                continue
-            threading.Thread(target=self._connect_one, args=(conn,), daemon=True).start()
+        accept_loop(self._connect, self._stop, self._take_connect)
+
+    def _take_connect(self, conn: socket.socket) -> None:
+        if not self._connecting.acquire(blocking=False):
+            conn.close()
+            return
+        threading.Thread(target=self._connect_one, args=(conn,), daemon=True).start()
 
     def _connect_one(self, conn: socket.socket) -> None:
         try:
@@ -165,21 +155,17 @@ class RmiServer:
     # -- the session port ----------------------------------------------------------------
 
     def _accept_sessions(self) -> None:
-        while not self._stop.is_set():
-            try:
-                conn, _ = self._session.accept()
-            except TimeoutError:
-                continue
-            except OSError:
+        accept_loop(self._session, self._stop, self._take_session)
+
+    def _take_session(self, conn: socket.socket) -> None:
+        with self._lock:
+            granted = time.monotonic() < self._granted_until
+            if not granted or (self._live is not None and self._live.alive):
+                conn.close()
                 return
-            with self._lock:
-                granted = time.monotonic() < self._granted_until
-                if not granted or (self._live is not None and self._live.alive):
-                    conn.close()
-                    continue
-                self._granted_until = 0.0
-                self._live = RmiSession(self, conn)
-            self._live.start()
+            self._granted_until = 0.0
+            self._live = live = RmiSession(self, conn)
+        live.start()
 
     def ended(self, session: RmiSession) -> None:
         """``session`` is over: RMI_MOVE aborted unless it was disconnected in order."""
@@ -245,7 +231,7 @@ class RmiSession:
         with contextlib.suppress(queue.Full):
             self._outbox.put_nowait(None)
         with contextlib.suppress(OSError):
-            self.conn.shutdown(socket.SHUT_RDWR)
+            self.conn.shutdown(socket.SHUT_RDWR)  # wakes the reader; the writer closes it
         self.server.ended(self)
 
     def _write(self) -> None:

@@ -19,9 +19,11 @@ from __future__ import annotations
 
 import re
 import struct
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import NDArray
 
 from engine.dpc.records import TO_MM_DEG
 from engine.geometry import pose_from_xyzwpr_mmdeg, xyzwpr_mmdeg_from_pose
@@ -178,7 +180,9 @@ class Position(Variable):
             raise AsgError(f"PR[{self.register + k}]: {exc}") from None
 
 
-def _position(T, joints, uf: int, ut: int, multiply: int) -> bytes:  # type: ignore[no-untyped-def]
+def _position(
+    T: NDArray[np.float64], joints: NDArray[np.float64] | None, uf: int, ut: int, multiply: int
+) -> bytes:
     """The 50-word position structure: X..E3, the configuration, J1..J9, UF, UT."""
     out = bytearray(2 * POSITION_WORDS)
     xyzwpr = xyzwpr_mmdeg_from_pose(T).tolist() + [0.0] * 3
@@ -194,7 +198,7 @@ def _position(T, joints, uf: int, ut: int, multiply: int) -> bytes:  # type: ign
     return bytes(out)
 
 
-_PATTERNS: list[tuple[re.Pattern[str], object]] = [
+_PATTERNS: list[tuple[re.Pattern[str], Callable[[re.Match[str]], Variable]]] = [
     (re.compile(r"R\[(\d+)\]"), lambda m: NumericRegister(int(m[1]))),
     (re.compile(r"PR\[(?:G1:)?(\d+)\]"), lambda m: Position(int(m[1]))),
     (re.compile(r"POS\[(?:G1:)?(\d+)\]"), lambda m: Position(None, int(m[1]))),
@@ -223,7 +227,7 @@ def variable(name: str) -> tuple[Variable, tuple[int, int] | None]:
     for pattern, make in _PATTERNS:
         m = pattern.fullmatch(base.upper())
         if m is not None:
-            var = make(m)  # type: ignore[operator]
+            var = make(m)
             if sliced is not None and not (
                 1 <= sliced[0] and sliced[1] >= 1 and sliced[0] + sliced[1] - 1 <= var.words
             ):

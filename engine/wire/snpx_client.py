@@ -24,6 +24,7 @@ from collections import deque
 
 from engine.errors import RobotError
 from engine.wire import snpx_protocol as s
+from engine.wire import sockets
 from engine.wire.rmi_client import ROUND_TRIPS
 
 DEFAULT_TIMEOUT = 2.0  # [s] per request; SNPX answers in about 2 ms (UA)
@@ -74,11 +75,7 @@ class SnpxClient:
     def close(self) -> None:
         sock, self._sock = self._sock, None
         if sock is not None:
-            try:
-                sock.shutdown(socket.SHUT_RDWR)
-            except OSError:
-                pass
-            sock.close()
+            sockets.close(sock)
 
     def _next(self) -> int:
         self._sequence = self._sequence % 255 + 1  # a u8, 0 being the init's

@@ -21,7 +21,6 @@ not parse, and one connection's fault never touches another's.
 
 from __future__ import annotations
 
-import contextlib
 import socket
 import sys
 import threading
@@ -30,11 +29,11 @@ from collections.abc import Callable
 
 from engine.robot.controller import SimController
 from engine.wire import snpx_protocol as s
+from engine.wire import sockets
 from engine.wire.peer import CellPeer
 from engine.wire.snpx_asg import AsgError, AsgTable, variable
 from engine.wire.snpx_protocol import Request, SrtpError
 
-ACCEPT_POLL = 0.2
 READ_TIMEOUT = 3600.0  # [s] a silent PC is dropped after an hour
 MAX_CLIENTS = 8
 UI_HOLD, UI_RESET = 2, 5  # UOP inputs: *HOLD (active low), RESET
@@ -63,12 +62,16 @@ class SnpxServer:
         self.running = running  # (a program running, paused): for UO[3], UO[4]
         self.ui: dict[int, bool] = {1: True, 2: True, 3: True}  # *IMSTP, *HOLD, *SFSPD on
         self.internal_errors: list[str] = []
-        self._sock = socket.create_server((host, port))
-        self._sock.settimeout(ACCEPT_POLL)
+        self._sock = sockets.listen(host, port)
         self._stop = threading.Event()
         self._clients: list[socket.socket] = []
         self._lock = threading.Lock()
-        self._thread = threading.Thread(target=self._accept, name="snpx-accept", daemon=True)
+        self._thread = threading.Thread(
+            target=sockets.accept_loop,
+            args=(self._sock, self._stop, self._take),
+            name="snpx-accept",
+            daemon=True,
+        )
         self._thread.start()
 
     @property
@@ -81,25 +84,16 @@ class SnpxServer:
         self._sock.close()
         with self._lock:
             for conn in self._clients:
-                with contextlib.suppress(OSError):
-                    conn.shutdown(socket.SHUT_RDWR)
-                conn.close()
+                sockets.close(conn)
 
-    def _accept(self) -> None:
-        while not self._stop.is_set():
-            try:
-                conn, _ = self._sock.accept()
-            except TimeoutError:
-                continue
-            except OSError:
+    def _take(self, conn: socket.socket) -> None:
+        with self._lock:
+            self._clients = [c for c in self._clients if c.fileno() >= 0]
+            if len(self._clients) >= MAX_CLIENTS:
+                conn.close()
                 return
-            with self._lock:
-                self._clients = [c for c in self._clients if c.fileno() >= 0]
-                if len(self._clients) >= MAX_CLIENTS:
-                    conn.close()
-                    continue
-                self._clients.append(conn)
-            threading.Thread(target=self._serve, args=(conn,), daemon=True).start()
+            self._clients.append(conn)
+        threading.Thread(target=self._serve, args=(conn,), daemon=True).start()
 
     def _serve(self, conn: socket.socket) -> None:
         session = _Session(self)

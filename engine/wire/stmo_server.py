@@ -31,7 +31,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from engine.errors import ControllerAlarm, RobotError
+from engine.errors import ControllerAlarm
 from engine.geometry import xyzwpr_mmdeg_from_pose
 from engine.robot.controller import JOINT_ACCEL_TIME, SimController
 from engine.wire import stmo_protocol as sm
@@ -267,11 +267,7 @@ class StmoServer:
         self.history.appendleft(text)
 
     def _alarm(self, code: str, message: str) -> None:
-        ctl = self.peer.cell.controller
-        try:
-            ctl.raise_alarm(code, message)
-        except RobotError:
-            pass
+        self.peer.cell.controller.raise_alarm(code, message)  # the arm stops; never raises
         if self.session is not None:
             self.session.ended = True
 

@@ -18,10 +18,10 @@ from collections.abc import Callable
 from typing import Generic, TypeVar
 
 from engine.tracker.frame import TrackerFrame
+from engine.wire import sockets
 from engine.wire.tracker_format import encode_frame
 
 CLIENT_QUEUE = 58  # frames a slow client may be behind: 2 s at 29 Hz
-ACCEPT_POLL = 0.2  # [s] how often the accepting thread looks whether it should stop
 
 M = TypeVar("M")
 
@@ -38,12 +38,16 @@ class BroadcastServer(Generic[M]):
         self, encode: Callable[[M], bytes], host: str = "127.0.0.1", port: int = 0
     ) -> None:
         self._encode = encode
-        self._sock = socket.create_server((host, port))
-        self._sock.settimeout(ACCEPT_POLL)
+        self._sock = sockets.listen(host, port)
         self._clients: list[_Client] = []
         self._lock = threading.Lock()
         self._stop = threading.Event()
-        self._acceptor = threading.Thread(target=self._accept, name="tracker-accept", daemon=True)
+        self._acceptor = threading.Thread(
+            target=sockets.accept_loop,
+            args=(self._sock, self._stop, self._take),
+            name="broadcast-accept",
+            daemon=True,
+        )
         self._acceptor.start()
 
     @property
@@ -75,16 +79,9 @@ class BroadcastServer(Generic[M]):
                 client.close()
             self._clients = []
 
-    def _accept(self) -> None:
-        while not self._stop.is_set():
-            try:
-                conn, _ = self._sock.accept()
-            except TimeoutError:
-                continue
-            except OSError:
-                return  # closed
-            with self._lock:
-                self._clients.append(_Client(conn))
+    def _take(self, conn: socket.socket) -> None:
+        with self._lock:
+            self._clients.append(_Client(conn))
 
 
 class TrackerServer(BroadcastServer[TrackerFrame]):
@@ -116,9 +113,7 @@ class _Client:
     def close(self) -> None:
         self.alive = False
         self.put(b"")  # an empty message wakes the sender, which then stops
-        with contextlib.suppress(OSError):
-            self.conn.shutdown(socket.SHUT_RDWR)
-        self.conn.close()
+        sockets.close(self.conn)
 
     def _send(self) -> None:
         try:

@@ -17,7 +17,6 @@ why; the runner then ends the cycle as it ends it for a silent tracker.
 
 from __future__ import annotations
 
-import socket
 import threading
 import time
 from collections import deque
@@ -26,6 +25,7 @@ from dataclasses import replace
 
 from engine.errors import TrackerTimeout
 from engine.tracker.frame import TrackerFrame
+from engine.wire import sockets
 from engine.wire.tracker_format import HEADER, WireFormatError, decode_frame, read_header
 
 # Frames kept for the engine to read: 10 s at 29 Hz; beyond it the oldest go (a reader that
@@ -58,8 +58,7 @@ class TcpTrackerStream:
         clock: Callable[[], float] = time.monotonic,
     ) -> None:
         self._rate, self._latency, self._clock = rate, latency, clock
-        self._sock = socket.create_connection((host, port), timeout=connect_timeout)
-        self._sock.settimeout(None)
+        self._sock = sockets.connect(host, port, connect_timeout)
         self._frames: deque[TrackerFrame] = deque(maxlen=QUEUE_LIMIT)
         self._latest: TrackerFrame | None = None
         self._offset: float | None = None
@@ -101,11 +100,7 @@ class TcpTrackerStream:
             self._ended = "closed by the PC"
             self._frames.clear()
             self._cond.notify_all()
-        try:
-            self._sock.shutdown(socket.SHUT_RDWR)
-        except OSError:
-            pass
-        self._sock.close()
+        sockets.close(self._sock)
         self._reader.join(timeout=2.0)
 
     # -- the reader's thread ---------------------------------------------------------------

@@ -15,7 +15,6 @@ tool position (as the simulated cell's own), so the port runs one way.
 from __future__ import annotations
 
 import json
-import socket
 import threading
 import time
 from collections.abc import Callable
@@ -27,6 +26,7 @@ from engine.errors import InputError, RobotError
 from engine.geometry import check_transform
 from engine.robot.trical import TriCal
 from engine.sim.truth_source import TruthSample
+from engine.wire import sockets
 from engine.wire.rmi_protocol import LineSplitter, LineTooLong
 
 MAX_LINE = 4096  # [bytes] a sample is about 1.2 kB
@@ -75,8 +75,7 @@ class TruthStream:
         connect_timeout: float = 2.0,
         clock: Callable[[], float] = time.monotonic,
     ) -> None:
-        self._sock = socket.create_connection((host, port), timeout=connect_timeout)
-        self._sock.settimeout(None)
+        self._sock = sockets.connect(host, port, connect_timeout)
         self._clock = clock
         self._cond = threading.Condition()
         self._latest: TruthSample | None = None
@@ -143,8 +142,4 @@ class TruthStream:
         return self.trical.read(self.fresh().T_B_T[:3, 3])
 
     def close(self) -> None:
-        try:
-            self._sock.shutdown(socket.SHUT_RDWR)
-        except OSError:
-            pass
-        self._sock.close()
+        sockets.close(self._sock)
