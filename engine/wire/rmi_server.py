@@ -31,7 +31,7 @@ from engine.wire.peer import CellPeer
 from engine.wire.rmi_commands import answer
 from engine.wire.rmi_program import RmiProgram
 from engine.wire.rmi_protocol import LineSplitter, LineTooLong, PacketError
-from engine.wire.sockets import accept_loop, listen
+from engine.wire.sockets import ACCEPT_POLL, accept_loop, listen
 
 GRANT_TIMEOUT = 5.0  # [s] a granted connect must reach the session port within this
 CONNECT_READ_TIMEOUT = 2.0  # [s] for the FRC_Connect line on the connect port
@@ -237,7 +237,12 @@ class RmiSession:
     def _write(self) -> None:
         self.conn.settimeout(SEND_TIMEOUT)
         while True:
-            data = self._outbox.get()
+            try:
+                data = self._outbox.get(timeout=ACCEPT_POLL)
+            except queue.Empty:
+                if self._ended.is_set():
+                    break  # ended with the outbox full: no sentinel came
+                continue
             if data is None:
                 break
             try:
