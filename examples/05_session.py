@@ -34,12 +34,12 @@ def main(seed: int = 2, realtime: bool = False) -> dict:
         session.wait_idle()
         snap = session.snapshot()
         second = snap.last_run
-        assert first is not None and second is not None
+        assert first is not None and second is not None and snap.frames.user is not None
         return {
-            "first": {k: first[k] for k in ("converged", "time_to_tolerance_s", "passed")},
+            "first": {k: first.report[k] for k in ("converged", "time_to_tolerance_s", "passed")},
             "refused": refused,
-            "user_frame": snap.frames_report["user"]["deviation_mmdeg"],
-            "second": {k: second[k] for k in ("converged", "time_to_tolerance_s", "passed")},
+            "user_frame": list(snap.frames.user.deviation_mmdeg),
+            "second": {k: second.report[k] for k in ("converged", "time_to_tolerance_s", "passed")},
             "runs": len(snap.runs),
         }
     finally:

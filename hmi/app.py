@@ -15,6 +15,7 @@ import threading
 import time
 import traceback
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -28,7 +29,14 @@ from engine.tracker.visibility import TargetState
 from hmi.control_token import ControlToken
 from hmi.markdown import plain
 from hmi.metrology_panels import CalibrationPanel, RepeatabilityPanel
-from hmi.panels import CellPanel, ControlPanel, FramesPanel, ResultPanel, TeachPanel
+from hmi.panels import (
+    CellPanel,
+    ControlPanel,
+    FramesPanel,
+    NetworkPanel,
+    ResultPanel,
+    TeachPanel,
+)
 from hmi.plots import LivePlots
 from hmi.scene import CellScene, wxyz
 from hmi.wire_guard import WireGuard
@@ -64,13 +72,16 @@ class Hmi:
         self.status = gui.add_markdown("", order=0)
         self.take = gui.add_button("Take control", order=1)
         self.listen(self.take.on_click, self._take)
-        self.estop = gui.add_button("E-STOP", color="red", order=2, hint="Stops motion at once")
+        self.estop = gui.add_button("E-STOP", color="red", order=2, hint=snap.backend.estop)
         self.listen(self.estop.on_click, lambda _e: session.estop())  # from every browser
         self.alarm_reset = gui.add_button("Reset alarm", order=3, visible=False)
         self.listen(self.alarm_reset.on_click, self.on(session.reset_alarm))
         tabs = gui.add_tab_group(order=4)
+        simulated = snap.backend.simulated  # the simulation's own tabs, on it only
         with tabs.add_tab("Cell"):
-            self.cell = CellPanel(self)
+            self.cell: CellPanel | NetworkPanel = (
+                CellPanel(self) if simulated else NetworkPanel(self)
+            )
         with tabs.add_tab("Frames"):
             self.frames = FramesPanel(self)
         with tabs.add_tab("Teach"):
@@ -79,10 +90,13 @@ class Hmi:
             self.control = ControlPanel(self)
         with tabs.add_tab("Result"):
             self.result = ResultPanel(self)
-        with tabs.add_tab("Repeatability"):
-            self.repeatability = RepeatabilityPanel(self)
-        with tabs.add_tab("Calibration"):
-            self.calibration = CalibrationPanel(self)
+        self.metrology: list[RepeatabilityPanel | CalibrationPanel] = []
+        if simulated:
+            with tabs.add_tab("Repeatability"):
+                self.repeatability = RepeatabilityPanel(self)
+            with tabs.add_tab("Calibration"):
+                self.calibration = CalibrationPanel(self)
+            self.metrology = [self.repeatability, self.calibration]
         with gui.add_folder("Live plots", order=5):
             self.plots = LivePlots(server)
         self.gizmo = server.scene.add_transform_controls(
@@ -275,8 +289,13 @@ class Hmi:
                 f"error X {e[0]:+.3f} Y {e[1]:+.3f} Z {e[2]:+.3f} mm · "
                 f"W {e[3]:+.3f} P {e[4]:+.3f} R {e[5]:+.3f}°"
             )
+        # The simulation's time is the run's; over the network the clock is the PC's own.
+        where = (
+            "over the network" if snap.sim is None else f"seed {snap.sim.seed} · t {snap.t:.2f} s"
+        )
+        link = "" if snap.link_fault is None else " · **controller not answering**"
         return (
-            f"**{plain(snap.robot_model)}** · seed {snap.seed} · t {snap.t:.2f} s · {state}\n\n"
+            f"**{plain(snap.robot_model)}** · {where} · {state}{link}\n\n"
             f"{err}\n\ntargets seen {seen}/{total}" + ("" if not lost else " · " + " · ".join(lost))
         )
 
@@ -300,8 +319,8 @@ class Hmi:
             self.teach.refresh(snap)
             self.control.refresh(snap)
             self.result.refresh(snap)
-            self.repeatability.refresh(snap)
-            self.calibration.refresh(snap)
+            for panel in self.metrology:
+                panel.refresh(snap)
         new = [e for e in snap.events if e.number > self._events_seen]
         if new:
             self._events_seen = new[-1].number
@@ -337,6 +356,16 @@ def check_bindable(host: str) -> None:
         ) from None
 
 
+@dataclass(frozen=True)
+class Network:
+    """Where a cell over the network is (`Session.connect`'s addresses)."""
+
+    controller: str
+    tracker: str
+    dpm: str | None = None
+    truth: str | None = None
+
+
 def serve(
     robot: str = "lrmate200ic",
     host: str = "127.0.0.1",
@@ -345,14 +374,27 @@ def serve(
     seed: int = 0,
     duration: float | None = None,
     record_dir: str | Path | None = "runs",
+    network: Network | None = None,
 ) -> None:
-    """Start the session and the server; run until interrupted (or for ``duration`` s).
+    """Start the session (on the simulated cell, or on the cell at ``network``) and the
+    server; run until interrupted (or for ``duration`` s).
 
     Raises:
-        InputError: ``host`` is no address of this machine.
+        InputError: ``host`` is no address of this machine, or an address is malformed.
+        RobotError: The cell over the network could not be reached.
     """
     check_bindable(host)
-    session = Session(robot, seed=seed, record_dir=record_dir)
+    if network is None:
+        session = Session(robot, seed=seed, record_dir=record_dir)
+    else:
+        session = Session.connect(
+            robot,
+            controller=network.controller,
+            tracker=network.tracker,
+            dpm=network.dpm,
+            truth=network.truth,
+            record_dir=record_dir,
+        )
     server = viser.ViserServer(host=host, port=port, verbose=False)
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: stop.set())

@@ -12,7 +12,7 @@ import ipaddress
 import sys
 from typing import Any
 
-from engine.cli.main import add_cell_arguments
+from engine.cli.main import add_cell_arguments, add_link_arguments
 
 PORTS = (0, 65535)  # 0: a free port the system chooses (the command says which)
 
@@ -63,6 +63,7 @@ def add_command(sub: Any) -> None:
         "--record", default="runs", metavar="DIR", help="write each run here (default: runs/)"
     )
     hmi.add_argument("--no-record", dest="record", action="store_const", const=None)
+    add_link_arguments(hmi)  # a cell over the network; without them, the simulated cell
 
     def run(args: argparse.Namespace) -> None:
         if not is_loopback(args.host):
@@ -72,8 +73,16 @@ def add_command(sub: Any) -> None:
                     "take control of the cell; add --allow-remote to serve there anyway"
                 )
             print(remote_warning(args.host), file=sys.stderr, flush=True)
-        from hmi.app import serve
+        from hmi.app import Network, serve
 
-        serve(args.robot, args.host, args.port, seed=args.seed, record_dir=args.record)
+        network = None
+        if args.controller or args.tracker or args.dpm or args.truth:
+            if args.controller is None or args.tracker is None:
+                hmi.error("a cell over the network needs both --controller and --tracker")
+            network = Network(args.controller, args.tracker, args.dpm, args.truth)
+        serve(
+            args.robot, args.host, args.port, seed=args.seed, record_dir=args.record,
+            network=network,
+        )  # fmt: skip
 
     hmi.set_defaults(run=run, show=None, json=False)

@@ -4,6 +4,7 @@ validation errors). Widgets and presentation only: each button is one `Session` 
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -71,7 +72,7 @@ class RepeatabilityPanel:
         _progress(self.bar, self.label, snap, REPEATABILITY)
         self.start.disabled = snap.busy is not None or snap.alarm is not None
         self.stop.disabled = snap.busy != REPEATABILITY
-        rec = snap.metrology.get("repeatability", {})
+        rec = snap.metrology.repeatability
         lines = []
         paper = rec.get("paper")
         if paper is not None:
@@ -172,26 +173,26 @@ class CalibrationPanel:
         _progress(self.bar, self.label, snap, CALIBRATION)
         idle = snap.busy is None and snap.alarm is None
         self.start.disabled = not idle
-        self.identify.disabled = not idle or not met.get("measurement")
+        self.identify.disabled = not idle or met.measurement is None
         self.stop.disabled = snap.busy != CALIBRATION
         lines = []
-        m = met.get("measurement")
+        m = met.measurement
         if m is not None:
-            state = "complete" if m["complete"] else "stopped, kept: Start continues it"
+            state = "complete" if m.complete else "stopped, kept: Start continues it"
             lines.append(
-                f"**Measured:** {m['measured']} of {m['planned']} configurations "
-                f"({m['skipped']} skipped; {m['filter']} of {m['frames']} frames) — {state}"
+                f"**Measured:** {m.measured} of {m.planned} configurations "
+                f"({m.skipped} skipped; {m.filter} of {m.frames} frames) — {state}"
             )
-        cal = met.get("calibration")
+        cal = met.calibration
         if cal is not None:
             lines.append(self._table(cal))
             if self._plotted is not cal:
                 self._plot(cal)
-        lines.append(f"**Controller model:** {met.get('model_in_use', 'nominal')}")
+        lines.append(f"**Controller model:** {met.model_in_use}")
         self.summary.content = "\n\n".join(lines)
-        self.mirror.show(self.use, met.get("model_in_use") == "calibrated")
+        self.mirror.show(self.use, met.model_in_use == "calibrated")
 
-    def _table(self, cal: dict) -> str:
+    def _table(self, cal: Mapping[str, Any]) -> str:
         sel, every = cal["observability_selected"], cal["observability_all"]
         u, c = cal["uncalibrated"], cal["calibrated"]
 
@@ -219,7 +220,7 @@ class CalibrationPanel:
             f"O1 of {sel['poses']} random poses: {cal['o1_random']:.4g}"
         )
 
-    def _plot(self, cal: dict) -> None:
+    def _plot(self, cal: Mapping[str, Any]) -> None:
         curve = np.asarray(cal["o1_curve"], dtype=np.float64)
         n = np.arange(1, len(curve) + 1, dtype=np.float64)
         keep = curve > 0

@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING, Any
 from engine.cell.description import cell_path, load_cell
 from engine.dpc.rest_estimate import CONFIDENCE
 from engine.errors import InputError
-from engine.session import Snapshot
+from engine.session import RunView, Snapshot
 from engine.session.session import AXES, JOG_FRAMES, WORKPIECE_METHODS
 from engine.sim.experiment import TABLE1_INITIAL_ERROR, check_initial_error
 from hmi import inputs
@@ -66,9 +66,10 @@ class CellPanel:
     def __init__(self, app: Hmi) -> None:
         gui, snap = app.server.gui, app.session.snapshot()
         self.app = app
-        opts, spec = snap.options, snap.spec
+        assert snap.sim is not None  # the Cell tab is the simulation's
+        opts, spec = snap.sim.options, snap.spec
         self.robot = gui.add_dropdown("Robot", cell_names(), initial_value=snap.robot)
-        self.seed = Field(app, inputs.SEED, snap.seed)
+        self.seed = Field(app, inputs.SEED, snap.sim.seed)
         self.noise = Field(app, inputs.NOISE, opts.noise_scale)
         self.errors = Field(app, inputs.ERRORS, opts.error_scale)
         self.tracker_latency = Field(app, inputs.TRACKER_LATENCY, _ms(spec.tracker.latency))
@@ -125,13 +126,37 @@ class CellPanel:
 
     def refresh(self, snap: Snapshot) -> None:
         """Show the cell as it is (after a reset: its robot, seed, settings, latencies)."""
-        spec = snap.spec
+        spec, sim = snap.spec, snap.sim
+        if sim is None:
+            return
         self.mirror.show(self.robot, snap.robot)
-        self.seed.show(snap.seed)
-        self.noise.show(snap.options.noise_scale)
-        self.errors.show(snap.options.error_scale)
+        self.seed.show(sim.seed)
+        self.noise.show(sim.options.noise_scale)
+        self.errors.show(sim.options.error_scale)
         self.tracker_latency.show(_ms(spec.tracker.latency))
         self.pc_latency.show(_ms(spec.controller.pc_latency))
+
+
+class NetworkPanel:
+    """The cell over the network: where it is, what is known of it, the link's state."""
+
+    def __init__(self, app: Hmi) -> None:
+        self.state = app.server.gui.add_markdown("")
+
+    def refresh(self, snap: Snapshot) -> None:
+        b = snap.backend
+        truth = (
+            "a truth port: the true error and the TriCal are shown"
+            if b.truth
+            else "no truth source: the verdict rests on the tracker's measurement alone"
+        )
+        link = "answering" if snap.link_fault is None else f"**not answering** ({snap.link_fault})"
+        self.state.content = (
+            f"**Cell:** {plain(snap.robot_model)} over the network: {plain(b.description)}\n\n"
+            f"**Known:** {truth}\n\n**Controller:** {link}\n\n**E-STOP here:** "
+            f"{plain(b.estop)}\n\n_The simulation's settings, probing with the simulated "
+            "probe, the cube's move and the metrology tabs belong to the simulated cell._"
+        )
 
 
 class FramesPanel:
@@ -144,11 +169,14 @@ class FramesPanel:
             "Three points with the probe: origin, on +X, in the XY plane; or 3-2-1 on the "
             "cube's faces: four on the top (plane), three along a side (line), one on the end."
         )
-        self.user = gui.add_button("Probe user frame (U)")
+        simulated = app.session.snapshot().backend.simulated  # the probe is the simulation's
+        self.user = gui.add_button("Probe user frame (U)", visible=simulated)
         app.listen(self.user.on_click, app.on(app.session.probe_user_frame))
-        self.method = gui.add_dropdown("Workpiece by", WORKPIECE_METHODS, initial_value="3-2-1")
+        self.method = gui.add_dropdown(
+            "Workpiece by", WORKPIECE_METHODS, initial_value="3-2-1", visible=simulated
+        )
         app.watch_only(self.method)
-        self.workpiece = gui.add_button("Probe workpiece frame (W)")
+        self.workpiece = gui.add_button("Probe workpiece frame (W)", visible=simulated)
         app.listen(
             self.workpiece.on_click,
             app.on(lambda: app.session.probe_workpiece_frame(self.method.value)),
@@ -158,24 +186,24 @@ class FramesPanel:
         self.report = gui.add_markdown("_Nothing probed yet._")
 
     def refresh(self, snap: Snapshot) -> None:
-        lines = [f"**User frame used by the cycles:** {snap.user_frame}"]
-        for name, title in (("user", "User frame U"), ("workpiece", "Workpiece frame W")):
-            r = snap.frames_report.get(name)
+        frames = snap.frames
+        lines = [f"**User frame used by the cycles:** {frames.user_frame}"]
+        for r, title in ((frames.user, "User frame U"), (frames.workpiece, "Workpiece frame W")):
             if r is not None:
-                d = r["deviation_mmdeg"]
-                res = r.get("residuals_mm") or {}
+                d = r.deviation_mmdeg
+                res = r.residuals_mm
                 fit = "".join(f"; {k.replace('_', ' ')} {v:.4f} mm" for k, v in res.items())
                 lines.append(
-                    f"**{title}** ({r.get('method', 'three-point')}): squareness "
-                    f"{r['squareness_deg']:.4f}°{fit}; against {r['against']}: "
+                    f"**{title}** ({r.method}): squareness "
+                    f"{r.squareness_deg:.4f}°{fit}; against {r.against}: "
                     f"{_fmt(d[:3])} mm, {_fmt(d[3:])} °"
                 )
-        tcp = snap.frames_report.get("tcp")
+        tcp = frames.tcp
         if tcp is not None:
             lines.append(
-                f"**TCP (pivot, {tcp['poses']} poses, {tcp['max_rotation_deg']:g}°)**: the "
-                f"controller's TCP at {_fmt(tcp['tcp_in_T_mm'])} mm in the tool's target "
-                f"frame; residual RMS {tcp['rms_residual_mm']:.4f} mm"
+                f"**TCP (pivot, {tcp.poses} poses, {tcp.max_rotation_deg:g}°)**: the "
+                f"controller's TCP at {_fmt(tcp.tcp_in_T_mm)} mm in the tool's target "
+                f"frame; residual RMS {tcp.rms_residual_mm:.4f} mm"
             )
         self.report.content = "\n\n".join(lines)
 
@@ -194,7 +222,10 @@ class TeachPanel:
         self.minus = gui.add_button_group("Jog −", AXES)
         app.listen(self.plus.on_click, lambda e: self._jog(e, +1))
         app.listen(self.minus.on_click, lambda e: self._jog(e, -1))
-        self.hole = gui.add_button("Jog over the hole", hint="The insertion task's start")
+        simulated = app.session.snapshot().backend.simulated  # the hole is the simulation's
+        self.hole = gui.add_button(
+            "Jog over the hole", hint="The insertion task's start", visible=simulated
+        )
         app.listen(self.hole.on_click, app.on(app.session.jog_over_hole))
         self.name = gui.add_text("Pose name", "", hint="Plain text, 1 to 32 characters")
         self.teach = gui.add_button("Teach desired pose", color="blue")
@@ -227,7 +258,9 @@ class TeachPanel:
     def refresh(self, snap: Snapshot) -> None:
         p = snap.pendant_mmdeg
         self.pendant.content = (
-            f"**Position (UF1, UT1)** X {p[0]:.3f} Y {p[1]:.3f} Z {p[2]:.3f} mm · "
+            "**Position (UF1, UT1)** not read yet"
+            if p is None
+            else f"**Position (UF1, UT1)** X {p[0]:.3f} Y {p[1]:.3f} Z {p[2]:.3f} mm · "
             f"W {p[3]:.3f} P {p[4]:.3f} R {p[5]:.3f}°"
         )
         names = tuple(t.name for t in snap.taught)
@@ -280,7 +313,9 @@ class ControlPanel:
         self.tol_mm = Field(app, inputs.TOLERANCE_MM, _tol_mm(s.tolerance_pos), on_commit=apply)
         self.tol_deg = Field(app, inputs.TOLERANCE_DEG, _tol_deg(s.tolerance_rot), on_commit=apply)
         self.fields = (self.length, self.kp, self.ki, self.kd, self.tol_mm, self.tol_deg)
-        self.insert = gui.add_checkbox("Insert after convergence", snap.insert)
+        self.insert = gui.add_checkbox(
+            "Insert after convergence", snap.insert, visible=snap.backend.simulated
+        )
         self.start = gui.add_button("Start DPC", color="green")
         app.listen(self.start.on_click, app.on(app.session.start_cycle, reads=self.fields))
         self.stop = gui.add_button("Stop", color="orange")
@@ -344,14 +379,14 @@ class ControlPanel:
         self.stop.disabled = not running
 
 
-def _ending(r: dict) -> str:
+def _ending(r: RunView) -> str:
     """What the verdict rests on and where the cycle left the robot, as the engine says."""
-    kept = ", ".join(f"{n} {k}" for k, n in r["frames_kept_out"].items() if n)
+    kept = ", ".join(f"{n} {k}" for k, n in r.frames_kept_out.items() if n)
     lines = [
-        f"**Verdict:** {plain(r['verdict_basis'])}" if r["verdict_basis"] else "",
-        f"**Robot left:** {plain(r['safe_state'])}",
+        f"**Verdict:** {plain(r.verdict_basis)}" if r.verdict_basis else "",
+        f"**Robot left:** {plain(r.safe_state or '')}",
         f"**Frames kept out:** {plain(kept)}" if kept else "",
-        f"**Cause:** {plain(r['cause'])}" if r["cause"] else "",
+        f"**Cause:** {plain(r.cause)}" if r.cause else "",
     ]
     return "".join(f"\n\n{line}" for line in lines if line)
 
@@ -382,40 +417,57 @@ class ResultPanel:
     def refresh(self, snap: Snapshot) -> None:
         r = snap.last_run
         if r is not None:
-            verdict = "PASS" if r["passed"] else "FAIL"
-            head = "Converged" if r["converged"] else f"Not converged — {plain(r['reason'])}"
-            t = r["time_to_tolerance_s"]
-            trical = r["trical_mm"]
-            self.state.content = (
-                f"## {head}\n\n### {verdict}\n\n"
-                f"Run {r['number']} · {plain(r['robot'])} · {MODE_LABELS[r['mode']]} · "
-                f"{plain(r['algorithm'])} · pose {plain(r['taught'])}\n\n"
-                f"**Time to tolerance:** {'–' if t is None else f'{t:.2f} s'} · "
-                f"**corrections:** {r['corrections']}\n\n"
-                + _error_table(
-                    [
-                        ("measured (mm, °)", r["final_error_measured"]),
-                        *(
-                            [(f"bound, {CONFIDENCE:g}σ (mm, °)", bound)]
-                            if (bound := r["verdict_bound"])
-                            else []
-                        ),
-                        ("true (mm, °)", r["final_error_true"]),
-                    ]
-                )
-                + f"\n**TriCal [mm]:** {'beyond travel' if trical is None else _fmt(trical)}"
-                + _ending(r)
-            )
-        rows = "| # | mode | result | t [s] | true mm | true ° |\n|---|---|---|---|---|---|\n"
+            self.state.content = _result(r)
+        truth = snap.backend.truth
+        rows = "| # | mode | result | t [s] |" + (" true mm | true ° |" if truth else "")
+        rows += "\n|---|---|---|---|" + ("---|---|" if truth else "") + "\n"
         for run in snap.runs[-10:]:
-            t = run["time_to_tolerance_s"]
-            result = ("PASS" if run["passed"] else "FAIL") if run["converged"] else run["reason"]
+            t = run.time_to_tolerance_s
             rows += (
-                f"| {run['number']} | {run['mode']} | {plain(result)} | "
-                f"{'–' if t is None else f'{t:.2f}'} | {run['true_pos_mm']:.4f} | "
-                f"{run['true_rot_deg']:.4f} |\n"
+                f"| {run.number} | {run.mode} | {plain(_grade(run))} | "
+                f"{'–' if t is None else f'{t:.2f}'} |"
             )
+            if truth:
+                rows += f" {_opt(run.true_pos_mm)} | {_opt(run.true_rot_deg)} |"
+            rows += "\n"
         self.history.content = f"**Runs** ({len(snap.runs)})\n\n" + rows
+
+
+def _grade(r: RunView) -> str:
+    """PASS or FAIL by the TriCal where there is one; the measured verdict where not."""
+    if not r.converged:
+        return r.reason
+    if r.passed is None:
+        return "in tolerance (measured)"
+    return "PASS" if r.passed else "FAIL"
+
+
+def _opt(value: float | None) -> str:
+    return "–" if value is None else f"{value:.4f}"
+
+
+def _result(r: RunView) -> str:
+    """The last run's outcome, as the Result tab shows it."""
+    head = "Converged" if r.converged else f"Not converged — {plain(r.reason)}"
+    verdict = "" if r.passed is None else f"### {'PASS' if r.passed else 'FAIL'}\n\n"
+    t = r.time_to_tolerance_s
+    rows: list[tuple[str, Any]] = [("measured (mm, °)", r.final_error_measured)]
+    if r.verdict_bound:
+        rows.append((f"bound, {CONFIDENCE:g}σ (mm, °)", r.verdict_bound))
+    if r.final_error_true is not None:
+        rows.append(("true (mm, °)", r.final_error_true))
+    trical = r.trical_mm
+    if r.final_error_true is None:
+        check = "\n**Independent check:** none (no truth source, no TriCal on this cell)"
+    else:
+        check = f"\n**TriCal [mm]:** {'beyond travel' if trical is None else _fmt(trical)}"
+    return (
+        f"## {head}\n\n{verdict}"
+        f"Run {r.number} · {plain(r.robot)} · {MODE_LABELS[r.mode]} · "
+        f"{plain(r.algorithm)} · pose {plain(r.taught or '')}\n\n"
+        f"**Time to tolerance:** {'–' if t is None else f'{t:.2f} s'} · "
+        f"**corrections:** {r.corrections}\n\n" + _error_table(rows) + check + _ending(r)
+    )
 
 
 def _ms(seconds: float) -> float:

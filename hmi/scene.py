@@ -224,6 +224,7 @@ class CellScene:
             point_shape="circle",
             precision="float32",  # float16 is ~1-2 mm off at 1-2 m: not enough for targets
         )
+        self._centres: dict[str, NDArray[np.float64]] = {}  # each model's last known centre
         self.lost = {
             m.name: scene.add_label(
                 f"/cell/lost_{m.name}", f"{m.name.upper()} LOST", visible=False, anchor="top-center"
@@ -257,8 +258,9 @@ class CellScene:
         self.root_frame.remove()
 
     def update(self, snap: Snapshot) -> None:
-        """Show ``snap``: the robot and bodies where they truly are, the targets where they
-        were measured (where they truly are if not seen), coloured by state."""
+        """Show ``snap``: the robot and bodies where they are known to be (truly, else as
+        measured), the targets where they were measured (where they are known to be if not
+        seen), coloured by state."""
         pts, states, lost = [], [], []
         for m in snap.models:
             seen = m.states == TargetState.VISIBLE
@@ -267,23 +269,31 @@ class CellScene:
             lost.append((m, m.lost))
         trail = snap.trail
         with self.server.atomic():
-            self._joints.update(snap.q)
-            _place(self.tool, snap.T_B_T)
+            if snap.q is not None:
+                self._joints.update(snap.q)
+            if snap.T_B_T is not None:
+                _place(self.tool, snap.T_B_T)
             _place(self.workpiece, snap.T_B_W)
             _place(self.user_frame, snap.T_B_U)
             if snap.T_B_T_desired is not None:
                 _place(self.desired, snap.T_B_T_desired)
             self.desired.visible = snap.T_B_T_desired is not None
-            self.targets.points = np.vstack(pts).astype(np.float32)
-            self.targets.colors = _COLOURS[np.concatenate(states)]
+            points, colours = np.vstack(pts), _COLOURS[np.concatenate(states)]
+            known = np.isfinite(points).all(axis=1)  # a lost model's, unknown: not drawn
+            self.targets.points = points[known].astype(np.float32)
+            self.targets.colors = colours[known]
             for m, why in lost:
                 label, mark = self.lost[m.name], self.lost_marks[m.name]
-                if why is not None:
-                    centre = m.points_B.mean(axis=0)
+                centre = m.points_B.mean(axis=0)
+                if np.isfinite(centre).all():
+                    self._centres[m.name] = centre
+                centre = self._centres.get(m.name, centre)  # lost, unknown: where last known
+                shown = why is not None and bool(np.isfinite(centre).all())
+                if shown:
                     label.position = centre + np.array([0.0, 0.0, 0.06])
                     label.text = f"{m.name.upper()} LOST: {why}"
                     mark.position = centre
-                label.visible = mark.visible = why is not None
+                label.visible = mark.visible = shown
             if len(trail) >= 2:
                 self.trail.points = np.stack([trail[:-1], trail[1:]], axis=1).astype(np.float32)
         self.updates += 1

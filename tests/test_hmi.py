@@ -374,7 +374,7 @@ def test_the_metrology_tabs_run_their_commands(hmi: Hmi) -> None:
         c.enter("Visits / cycles", "5")
         c.click("Start test")
         c.markdown_containing("RP = L̄ + 3 S_L")
-        assert hmi.session.snapshot().metrology["repeatability"]["paper"]["visits"] == 5
+        assert hmi.session.snapshot().metrology.repeatability["paper"]["visits"] == 5
         c.enter("Configurations", "10.5")
         refused = _notified(c, "Refused")
         assert "10.5 is not a whole number; allowed a whole number" in refused["props"]["body"]
@@ -383,7 +383,7 @@ def test_the_metrology_tabs_run_their_commands(hmi: Hmi) -> None:
         c.enter("Frames per pose", "10")
         c.click("Start / continue calibration")
         c.markdown_containing("rank 27", timeout=60.0)
-        cal = hmi.session.snapshot().metrology["calibration"]
+        cal = hmi.session.snapshot().metrology.calibration
         assert cal["poses_identified"] == 12
         titles = {
             m["props"]["title"]: m["uuid"]

@@ -124,10 +124,11 @@ def test_fresh_session_cycle_equals_run_experiment(seed: int, mode: str, algorit
         last = s.snapshot().last_run
         assert last is not None
         for key in RESULT_KEYS:
-            assert last[key] == expected[key], key
+            assert last.report[key] == expected[key], key
         report = s.history.entries()[-1].report
         assert {k: report[k] for k in RESULT_KEYS} == {k: expected[k] for k in RESULT_KEYS}
-        assert last["number"] == 1 and last["mode"] == mode and last["algorithm"] == algorithm
+        assert last.number == 1 and last.mode == mode and last.algorithm == algorithm
+        assert last.final_error_true == tuple(expected["final_error_true"])
     finally:
         s.close()
 
@@ -136,7 +137,7 @@ def test_reset_gives_a_fresh_cell_and_keeps_the_history(ran: Session) -> None:
     """After reset(seed=s) a cycle equals run_experiment(seed=s); the earlier run is kept."""
     first = ran.history.get(1).report
     _run(ran, ran.reset, seed=4)
-    assert ran.snapshot().seed == 4
+    assert ran.snapshot().sim is not None and ran.snapshot().sim.seed == 4
     assert [t.name for t in ran.snapshot().taught] == ["P1"]
     _run(ran, ran.start_cycle)
     expected = run_experiment("lrmate200ic", seed=4)
@@ -255,7 +256,7 @@ def test_wait_idle_returns_after_the_final_snapshot() -> None:
 
     def late_publish() -> None:
         # The cell's thread publishing at the end of a command is scheduled late (as the OS may).
-        if threading.current_thread() is s._thread and s.busy is None:
+        if threading.current_thread() is s.worker._thread and s.busy is None:
             gate.wait(10.0)
         publish()
 
@@ -308,7 +309,7 @@ def test_busy_session_refuses_commands_and_stop_ends_the_cycle() -> None:
         (run,) = s.history.entries()
         assert run.report["converged"] is False
         assert run.report["reason"] == "stopped by the operator"
-        assert s.snapshot().last_run["reason"] == "stopped by the operator"
+        assert s.snapshot().last_run.reason == "stopped by the operator"
         assert s.snapshot().alarm is None
         assert s.snapshot().events[-1].level == "warning"
     finally:
@@ -479,10 +480,11 @@ def test_cycle_after_moving_the_cube_corrects_onto_it(session: Session) -> None:
     where the cube now is."""
     _run(session, session.move_workpiece, [5, -5, 0, 0, 0, 2])
     _run(session, session.start_cycle)
-    report = session.snapshot().last_run
-    assert report is not None and report["converged"]
-    assert report["true_in_tolerance"]
-    assert np.all(np.abs(report["final_error_true"][:3]) <= 0.05 + 0.02)
+    last = session.snapshot().last_run
+    assert last is not None and last.converged
+    assert last.report["true_in_tolerance"]
+    assert last.final_error_true is not None
+    assert np.all(np.abs(last.final_error_true[:3]) <= 0.05 + 0.02)
 
 
 # -- the snapshot ---------------------------------------------------------------------
@@ -511,7 +513,7 @@ def test_noise_free_snapshot_measures_true_points() -> None:
     s = Session(seed=0, realtime=False, options=SimOptions(noise_scale=0))
     try:
         snap = s.snapshot()
-        assert snap.options == SimOptions(noise_scale=0)
+        assert snap.sim is not None and snap.sim.options == SimOptions(noise_scale=0)
         for view in snap.models:
             seen = view.states == 0
             err = np.abs(view.measured_B[seen] - view.points_B[seen]).max()
@@ -547,14 +549,14 @@ def test_trail_grows_and_ends_at_the_tool(session: Session) -> None:
 
 
 def test_snapshot_lists_the_runs(ran: Session) -> None:
-    """The snapshot's runs are the history's summaries in order; last_run is the newest."""
+    """The snapshot's runs are the history's in order, each its report; last_run is the newest."""
     _run(ran, ran.start_cycle)
     snap = ran.snapshot()
-    assert snap.runs == tuple(e.summary() for e in ran.history.entries())
-    assert [r["number"] for r in snap.runs] == [1, 2]
-    assert snap.last_run is not None and snap.last_run["number"] == 2
+    assert snap.runs == tuple(e.view() for e in ran.history.entries())
+    assert [r.number for r in snap.runs] == [1, 2]
+    assert snap.last_run is not None and snap.last_run.number == 2
     report = ran.history.get(2).report
-    assert {k: v for k, v in snap.last_run.items() if k != "number"} == report
+    assert dict(snap.last_run.report) == report
     assert snap.events[-1].title == "Run 2: Converged"
 
 
@@ -569,6 +571,8 @@ def _report(n: int) -> dict:
         "converged": n % 2 == 1,
         "reason": "converged" if n % 2 else "timeout",
         "time_to_tolerance_s": 1.5 if n % 2 else None,
+        "corrections": 3,
+        "final_error_measured": [0.01, -0.02, 0.02, 0.003, -0.006, 0.001],
         "final_error_true": [0.01, -0.03, 0.02, 0.004, -0.007, 0.001],
         "passed": True,
     }
@@ -598,14 +602,26 @@ def test_history_numbers_runs_and_get_checks_the_number() -> None:
             history.get(bad)  # type: ignore[arg-type]
 
 
-def test_run_summary_takes_the_largest_true_errors() -> None:
-    """A summary shows the largest absolute true position and rotation errors."""
+def test_run_view_takes_the_largest_true_errors() -> None:
+    """A run's view shows the largest absolute true position and rotation errors."""
     entry = RunHistory().add(_report(1), _series(2))
-    summary = entry.summary()
-    assert summary["true_pos_mm"] == pytest.approx(0.03)
-    assert summary["true_rot_deg"] == pytest.approx(0.007)
-    assert summary["number"] == 1 and summary["converged"] is True
-    assert summary["time_to_tolerance_s"] == 1.5 and summary["passed"] is True
+    view = entry.view()
+    assert view.true_pos_mm == pytest.approx(0.03)
+    assert view.true_rot_deg == pytest.approx(0.007)
+    assert view.number == 1 and view.converged is True
+    assert view.time_to_tolerance_s == 1.5 and view.passed is True
+
+
+def test_a_run_without_truth_has_no_true_error_and_no_pass() -> None:
+    """Without a truth source (a real cell) the report has no true error: the view says None,
+    and the verdict has no independent check (passed None), whatever the cycle's outcome."""
+    from engine.session.history import verdict
+
+    report = {k: v for k, v in _report(1).items() if k != "final_error_true"} | {"trical_mm": None}
+    settings = DpcSettings()
+    assert verdict(report, settings) == {"true_in_tolerance": None, "passed": None}
+    view = RunHistory().add(report | {"passed": None}, _series(2)).view()
+    assert view.final_error_true is None and view.true_pos_mm is None and view.passed is None
 
 
 def test_run_archive_holds_the_report_and_series() -> None:
@@ -712,21 +728,22 @@ def test_probing_and_pivoting_from_the_session(session: Session) -> None:
     reports the TCP and brings the robot back; a cycle with the probed user frame converges."""
     start = session.snapshot().pendant_mmdeg
     snap = _run(session, session.pivot_tcp)
-    tcp = snap.frames_report["tcp"]
-    assert tcp["poses"] == 5 and tcp["rms_residual_mm"] < 0.1
-    assert tcp["max_rotation_deg"] == pytest.approx(16.0, abs=0.1)
+    tcp = snap.frames.tcp
+    assert tcp is not None and tcp.poses == 5 and tcp.rms_residual_mm < 0.1
+    assert tcp.max_rotation_deg == pytest.approx(16.0, abs=0.1)
     np.testing.assert_allclose(snap.pendant_mmdeg[:3], start[:3], atol=REPEATABILITY_MM)
     snap = _run(session, session.probe_user_frame)
-    assert snap.user_frame == "probed"
-    user = snap.frames_report["user"]
-    assert user["against"] == "the true user frame"
-    assert np.all(np.abs(user["deviation_mmdeg"][:3]) < 0.12)
+    assert snap.frames.user_frame == "probed"
+    user = snap.frames.user
+    assert user is not None and user.against == "the true user frame"
+    assert np.all(np.abs(user.deviation_mmdeg[:3]) < 0.12)
     snap = _run(session, session.probe_workpiece_frame)
-    assert set(snap.frames_report) == {"tcp", "user", "workpiece"}
-    assert np.all(np.abs(snap.frames_report["workpiece"]["deviation_mmdeg"][:3]) < 0.15)
+    assert snap.frames.tcp is not None and snap.frames.user is not None
+    assert snap.frames.workpiece is not None
+    assert np.all(np.abs(snap.frames.workpiece.deviation_mmdeg[:3]) < 0.15)
     snap = _run(session, session.start_cycle)
-    assert snap.last_run is not None and snap.last_run["converged"]
-    assert snap.last_run["user_frame"] == "probed"
+    assert snap.last_run is not None and snap.last_run.converged
+    assert snap.last_run.report["user_frame"] == "probed"
 
 
 # -- what a review found ----------------------------------------------------------------

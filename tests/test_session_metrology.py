@@ -39,7 +39,7 @@ def _progressed(s: Session, n: int, timeout: float = 30.0) -> None:
 def test_the_paper_repeatability_test_from_a_session(session: Session) -> None:
     session.run_repeatability("paper", 10)
     snap = _done(session)
-    rec = snap.metrology["repeatability"]["paper"]
+    rec = snap.metrology.repeatability["paper"]
     assert rec["visits"] == 10 and len(rec["readings_mm"]) == 10
     assert 0.0 < rec["rp_mm"] < 0.05 and snap.progress is None
     assert any("RP =" in e.text for e in snap.events)
@@ -67,17 +67,17 @@ def test_a_calibration_stopped_keeps_its_poses_and_continues(session: Session) -
     session.run_calibration(40, 15, frames=10)
     t.join(60)
     snap = _done(session)
-    m = snap.metrology["measurement"]
+    m = snap.metrology.measurement
     assert seen and seen[-1][0] == "calibration, configurations" and seen[-1][2] == 40
-    assert 5 <= m["measured"] < 40 and not m["complete"]
-    assert snap.metrology["calibration"] is None
-    kept = m["measured"]
+    assert 5 <= m.measured < 40 and not m.complete
+    assert snap.metrology.calibration is None
+    kept = m.measured
     session.run_calibration(40, 15, frames=10)  # the same request: continues
     snap = _done(session)
-    m = snap.metrology["measurement"]
-    assert m["complete"] and m["measured"] + m["skipped"] == 40 and m["measured"] > kept
-    cal = snap.metrology["calibration"]
-    assert cal["poses_identified"] == 15 and cal["poses_validated"] == m["measured"] - 15
+    m = snap.metrology.measurement
+    assert m.complete and m.measured + m.skipped == 40 and m.measured > kept
+    cal = snap.metrology.calibration
+    assert cal["poses_identified"] == 15 and cal["poses_validated"] == m.measured - 15
     assert cal["rank"] == 27 and len(cal["o1_curve"]) == 15
     assert sum(cal["histogram_mm"]["counts"]) == cal["poses_validated"]
     before = cal["uncalibrated"]["against_truth"]["mean_mm"]
@@ -114,7 +114,7 @@ def test_the_calibrated_model_drives_the_controller(session: Session) -> None:
     miss_nominal = np.linalg.norm(believed_C(T_C_B_nominal)[:3, 3] - true_C[:3, 3])
     session.use_calibrated_model(True)
     snap = _done(session)
-    assert snap.metrology["model_in_use"] == "calibrated"
+    assert snap.metrology.model_in_use == "calibrated"
     from engine.calibration.export import controller_model
 
     cm = controller_model(cell.nominal, run.nominal, run.identification.model)
@@ -135,7 +135,7 @@ def test_a_fit_with_compliance_is_not_put_in_the_controller(session: Session) ->
     _done(session)
     session.use_calibrated_model(True)
     snap = _done(session)
-    assert snap.metrology["model_in_use"] == "nominal"
+    assert snap.metrology.model_in_use == "nominal"
     assert any("compliances" in e.text for e in snap.events if e.level == "error")
 
 
@@ -147,9 +147,9 @@ def test_an_estop_during_a_calibration_keeps_the_poses_measured() -> None:
         s.estop()
         assert s.wait_idle(30)
         snap = s.snapshot()
-        m = snap.metrology["measurement"]
+        m = snap.metrology.measurement
         assert snap.alarm is not None and "SRVO-001" in snap.alarm
-        assert 3 <= m["measured"] < 40 and not m["complete"]
+        assert 3 <= m.measured < 40 and not m.complete
     finally:
         s.close()
 
@@ -182,7 +182,7 @@ def test_repeatability_requests_are_checked_and_one_runs_at_a_time() -> None:
         _progressed(s, 3)  # a few visits in real time, then Stop
         s.stop()
         assert s.wait_idle(30)
-        rec = s.snapshot().metrology["repeatability"]["paper"]
+        rec = s.snapshot().metrology.repeatability["paper"]
         assert rec["stopped"] and rec["visits"] < 30
     finally:
         s.close()

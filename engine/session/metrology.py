@@ -10,6 +10,7 @@ from __future__ import annotations
 import threading
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from types import MappingProxyType
 
 import numpy as np
 
@@ -18,6 +19,7 @@ from engine.calibration.export import controller_model
 from engine.calibration.measure import Measurement, MeasureSettings
 from engine.calibration.plan import measured_point
 from engine.errors import CalibrationError, InputError
+from engine.session.snapshot import MeasurementView, MetrologyView
 from engine.sim.calibration import CalibrationRun, calibrate, measure_cell
 from engine.sim.experiment import Experiment
 from engine.sim.repeatability import iso_test, paper_test
@@ -75,6 +77,7 @@ class Metrology:
         self.model_in_use = "nominal"
         self._taught_tool: np.ndarray | None = None  # UT1 as taught, while the model is in use
         self.discarded = 0  # poses of an earlier request the last measurement started over from
+        self._shown: tuple[dict, MappingProxyType] | None = None  # the result, as viewed
         self._lock = threading.Lock()
 
     # -- repeatability ----------------------------------------------------------------
@@ -193,24 +196,29 @@ class Metrology:
             f"the controller now moves with the calibrated model (UT1's TCP moved {moved:.3f} mm)"
         )
 
-    def record(self) -> dict:
-        """The state as a snapshot shows it (plain values)."""
+    def view(self) -> MetrologyView:
+        """The state as a snapshot shows it."""
         with self._lock:
             plan = self.plan
             measured = None
             if plan is not None:
                 m = plan.measurement
-                measured = {
-                    "planned": plan.candidates,
-                    "measured": len(m),
-                    "skipped": len(m.skipped),
-                    "filter": plan.settings.filter,
-                    "frames": plan.settings.frames,
-                    "complete": plan.complete(),
-                }
-            return {
-                "repeatability": dict(self.repeatability),
-                "measurement": measured,
-                "calibration": self.result,
-                "model_in_use": self.model_in_use,
-            }
+                measured = MeasurementView(
+                    planned=plan.candidates,
+                    measured=len(m),
+                    skipped=len(m.skipped),
+                    filter=plan.settings.filter,
+                    frames=plan.settings.frames,
+                    complete=plan.complete(),
+                )
+            result = self.result
+            if result is not None and (self._shown is None or self._shown[0] is not result):
+                self._shown = (result, MappingProxyType(result))  # one view per result
+            return MetrologyView(
+                repeatability=MappingProxyType(
+                    {k: MappingProxyType(v) for k, v in self.repeatability.items()}
+                ),
+                measurement=measured,
+                calibration=None if result is None or self._shown is None else self._shown[1],
+                model_in_use=self.model_in_use,
+            )

@@ -1,27 +1,27 @@
-"""A live session on the simulated cell: what an operator's HMI (or a script) drives.
+"""A live session on a cell: what an operator's HMI (or a script) drives.
 
-One thread owns the cell: it runs one command at a time, each paced to the wall clock, and it
-alone advances the cell and builds the `Snapshot`s it publishes (about 30 a second while it
-works, and on request when idle). Any other thread submits commands, which are checked in the
-caller (bad input raises `InputError` there and never reaches the cell), and reads snapshots.
+The operator's commands are this module's: each is checked in the caller (bad input raises
+`InputError` there and never reaches the cell) and handed to the session's `CommandWorker`,
+the one thread that runs commands, touches the links and publishes `Snapshot`s (about 30 a
+second while it works, and on request when idle). The cell is a backend
+(`engine.session.backend`): the simulation in this process, or a controller and a tracker over
+the network; the commands that only a simulated cell has (its knobs, the simulated probe, the
+cube's move, the insertion, the metrology, a new cell) are refused elsewhere, by name.
 
 Determinism: the simulation's time runs only while a command runs; between commands the cell
-is at rest and its clock stands still. A session is thus a function of its seed and the
-commands it was given, and a cycle started on a fresh session gives exactly what ``dpc run``
-gives with the same seed and settings (`engine.sim.experiment`: one set-up path for both).
+is at rest and its clock stands still. A simulated session is thus a function of its seed and
+the commands it was given, and a cycle started on a fresh session gives exactly what
+``dpc run`` gives with the same seed and settings (`engine.sim.experiment`: one set-up path).
 """
 
 from __future__ import annotations
 
-import logging
 import math
-import queue
 import threading
-import time
-from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
+from types import MappingProxyType
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -33,8 +33,9 @@ from engine.dpc.error import TaughtPose, cycle_error
 from engine.dpc.loop import move_pr_and_wait, pause
 from engine.dpc.records import TO_MM_DEG, write_run
 from engine.dpc.settings import DEFAULT_ALGORITHM, MODES, DpcSettings, preset
-from engine.errors import DpcError, InputError
+from engine.errors import InputError
 from engine.geometry import pose_from_xyzwpr_mmdeg
+from engine.session.backend import Backend, NetworkBackend, SimBackend
 from engine.session.history import RunHistory, verdict
 from engine.session.live import LiveTrace
 from engine.session.metrology import (
@@ -44,8 +45,17 @@ from engine.session.metrology import (
     Metrology,
     check_calibration_request,
 )
-from engine.session.snapshot import Event, Operator, Snapshot, take_snapshot
-from engine.sim.experiment import TABLE1_INITIAL_ERROR, Experiment, check_initial_error
+from engine.session.snapshot import (
+    FramesView,
+    Operator,
+    PivotView,
+    ProbedView,
+    SimView,
+    Snapshot,
+    take_snapshot,
+)
+from engine.session.worker import CommandWorker, SessionBusy
+from engine.sim.experiment import TABLE1_INITIAL_ERROR, CellRun, Experiment, check_initial_error
 from engine.sim.frames import (
     ProbedFrame,
     pivot_tcp,
@@ -58,10 +68,6 @@ from engine.sim.probe import SimProbe
 from engine.sim.task import jog_to_hole
 from engine.tracker.frame import TrackerFrame
 
-log = logging.getLogger(__name__)
-
-PUBLISH_PERIOD = 1 / 30  # [s] of wall time between snapshots while the cell works
-EVENTS_KEPT = 50
 JOG_REGISTER = 8  # PR[8] carries a jog's target (PR[1] the set-up move, PR[9] pivoting)
 JOG_SPEED = 0.05  # [m/s] a jog's linear speed, as a pendant's medium override
 JOG_STEP_MAX_MM = 50.0  # [mm] one jog step at most (a pendant's incremental jog is smaller)
@@ -78,15 +84,14 @@ STOPPABLE = (CYCLE, REPEATABILITY, CALIBRATION)  # what the operator's Stop ends
 WORKPIECE_METHODS = ("three-point", "3-2-1")
 
 
-class SessionBusy(InputError):
-    """A command was refused because another one is running."""
+__all__ = ["Session", "SessionBusy"]
 
 
 @dataclass
 class _Taught:
     name: str
     pose: TaughtPose
-    T_W_T_true: NDArray[np.float64]  # where the tool truly was, in W (the run's truth)
+    T_W_T_true: NDArray[np.float64] | None  # where the tool truly was, in W (with a truth)
 
 
 def _finite(values: ArrayLike, n: int, what: str) -> NDArray[np.float64]:
@@ -122,7 +127,10 @@ def _check_set_up(
 
 
 class Session:
-    """The live cell and everything an operator does to it.
+    """A live cell and everything an operator does to it.
+
+    The constructor makes a session on the simulated cell in this process; `over_network`
+    makes one on a cell reached over the network.
 
     Args:
         robot: Cell name or file path (or description).
@@ -154,34 +162,96 @@ class Session:
         speed: float = 1.0,
         record_dir: str | Path | None = None,
     ) -> None:
+        self._begin(realtime, speed, record_dir)
+        options = SimOptions() if options is None else options
+        spec = robot if isinstance(robot, CellSpec) else load_cell(robot)
+        _check_set_up(spec, seed, options, algorithm, mode)
+        self._install(spec, seed, options, algorithm, mode, initial_error_mmdeg, over_hole)
+        self._start()
+
+    @classmethod
+    def connect(
+        cls,
+        robot: str | Path | CellSpec,
+        *,
+        controller: str,
+        tracker: str,
+        dpm: str | None = None,
+        truth: str | None = None,
+        algorithm: str = DEFAULT_ALGORITHM,
+        record_dir: str | Path | None = None,
+    ) -> Session:
+        """A session on a cell over the network: RMI at ``controller`` (``rmi://HOST[:PORT]``),
+        the tracker's frames at ``tracker`` (``tcp://HOST:PORT``), DPM's link at ``dpm``
+        (``snpx://`` or ``stream-motion://``; without it the cycles run in the PR mode) and a
+        simulated cell's truth at ``truth``. What the PC knows of the cell is ``robot``'s
+        cell file. Nothing moves at the start and nothing is taught.
+
+        Raises:
+            InputError: An address is malformed, or the preset unknown.
+            RobotError: A connection could not be made (which, and why).
+        """
+        from engine.wire.connect import open_run  # the wire's modules: only when asked for
+
+        spec = robot if isinstance(robot, CellSpec) else load_cell(robot)
+        if algorithm not in spec.dpc:
+            raise InputError(f"algorithm {algorithm!r} unknown; allowed: {', '.join(spec.dpc)}")
+        mode = "pr" if dpm is None else "dpm"
+        run = open_run(spec, controller=controller, tracker=tracker, dpm=dpm, truth=truth)
+        where = " · ".join(str(a) for a in (controller, dpm, tracker, truth) if a is not None)
+        modes = ("pr",) if dpm is None else ("dpm", "pr")
+        try:
+            return cls.over_network(
+                run, description=where, modes=modes, algorithm=algorithm, mode=mode,
+                record_dir=record_dir,
+            )  # fmt: skip
+        except BaseException:
+            run.close()
+            raise
+
+    @classmethod
+    def over_network(
+        cls,
+        run: CellRun,
+        *,
+        description: str,
+        modes: tuple[str, ...] = ("pr",),
+        algorithm: str = DEFAULT_ALGORITHM,
+        mode: str = "pr",
+        record_dir: str | Path | None = None,
+    ) -> Session:
+        """A session on ``run``'s links (which it closes with itself): the cycles in the
+        ``modes`` they can run. Nothing moves at the start and nothing is taught: the
+        operator teaches where the robot stands, as on a real cell."""
+        if algorithm not in run.spec.dpc:
+            raise InputError(f"algorithm {algorithm!r} unknown; allowed: {', '.join(run.spec.dpc)}")
+        if mode not in modes:
+            raise InputError(f"mode {mode!r} invalid on these links; allowed: {', '.join(modes)}")
+        self = cls.__new__(cls)
+        self._begin(True, 1.0, record_dir)
+        settings = preset(run.spec, algorithm, mode)  # type: ignore[arg-type]
+        facts_for(run.spec, algorithm, settings).check(settings)
+        backend = NetworkBackend(run, description, modes)
+        self._adopt(backend, algorithm, settings, "the cell file's", None)
+        self._start()
+        return self
+
+    def _begin(self, realtime: bool, speed: float, record_dir: str | Path | None) -> None:
         if not (isinstance(speed, int | float) and math.isfinite(speed) and 0.1 <= speed <= 100):
             raise InputError(f"speed = {speed!r} out of range; allowed 0.1 to 100")
         self.realtime, self.speed = realtime, float(speed)
         self.record_dir = None if record_dir is None else Path(record_dir)
         self.history = RunHistory()
-        self._queue: queue.Queue[tuple[str, Callable[[], str | None]] | None] = queue.Queue()
-        self._lock = threading.Lock()  # the state other threads read or request
-        self._busy: str | None = None
-        self._pending = 0
-        self._submitted = self._finished = 0  # commands accepted, and done and published
-        self._stop = threading.Event()  # the operator's Stop, for the running cycle
-        self._estop = threading.Event()  # E-STOP requested, applied at the next instant
-        self._estopped = False  # an E-STOP came during the running command
-        self._requested = self._answered = 0  # publications asked for, and made after
-        self._events: deque[Event] = deque(maxlen=EVENTS_KEPT)
-        self._n_events = 0
-        self._n_snapshots = 0
-        self._wall_published = -math.inf
-        self._last_run: dict | None = None
+        self._lock = threading.Lock()  # the operator's state (outer to the worker's lock)
         self._snapshot: Snapshot | None = None
-        self._closed = False
-        options = SimOptions() if options is None else options
-        spec = robot if isinstance(robot, CellSpec) else load_cell(robot)
-        _check_set_up(spec, seed, options, algorithm, mode)
-        self._install(spec, seed, options, algorithm, mode, initial_error_mmdeg, over_hole)
+        self._n_snapshots = 0
+        self.worker = CommandWorker(
+            self._publish, self._apply_estop, refresh=self._idle, stoppable=STOPPABLE
+        )
+
+    def _start(self) -> None:
         self._publish()
-        self._thread = threading.Thread(target=self._work, name="session", daemon=True)
-        self._thread.start()
+        self.worker.start()
 
     # -- set-up -------------------------------------------------------------------------
 
@@ -195,9 +265,9 @@ class Session:
         initial_error_mmdeg: ArrayLike,
         over_hole: bool,
     ) -> None:
-        """A new cell as ``dpc run`` sets it up: (over the hole,) a pose taught where the
-        robot stands, the robot moved away from it by the initial error; at full speed: this
-        is the cell as the operator finds it."""
+        """A new simulated cell as ``dpc run`` sets it up: (over the hole,) a pose taught
+        where the robot stands, the robot moved away from it by the initial error; at full
+        speed: this is the cell as the operator finds it."""
         spec = options.apply(spec)
         settings = preset(spec, algorithm, mode)  # type: ignore[arg-type]
         facts_for(spec, algorithm, settings).check(settings)
@@ -209,84 +279,82 @@ class Session:
         exp.move_away(e0)
         assert exp.taught is not None and exp.T_W_T_true is not None
         with self._lock:
-            self.exp = exp
             self.options = options
             self._seed = seed
             self._initial_error = e0
+        first = _Taught("P1", exp.taught, exp.T_W_T_true)
+        self._adopt(SimBackend(exp), algorithm, settings, "the cell file's, exact", first)
+        self._insert = over_hole
+
+    def _adopt(
+        self,
+        backend: Backend,
+        algorithm: str,
+        settings: DpcSettings,
+        user_frame: str,
+        first: _Taught | None,
+    ) -> None:
+        """Make ``backend`` the session's cell, with the operator's state new."""
+        old = getattr(self, "backend", None)
+        with self._lock:
+            self.backend = backend
             self._algorithm = algorithm
             self._settings = settings
-            self._insert = over_hole
-            self._taught = [_Taught("P1", exp.taught, exp.T_W_T_true)]
-            self._selected: int | None = 0
-            self._R_C_U = exp.T_C_U[:3, :3]
-            self._user_frame = "the cell file's, exact"
-            self._frames_report: dict[str, dict] = {}
+            self._insert = False
+            self._taught = [] if first is None else [first]
+            self._selected: int | None = None if first is None else 0
+            self._R_C_U = backend.run.T_C_U[:3, :3]
+            self._frames = FramesView(user_frame)
             self.metrology = Metrology()
             self._progress: tuple[str, int, int] | None = None
-        self._live = LiveTrace(exp.cell.spec.tracker.rate)
+        if old is not None:
+            old.close()
+        self._live = LiveTrace(backend.run.spec.tracker.rate)
         self._frame: TrackerFrame | None = None
         self._error: NDArray[np.float64] | None = None
-        self._seen = exp.cell.n_delivered - 1
         self._take_frames()  # the error as the robot was left: shown before anything runs
-        exp.cell.clock.set_realtime(self.realtime, self.speed)
-        exp.cell.clock.on_advance = self._on_advance
+        backend.pace(self.realtime, self.speed)
+        backend.hook(self._on_instant)
 
-    # -- the cell's thread --------------------------------------------------------------
+    @property
+    def exp(self) -> CellRun:
+        """The cell's run: its links, its tracker stream, its truth if any (an `Experiment`
+        on the simulated cell)."""
+        return self.backend.run
 
-    def _work(self) -> None:
-        while True:
-            try:
-                job = self._queue.get(timeout=PUBLISH_PERIOD)
-            except queue.Empty:
-                if self._requested != self._answered:
-                    self._publish()
-                continue
-            if job is None:
-                return
-            name, fn = job
-            with self._lock:
-                self._pending -= 1
-                self._busy = name
-            self.exp.cell.clock.set_realtime(self.realtime, self.speed)  # idle time is not
-            try:
-                done = fn()
-                if done:
-                    self._event("done", name, done)
-            except DpcError as e:
-                self._event("error", f"{name} failed", str(e))
-            except Exception as e:  # a bug: report it, keep the session alive
-                log.exception("%s failed", name)
-                self._event("error", f"{name} failed (internal error)", repr(e))
-            finally:
-                if self._estop.is_set():  # pressed after the last instant of the command
-                    self._estop.clear()
-                    self.exp.cell.controller.estop()
-                with self._lock:
-                    self._busy = None
-                    self._progress = None
-                self._publish()
-                with self._lock:
-                    self._finished += 1  # after the snapshot that shows it done
+    def _sim(self, what: str) -> Experiment:
+        """The simulated cell, for a command only it has; refused over the network."""
+        backend = self.backend
+        if not isinstance(backend, SimBackend):
+            raise InputError(
+                f"{what} refused: it needs the simulated cell, and this session is on "
+                f"{backend.view.description}"
+            )
+        return backend.exp
 
-    def _on_advance(self, _t: float) -> None:
-        """At every instant of the simulation (on the cell's thread)."""
-        if self._estop.is_set():
-            self._estop.clear()
-            self.exp.cell.controller.estop()
-        cell = self.exp.cell
-        if cell.n_delivered != self._seen:
-            self._take_frames()
-        if time.monotonic() - self._wall_published >= PUBLISH_PERIOD:
-            self._publish()
+    # -- the worker's thread ------------------------------------------------------------
+
+    def _on_instant(self) -> None:
+        """At every instant of the cell (on the worker's thread)."""
+        self.worker.apply_estop()
+        self._take_frames()
+        self.worker.instant()
+
+    def _idle(self) -> bool:
+        if not self.backend.live_when_idle:
+            return False
+        self.backend.refresh()  # reads a frame: `_on_instant` shows it
+        return True
+
+    def _apply_estop(self) -> str:
+        return self.backend.estop()
 
     def _take_frames(self) -> None:
-        cell = self.exp.cell
-        new = min(cell.n_delivered - self._seen, len(cell.frames))
-        self._seen = cell.n_delivered
-        if new <= 0:
+        frames = self.backend.new_frames()
+        if not frames:
             return
         entry = self._current()
-        for frame in list(cell.frames)[-new:]:
+        for frame in frames:
             T_C_T, T_C_W = frame.pose("tool"), frame.pose("workpiece")
             if entry is not None and T_C_T is not None and T_C_W is not None:
                 self._error = cycle_error(T_C_T, T_C_W, entry.pose, self._R_C_U)
@@ -294,80 +362,76 @@ class Session:
             else:
                 self._error = None
             self._frame = frame
-        self._live.trail.append(cell.now, cell.true_tool_pose()[:3, 3])
+        tcp = self._tcp(frames[-1])
+        if tcp is not None:
+            self._live.trail.append(self.exp.stream.now(), tcp)
+
+    def _tcp(self, frame: TrackerFrame) -> NDArray[np.float64] | None:
+        """The TCP as the scene draws it: true where known, else as the frame measured it."""
+        run = self.exp
+        if run.truth is not None:
+            return run.truth.sample().T_B_T[:3, 3]
+        T_C_T = frame.pose("tool")
+        return None if T_C_T is None else (run.spec.tracker.T_B_C @ T_C_T)[:3, 3]
 
     def _on_estimate(
         self, _t: float, error: NDArray[np.float64], offset: NDArray[np.float64]
     ) -> dict[str, NDArray[np.float64]]:
-        self._live.estimates.append(self.exp.cell.now, np.concatenate([error, offset]))
+        self._live.estimates.append(self.exp.stream.now(), np.concatenate([error, offset]))
         return {}
 
     def _current(self) -> _Taught | None:
         return None if self._selected is None else self._taught[self._selected]
 
     def _event(self, level: str, title: str, text: str) -> None:
-        with self._lock:
-            self._n_events += 1
-            self._events.append(Event(self._n_events, level, title, text))
-            self._requested += 1
+        self.worker.event(level, title, text)
 
     def _publish(self) -> None:
-        """Build and publish a snapshot (on the cell's thread only: it reads the cell)."""
-        self._wall_published = time.monotonic()
-        with self._lock:
-            asked = self._requested
+        """Build and publish a snapshot (on the worker's thread only: it reads the cell)."""
+        backend = self.backend
+        sim = None
+        if isinstance(backend, SimBackend):
+            sim = SimView(self._seed, self.options)
+        with self._lock, self.worker.lock:
             self._n_snapshots += 1
-            number, busy = self._n_snapshots, self._busy
+            number, busy = self._n_snapshots, self.worker.busy
             op = Operator(
-                seed=self._seed,
-                options=self.options,
+                backend=backend.view,
+                sim=sim,
                 taught=tuple((t.name, t.pose) for t in self._taught),
                 selected=self._selected,
                 settings=self._settings,
                 algorithm=self._algorithm,
                 insert=self._insert,
-                user_frame=self._user_frame,
-                frames_report=dict(self._frames_report),
-                runs=tuple(r.summary() for r in self.history.entries()),
-                last_run=self._last_run,
-                events=tuple(self._events),
+                frames=self._frames,
+                runs=tuple(r.view() for r in self.history.entries()),
+                events=self.worker.events(),
                 progress=self._progress,
-                metrology=self.metrology.record(),
+                metrology=self.metrology.view(),
             )
-        try:
-            self._snapshot = take_snapshot(
-                number, self.exp.cell, self._frame, self._error, self._live, busy, op
-            )
-        except Exception:  # a bug in presenting: keep the cell's thread and the last snapshot
-            log.exception("snapshot %d failed", number)
-        with self._lock:
-            self._answered = max(self._answered, asked)
+        self._snapshot = take_snapshot(
+            number, backend.statics, backend.state(), self._frame, self._error, self._live, busy, op
+        )
 
     # -- commands -----------------------------------------------------------------------
 
     def _submit(self, name: str, fn: Callable[[], str | None], *, urgent: bool = False) -> None:
-        with self._lock:
-            if self._closed:
-                raise InputError("the session is closed")
-            if not urgent:
-                self._refuse_if_busy(name)
-                self._stop.clear()  # a Stop or E-STOP pressed before belongs to what came before
-                self._estopped = False
-            self._pending += 1
-            self._submitted += 1
-            self._queue.put((name, fn))
+        def job() -> str | None:
+            self.backend.pace(self.realtime, self.speed)  # idle time is not paced
+            try:
+                return fn()
+            finally:
+                with self._lock:
+                    self._progress = None
+
+        self.worker.submit(name, job, urgent=urgent)
 
     def _refuse_if_busy(self, name: str) -> None:
-        """(Holding the lock.) Refuse ``name`` while a command runs or is queued."""
-        if self._busy is not None or self._pending:
-            ends = "Stop ends it, E-STOP any motion" if self._busy in STOPPABLE else "E-STOP"
-            raise SessionBusy(
-                f"{name} refused: the cell is busy ({self._busy or 'a command is queued'}); "
-                f"wait for it to finish ({ends})"
-            )
+        """(Holding the locks.) Refuse ``name`` while a command runs or is queued."""
+        self.worker.refuse_if_busy(name)
 
     def _check_no_alarm(self, what: str) -> None:
-        alarm = self.exp.cell.controller.alarm
+        alarm = self.backend.alarm()
         if alarm is not None:
             raise InputError(f"{what} refused: alarm {alarm} on the controller; Reset it first")
 
@@ -382,16 +446,15 @@ class Session:
         initial_error_mmdeg: ArrayLike | None = None,
         over_hole: bool = False,
     ) -> None:
-        """A new cell (by default the same robot, seed, options, preset, mode and initial
-        error), set up as at the start; the runs recorded so far are kept."""
-        robot = self.exp.cell.spec.path if robot is None else robot  # its file, re-read
+        """A new simulated cell (by default the same robot, seed, options, preset, mode and
+        initial error), set up as at the start; the runs recorded so far are kept."""
+        self._sim("Reset")
+        robot = self.exp.spec.path if robot is None else robot  # its file, re-read
         seed = self._seed if seed is None else seed
         options = self.options if options is None else options
         algorithm = self._algorithm if algorithm is None else algorithm
         if algorithm == "custom":  # an edit of a preset: the set-up starts from that preset
-            same = [
-                n for n, p in self.exp.cell.spec.dpc.items() if p.filter == self._settings.filter
-            ]
+            same = [n for n, p in self.exp.spec.dpc.items() if p.filter == self._settings.filter]
             algorithm = same[0] if same else DEFAULT_ALGORITHM
         mode = self._settings.mode if mode is None else mode
         e0 = self._initial_error if initial_error_mmdeg is None else initial_error_mmdeg
@@ -418,7 +481,7 @@ class Session:
         """Set the control settings (and the preset they came from, ``custom`` if edited), and
         whether a converged cycle is followed by the insertion; for the next start. Checked
         against the cell; refused while a command runs."""
-        spec = self.exp.cell.spec
+        spec = self.exp.spec
         settings = self._settings if settings is None else settings
         if not isinstance(settings, DpcSettings):
             raise InputError(f"settings must be DpcSettings, got {type(settings).__name__}")
@@ -427,14 +490,22 @@ class Session:
             allowed = ", ".join([*spec.dpc, "custom"])
             raise InputError(f"algorithm {algorithm!r} unknown; allowed: {allowed}")
         facts_for(spec, algorithm, settings).check(settings)
+        modes = self.backend.view.modes
+        if settings.mode not in modes:
+            raise InputError(
+                f"mode {settings.mode!r} refused: the links of this session run "
+                f"{', '.join(modes)} only (the DPM mode needs --dpm snpx:// or stream-motion://)"
+            )
         if insert is not None and not isinstance(insert, bool):
             raise InputError(f"insert must be true or false, got {insert!r}")
-        with self._lock:
+        if insert:
+            self._sim("Insertion")
+        with self._lock, self.worker.lock:
             self._refuse_if_busy("Settings")
             self._settings, self._algorithm = settings, algorithm
             if insert is not None:
                 self._insert = insert
-            self._requested += 1
+            self.worker.request_publish()
 
     def load_preset(self, algorithm: str, mode: str | None = None) -> DpcSettings:
         """Configure from the cell file's preset ``algorithm`` (``paper``, ``best``) in
@@ -442,7 +513,7 @@ class Session:
         mode = self._settings.mode if mode is None else mode
         if mode not in MODES:
             raise InputError(f"mode {mode!r} invalid; allowed: {', '.join(MODES)}")
-        settings = preset(self.exp.cell.spec, algorithm, mode)  # type: ignore[arg-type]
+        settings = preset(self.exp.spec, algorithm, mode)  # type: ignore[arg-type]
         self.configure(settings, algorithm=algorithm)
         return settings
 
@@ -453,7 +524,7 @@ class Session:
         self._check_no_alarm("Start")
         settings, algorithm, insert = self._settings, self._algorithm, self._insert
         entry = self._taught[self._selected]
-        facts = facts_for(self.exp.cell.spec, algorithm, settings)
+        facts = facts_for(self.exp.spec, algorithm, settings)
         self._submit(CYCLE, lambda: self._cycle(entry, settings, facts, algorithm, insert))
 
     def _cycle(
@@ -466,63 +537,62 @@ class Session:
     ) -> str:
         exp = self.exp
         exp.taught, exp.T_W_T_true = entry.pose, entry.T_W_T_true
-        exp.cell.trical.zero((exp.cell.T_B_W @ entry.T_W_T_true)[:3, 3])
+        if exp.truth is not None and entry.T_W_T_true is not None:
+            exp.truth.trical_zero((exp.truth.sample().T_B_W @ entry.T_W_T_true)[:3, 3])
+        stop = self.worker.stop_event
         result = exp.correct(
-            settings, facts, R_C_U=self._R_C_U, observer=self._on_estimate, stop=self._stop
+            settings, facts, R_C_U=self._R_C_U, observer=self._on_estimate, stop=stop
         )
         report = exp.report(result, settings, algorithm=algorithm, insert=insert)
         record = report.pop("record")
-        if self._estopped:
-            report["reason"] = f"E-STOP (SRVO-001): {report['reason']}"
+        if self.worker.estopped:
+            report["reason"] = f"E-STOP ({self._estop_name()}): {report['reason']}"
         report |= verdict(report, settings)
         report["taught"] = entry.name
-        report["user_frame"] = self._user_frame
-        o = self.options
-        report["options"] = {
-            "noise_scale": o.noise_scale,
-            "error_scale": o.error_scale,
-            "tracker_latency_s": o.tracker_latency,
-            "pc_latency_s": o.pc_latency,
-        }
-        series = record.arrays()
-        run = self.history.add(report, series)  # kept first: a failing disk loses nothing
+        report["user_frame"] = self._frames.user_frame
+        report["backend"] = self.backend.view.description
+        if isinstance(self.backend, SimBackend):
+            o = self.options
+            report["options"] = {
+                "noise_scale": o.noise_scale,
+                "error_scale": o.error_scale,
+                "tracker_latency_s": o.tracker_latency,
+                "pc_latency_s": o.pc_latency,
+            }
+        self._record(report, record.arrays(), result.converged)
+        return ""
+
+    def _estop_name(self) -> str:
+        return "SRVO-001" if isinstance(self.backend, SimBackend) else "HOLD"
+
+    def _record(self, report: dict, series: dict, converged: bool) -> None:
+        """Keep a run (in memory first: a failing disk loses nothing), write it, say it."""
+        run = self.history.add(report, series)
         if self.record_dir is not None:
             try:
                 report["run_folder"] = str(write_run(self.record_dir, report, series))
             except OSError as e:
                 self._event("warning", f"Run {run.number} not written", str(e))
-        with self._lock:
-            self._last_run = report | {"number": run.number}
-        if result.converged:
-            t = result.time_to_tolerance
-            grade = "PASS" if report["passed"] else "FAIL"
+        if converged:
+            t = report["time_to_tolerance_s"]
+            passed = report["passed"]
+            grade = "no independent check" if passed is None else "PASS" if passed else "FAIL"
             self._event("done", f"Run {run.number}: Converged", f"in {t:.2f} s, {grade}")
         else:
             self._event("warning", f"Run {run.number}: not converged", report["reason"])
-        return ""
 
     def stop(self) -> None:
         """The operator's Stop: the running cycle ends at the next frame (a move already sent
         completes); a repeatability test or a calibration after the pose it is at, keeping
         what it measured."""
-        self._stop.set()
+        self.worker.stop()
 
     def estop(self) -> None:
-        """E-STOP: motion stops at the next interpolation period, the controller in alarm
-        (SRVO-001) until Reset; the running command ends."""
-        self._estop.set()
-        self._stop.set()
-        with self._lock:
-            self._estopped = True
-            idle = self._busy is None and not self._pending
-        if idle:
-
-            def job() -> str:
-                return "SRVO-001 Operator panel E-stop: Reset to continue"  # applied at the end
-
-            self._submit("E-STOP", job, urgent=True)
-        else:
-            self._event("error", "E-STOP", "motion stopped (SRVO-001): Reset to continue")
+        """E-STOP, first in line: at the running command's next instant (or at once when
+        idle), and the command ends. On the simulated cell motion stops at the next
+        interpolation period, the controller in alarm (SRVO-001) until Reset; over the
+        network the controller is held (`Snapshot.backend` says which)."""
+        self.worker.estop()
 
     def reset_alarm(self) -> None:
         """RESET on the controller: clears the alarm."""
@@ -544,12 +614,13 @@ class Session:
                 f"workpiece move {move.tolist()} out of range; allowed |x, y, z| <= "
                 f"{WORKPIECE_MOVE_MAX_MM:g} mm, |w, p, r| <= {WORKPIECE_MOVE_MAX_DEG:g} deg"
             )
-        T = self.exp.cell.spec.workpiece.T_B_W @ pose_from_xyzwpr_mmdeg(move)
+        exp = self._sim("Move workpiece")
+        T = exp.spec.workpiece.T_B_W @ pose_from_xyzwpr_mmdeg(move)
 
         def job() -> str:
-            self.exp.cell.move_workpiece(T)
-            self.exp.stream.drain()  # frames from before the move are no news
-            pause(self.exp.stream, 0.1)  # the tracker sees it there
+            exp.cell.move_workpiece(T)
+            exp.stream.drain()  # frames from before the move are no news
+            pause(exp.stream, 0.1)  # the tracker sees it there
             return f"cube at {np.round(move, 2).tolist()} (mm, deg) from its place"
 
         self._submit("Move workpiece", job)
@@ -598,10 +669,11 @@ class Session:
     def jog_over_hole(self) -> None:
         """Bring the pin over the hole, as an operator jogs it there by eye (the insertion
         task's start)."""
+        exp = self._sim("Jog over hole")
         self._check_no_alarm("Jog over hole")
 
         def job() -> str:
-            left = jog_to_hole(self.exp.cell, self.exp.link)
+            left = jog_to_hole(exp.cell, exp.link)
             return f"pin over the hole, {left * 1e3:.3f} mm from its axis"
 
         self._submit("Jog over hole", job)
@@ -624,8 +696,7 @@ class Session:
 
         def job() -> str:
             exp = self.exp
-            taught = exp.teach(with_robot=True)
-            assert exp.T_W_T_true is not None
+            taught = exp.teach(with_robot=True)  # where it truly is too, with a truth
             with self._lock:
                 self._taught.append(_Taught(name, taught, exp.T_W_T_true))
                 self._selected = len(self._taught) - 1
@@ -641,10 +712,10 @@ class Session:
             raise InputError(f"taught pose index must be an integer, got {index!r}")
         if not 0 <= index < len(self._taught):
             raise InputError(f"no taught pose {index}; allowed 0..{len(self._taught) - 1}")
-        with self._lock:
+        with self._lock, self.worker.lock:
             self._refuse_if_busy("Select")
             self._selected = index
-            self._requested += 1
+            self.worker.request_publish()
 
     def move_to_taught(self, index: int | None = None) -> None:
         """Move (linear, PR[8]) to where the robot stood when a pose was taught."""
@@ -665,13 +736,13 @@ class Session:
 
     def probe_user_frame(self) -> None:
         """Probe the user frame's three marks; the cycles then use the frame as probed."""
+        exp = self._sim("Probe user frame")  # the simulated probe: not in the tracker's stream
 
         def job() -> str:
-            result = probe_user_frame(self.exp.cell, SimProbe(self.exp.cell))
+            result = probe_user_frame(exp.cell, SimProbe(exp.cell))
             with self._lock:
                 self._R_C_U = result.T_C_X[:3, :3]
-                self._user_frame = "probed"
-                self._frames_report["user"] = _probed_report(result)
+                self._frames = replace(self._frames, user_frame="probed", user=_probed(result))
             return "the cycles now use the user frame as probed"
 
         self._submit("Probe user frame", job)
@@ -683,13 +754,13 @@ class Session:
             raise InputError(
                 f"probing method {method!r} unknown; allowed: {', '.join(WORKPIECE_METHODS)}"
             )
+        exp = self._sim("Probe workpiece frame")
 
         def job() -> str:
-            cell = self.exp.cell
             how = probe_workpiece_321 if method == "3-2-1" else probe_workpiece_frame
-            result = how(cell, SimProbe(cell), self.exp.stream)
+            result = how(exp.cell, SimProbe(exp.cell), exp.stream)
             with self._lock:
-                self._frames_report["workpiece"] = _probed_report(result)
+                self._frames = replace(self._frames, workpiece=_probed(result))
             return ""
 
         self._submit("Probe workpiece frame", job)
@@ -700,13 +771,14 @@ class Session:
 
         def job() -> str:
             fit = pivot_tcp(self.exp.link, self.exp.stream)
+            view = PivotView(
+                tcp_in_T_mm=tuple(float(v) for v in np.round(fit.tcp_T * 1e3, 4)),
+                rms_residual_mm=round(fit.rms_residual * 1e3, 4),
+                max_rotation_deg=round(math.degrees(fit.max_rotation), 2),
+                poses=fit.poses,
+            )
             with self._lock:
-                self._frames_report["tcp"] = {
-                    "tcp_in_T_mm": np.round(fit.tcp_T * 1e3, 4).tolist(),
-                    "rms_residual_mm": round(fit.rms_residual * 1e3, 4),
-                    "max_rotation_deg": round(math.degrees(fit.max_rotation), 2),
-                    "poses": fit.poses,
-                }
+                self._frames = replace(self._frames, tcp=view)
             return ""
 
         self._submit("Pivot TCP", job)
@@ -722,7 +794,7 @@ class Session:
 
     def _pace(self, full_speed: bool) -> None:
         if full_speed:  # a long measurement, simulated as fast as it computes
-            self.exp.cell.clock.set_realtime(False)
+            self.backend.pace(False, self.speed)
 
     def run_repeatability(
         self, kind: str = "paper", count: int = 30, *, full_speed: bool = False
@@ -742,13 +814,15 @@ class Session:
             raise InputError(
                 f"visits or cycles {count!r} invalid; allowed an integer {MIN_VISITS}..{MAX_VISITS}"
             )
+        exp = self._sim("Repeatability test")
         self._check_no_alarm("Repeatability test")
+        stop = self.worker.stop_event
 
         def job() -> str:
             self._pace(full_speed)
             what = "visits" if kind == "paper" else "cycles"
             return self.metrology.repeatability_test(
-                self.exp, kind, count, self._progress_of(f"{kind} test, {what}"), self._stop
+                exp, kind, count, self._progress_of(f"{kind} test, {what}"), stop
             )
 
         self._submit(REPEATABILITY, job)
@@ -769,7 +843,9 @@ class Session:
         the pose it is at: what was measured is kept, and the same request continues it."""
         check_calibration_request(candidates, selected, filter)
         settings = MeasureSettings(frames=frames, filter=filter).check()
+        exp = self._sim("Calibration")
         self._check_no_alarm("Calibration")
+        stop = self.worker.stop_event
         if self.metrology.model_in_use != "nominal":
             raise InputError(
                 "Calibration refused: the controller uses the calibrated model; "
@@ -779,12 +855,12 @@ class Session:
         def job() -> str:
             self._pace(full_speed)
             m = self.metrology.measure(
-                self.exp,
+                exp,
                 candidates,
                 settings,
                 self._seed,
                 self._progress_of("calibration, configurations"),
-                self._stop,
+                stop,
             )
             if self.metrology.discarded:
                 self._event(
@@ -793,12 +869,12 @@ class Session:
                     f"another request: the {self.metrology.discarded} poses measured for the "
                     "previous one were set aside",
                 )
-            if self._stop.is_set():
+            if stop.is_set():
                 return (
                     f"stopped: {len(m)} of {candidates} configurations measured and kept; "
                     "start again with the same settings to continue, or identify from them"
                 )
-            return self.metrology.identify(self.exp, selected, compliance, self._seed)
+            return self.metrology.identify(exp, selected, compliance, self._seed)
 
         self._submit(CALIBRATION, job)
 
@@ -806,6 +882,7 @@ class Session:
         """Identify from what has been measured so far (a stopped measurement too)."""
         if isinstance(selected, bool) or not isinstance(selected, int) or selected < 10:
             raise InputError(f"poses to identify from {selected!r} invalid; allowed 10 or more")
+        exp = self._sim("Identify")
         if self.metrology.model_in_use != "nominal":
             raise InputError(
                 "Identify refused: the controller uses the calibrated model; switch back to "
@@ -813,7 +890,7 @@ class Session:
             )
 
         def job() -> str:
-            return self.metrology.identify(self.exp, selected, compliance, self._seed)
+            return self.metrology.identify(exp, selected, compliance, self._seed)
 
         self._submit("Identify", job)
 
@@ -821,9 +898,10 @@ class Session:
         """Let the controller move with the calibrated model (``on``) or the nominal one."""
         if not isinstance(on, bool):
             raise InputError(f"use the calibrated model: {on!r} invalid; allowed True or False")
+        exp = self._sim("Controller model")
 
         def job() -> str:
-            return self.metrology.use_model(self.exp, on)
+            return self.metrology.use_model(exp, on)
 
         self._submit("Controller model", job)
 
@@ -837,42 +915,30 @@ class Session:
 
     @property
     def busy(self) -> str | None:
-        return self._busy
+        return self.worker.busy
 
     def cpu_time(self) -> float:
-        """CPU time [s] the cell's thread has used (the engine's share of its process)."""
-        ident = self._thread.ident
-        assert ident is not None
-        return time.clock_gettime(time.pthread_getcpuclockid(ident))
+        """CPU time [s] the worker's thread has used (the engine's share of its process)."""
+        return self.worker.cpu_time()
 
     def wait_idle(self, timeout: float = 60.0) -> bool:
         """Wait until every command accepted is done and its last snapshot published (and any
         change made outside a command, `configure` or `select`, shown); False on timeout."""
-        t_end = time.monotonic() + timeout
-        while time.monotonic() < t_end:
-            with self._lock:
-                if self._finished == self._submitted and self._answered == self._requested:
-                    return True
-            time.sleep(0.005)
-        return False
+        return self.worker.wait_idle(timeout)
 
     def close(self, timeout: float = 5.0) -> None:
-        """Stop the running cycle (a move already sent completes) and the cell's thread."""
-        with self._lock:
-            if self._closed:
-                return
-            self._closed = True
-        self._stop.set()
-        self._queue.put(None)
-        self._thread.join(timeout)
+        """Stop the running cycle (a move already sent completes), the worker's thread, and
+        the backend (a network cell's connections)."""
+        if self.worker.close(timeout):
+            self.backend.close()
 
 
-def _probed_report(result: ProbedFrame) -> dict:
-    return {
-        "points_C_mm": np.round(result.points_C * 1e3, 3).tolist(),
-        "squareness_deg": round(math.degrees(result.squareness), 4),
-        "deviation_mmdeg": np.round(result.deviation * TO_MM_DEG, 4).tolist(),
-        "against": result.reference,
-        "method": result.method,
-        "residuals_mm": {k: round(v * 1e3, 5) for k, v in result.residuals.items()},
-    }
+def _probed(result: ProbedFrame) -> ProbedView:
+    return ProbedView(
+        method=result.method,
+        points_C_mm=tuple(tuple(map(float, row)) for row in np.round(result.points_C * 1e3, 3)),
+        squareness_deg=round(math.degrees(result.squareness), 4),
+        deviation_mmdeg=tuple(float(v) for v in np.round(result.deviation * TO_MM_DEG, 4)),
+        against=result.reference,
+        residuals_mm=MappingProxyType({k: round(v * 1e3, 5) for k, v in result.residuals.items()}),
+    )

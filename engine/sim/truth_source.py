@@ -36,8 +36,8 @@ class TruthSource(Protocol):
         """The truth now (or as of the latest sample, for a source over the network)."""
         ...
 
-    def trical_zero(self) -> None:
-        """Zero the TriCal on the true TCP."""
+    def trical_zero(self, p_B: NDArray[np.float64] | None = None) -> None:
+        """Zero the TriCal at ``p_B`` in World [m] (by default the true TCP now)."""
         ...
 
     def trical_read(self) -> NDArray[np.float64]:
@@ -54,8 +54,11 @@ class CellTruth:
     def sample(self) -> TruthSample:
         return TruthSample.of(self.cell)
 
-    def trical_zero(self) -> None:
-        self.cell.trical_zero()
+    def trical_zero(self, p_B: NDArray[np.float64] | None = None) -> None:
+        if p_B is None:
+            self.cell.trical_zero()
+        else:
+            self.cell.trical.zero(p_B)
 
     def trical_read(self) -> NDArray[np.float64]:
         return self.cell.trical_read()

@@ -129,11 +129,12 @@ class TruthStream:
             latest = self._latest
         return latest if latest is not None else self.fresh()
 
-    def trical_zero(self) -> None:
-        """Zero a TriCal on the true TCP, along the true user frame's axes."""
+    def trical_zero(self, p_B: NDArray[np.float64] | None = None) -> None:
+        """Zero a TriCal along the true user frame's axes at ``p_B`` in World [m] (by
+        default the true TCP now)."""
         sample = self.fresh()
         self.trical = TriCal(sample.T_B_U[:3, :3])
-        self.trical.zero(sample.T_B_T[:3, 3])
+        self.trical.zero(sample.T_B_T[:3, 3] if p_B is None else p_B)
 
     def trical_read(self) -> NDArray[np.float64]:
         """The TriCal's readings [m] (`TriCal.read`)."""
