@@ -199,9 +199,13 @@ class NetworkBackend:
         """A real cell runs at its own pace."""
 
     def refresh(self) -> None:
-        """Idle: read the next frame (the display stays live), a short wait at most."""
+        """Idle: read every frame that has come (the display stays live, never behind),
+        waiting a short while for the first."""
+        stream, wait = self.run.stream, IDLE_WAIT
         try:
-            self.run.stream.next_frame(timeout=IDLE_WAIT)
+            while True:
+                stream.next_frame(timeout=wait)
+                wait = 0.0
         except TrackerTimeout:
             pass
 

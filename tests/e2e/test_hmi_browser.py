@@ -10,6 +10,7 @@ Skipped where Chromium or Playwright is missing, unless ``DPC_REQUIRE_BROWSER=1`
 
 from __future__ import annotations
 
+import json
 import os
 import random
 import re
@@ -27,7 +28,10 @@ from pathlib import Path
 import pytest
 from waiting import until
 
+from engine.bench.wire import FREE_PORTS
+
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+DPC = [sys.executable, "-m", "engine.cli.main"]
 ARTIFACTS = Path(__file__).resolve().parents[2] / "build" / "e2e"
 
 try:
@@ -53,11 +57,12 @@ def _free_port() -> int:
         return int(s.getsockname()[1])
 
 
-@pytest.fixture
-def hmi_url() -> Iterator[str]:
+@contextmanager
+def _hmi(*args: str) -> Iterator[str]:
+    """``dpc hmi`` with ``args`` on a free port, until SIGTERM stops it cleanly."""
     port = _free_port()
     proc = subprocess.Popen(
-        [sys.executable, "-m", "engine.cli.main", "hmi", "--port", str(port), "--no-record"],
+        [*DPC, "hmi", "--port", str(port), "--no-record", *args],
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
         text=True,
@@ -73,7 +78,7 @@ def hmi_url() -> Iterator[str]:
                 assert url in line, line
                 break
         else:
-            pytest.fail("dpc hmi exited before serving")
+            pytest.fail("dpc hmi exited before serving:\n" + "".join(output))
         # Keep reading what it prints: a full pipe would block the process.
         drain = threading.Thread(target=lambda: output.extend(proc.stdout), daemon=True)
         drain.start()
@@ -91,6 +96,40 @@ def hmi_url() -> Iterator[str]:
                 drain.join(5)
             pytest.fail("dpc hmi did not stop within 30 s of SIGTERM:\n" + "".join(output))
         assert rc == 0, "".join(output)
+
+
+@pytest.fixture
+def hmi_url() -> Iterator[str]:
+    with _hmi() as url:
+        yield url
+
+
+@pytest.fixture
+def network_hmi_url() -> Iterator[str]:
+    """``dpc hmi`` pointed at a ``dpc sim serve`` cell: RMI, SNPX for DPM, the tracker's
+    stream and the truth port, each a process of its own on loopback."""
+    cell = subprocess.Popen(
+        [*DPC, "sim", "serve", "--seed", "4", *FREE_PORTS],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        assert cell.stdout is not None
+        line = cell.stdout.readline()
+        assert line, cell.stderr.read() if cell.stderr else "dpc sim serve printed nothing"
+        ports = json.loads(line)
+        at = "127.0.0.1"
+        with _hmi(
+            "--controller", f"rmi://{at}:{ports['rmi']}",
+            "--dpm", f"snpx://{at}:{ports['snpx']}",
+            "--tracker", f"tcp://{at}:{ports['tracker']}",
+            "--truth", f"tcp://{at}:{ports['truth']}",
+        ) as url:  # fmt: skip
+            yield url
+    finally:
+        cell.send_signal(signal.SIGTERM)
+        assert cell.wait(timeout=30) == 0, cell.stderr.read() if cell.stderr else ""
 
 
 @contextmanager
@@ -278,3 +317,29 @@ def test_fuzzed_widgets_leave_the_browser_its_estop(hmi_url: str) -> None:
             page.get_by_role("tab", name=tab).click()
         _click(page, "E-STOP")
         page.get_by_text("ALARM SRVO-001", exact=False).first.wait_for(timeout=30_000)
+
+
+def test_operator_corrects_a_cell_over_the_network(network_hmi_url: str) -> None:
+    """``dpc hmi`` on a ``dpc sim serve`` cell: the Cell tab says where the cell is, the
+    simulation's own tabs are not there; teach, jog away, Start DPC: Converged, judged by the
+    truth port's TriCal (PASS or FAIL shown), the true error in the table."""
+    with _in_control(network_hmi_url, "hmi-network.png") as page:
+        text = page.inner_text("body")
+        assert "over the network" in text
+        assert page.get_by_role("tab", name="Calibration").count() == 0
+        assert page.get_by_role("tab", name="Repeatability").count() == 0
+        page.get_by_role("tab", name="Teach").click()
+        _click(page, "Teach desired pose")  # 300 frames at 29 Hz
+        page.get_by_text("P1 taught").first.wait_for(timeout=60_000)
+        page.get_by_role("button", name="X").first.click()  # Jog + X, 1 mm
+        page.get_by_text("Ready", exact=False).first.wait_for(timeout=30_000)
+        page.get_by_role("tab", name="Control").click()
+        _click(page, "Start DPC")
+        page.get_by_role("tab", name="Result").click()
+        page.get_by_role("heading", name="Converged").wait_for(timeout=60_000)
+        text = page.inner_text("body")
+        assert "PASS" in text or "FAIL" in text
+        assert "Run 1" in text and "pose P1" in text and "true (mm, °)" in text
+        page.get_by_role("tab", name="Cell").click()
+        page.get_by_text("rmi://127.0.0.1:", exact=False).first.wait_for()
+        time.sleep(1.0)  # the scene catches up before the screenshot
