@@ -42,6 +42,25 @@ def test_a_refused_argument_exits_2_without_traceback(args: tuple[str, ...], sai
     assert "usage: dpc hmi" in done.stderr
 
 
+@pytest.mark.parametrize(
+    ("args", "said"),
+    [
+        (("--controller", "rmi://127.0.0.1:1"), "needs both --controller and --tracker"),
+        (("--truth", "tcp://127.0.0.1:1"), "needs both --controller and --tracker"),
+        (("--controller", "http://x", "--tracker", "tcp://h:1"), "allowed rmi://HOST[:PORT]"),
+        (
+            ("--controller", "rmi://127.0.0.1:1", "--tracker", "tcp://127.0.0.1:2"),
+            "--controller rmi://127.0.0.1:1: ConnectionRefusedError",
+        ),
+    ],
+)
+def test_a_cell_over_the_network_is_checked_and_named(args: tuple[str, ...], said: str) -> None:
+    """An incomplete or malformed address, or a cell not there, exits 2 naming which."""
+    done = _dpc("--port", "0", *args)
+    assert done.returncode == 2, done.stderr
+    assert said in done.stderr and "Traceback" not in done.stderr
+
+
 def test_a_host_this_machine_does_not_have_exits_2() -> None:
     """viser would retry 1000 ports on it and then wait for ever: refused at once."""
     done = _dpc("--host", "192.0.2.7", "--allow-remote", "--port", "0")  # TEST-NET-1

@@ -9,7 +9,7 @@ from engine.dpc.actuation import dpm_tracking
 from engine.dpc.cycles import CellFacts
 from engine.dpc.error import cycle_error, teach
 from engine.dpc.loop import move_pr_and_wait
-from engine.dpc.moving_estimate import MovingEstimate, _lagged
+from engine.dpc.moving_estimate import MovingEstimate, _lagged, known_after, smoothing_taps
 from engine.dpc.rest_estimate import EXECUTION
 from engine.filters.static_model import StaticModelFilter
 from engine.geometry import matrix_to_wpr, wpr_to_matrix
@@ -38,6 +38,39 @@ def test_the_lagged_ramp_is_a_first_order_servo_following_the_ramp() -> None:
         )
     np.testing.assert_allclose(_lagged(np.full(6, 10.0), u, RATE, TAU), u, atol=1e-15)
     assert not _lagged(np.full(6, -0.1), u, RATE, TAU).any()
+
+
+def test_a_smoothed_ramp_is_its_moving_averages_then_the_servo() -> None:
+    """A ramp sampled once a period, sent through moving averages of 4 and 4 periods (as the
+    Stream Motion link streams it, each point reached by the period's end, straight lines
+    between), then integrated through the servo by small Euler steps: the model with the
+    averages' taps agrees, ends the averages' length later, and without taps is the ramp's."""
+    itp, boxes = 0.008, (4, 4)
+    taps = smoothing_taps(boxes)
+    assert taps is not None and len(taps) == 7 and taps.sum() == pytest.approx(1.0)
+    np.testing.assert_allclose(taps * 16, [1, 2, 3, 4, 3, 2, 1])
+    assert smoothing_taps(()) is None
+    u = np.array([3e-3, -1e-3, 0.5e-3, 0.4 * DEG, 0.0, -0.2 * DEG])
+    n = 120
+    samples = np.sign(u) * np.minimum(np.abs(u), RATE * itp * np.arange(n)[:, None])
+    for box in boxes:  # the causal moving average the link computes
+        padded = np.vstack([samples[:1]] * (box - 1) + [samples])
+        samples = np.stack([padded[k : k + box].mean(axis=0) for k in range(n)])
+    dt, y, t = 1e-5, np.zeros(6), 0.0
+    for check in (0.03, 0.1, 0.25, 0.6):
+        while t < check - 1e-12:
+            x = np.array([np.interp(t / itp, np.arange(n), samples[:, c]) for c in range(6)])
+            y += (x - y) * dt / TAU
+            t += dt
+        got = _lagged(np.full(6, t), u, RATE, TAU, taps, itp)
+        np.testing.assert_allclose(got, y, atol=2e-3 * abs(u).max())
+    plain = MovingEstimate(u, 0.0, itp, RATE, TAU, 1.8, FLOOR, STILL)
+    smooth = MovingEstimate(u, 0.0, itp, RATE, TAU, 1.8, FLOOR, STILL, taps=taps, itp=itp)
+    assert smooth.duration == pytest.approx(plain.duration + 6 * itp)
+    assert smooth.known_after() == pytest.approx(known_after(u, RATE, TAU, itp, STILL) + 6 * itp)
+    np.testing.assert_array_equal(
+        _lagged(np.full(6, 0.1), u, RATE, TAU, None, itp), _lagged(np.full(6, 0.1), u, RATE, TAU)
+    )
 
 
 def _synthetic_frames(u, e_final, shift, times, M=None, rng=None):

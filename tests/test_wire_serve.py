@@ -5,38 +5,13 @@ stream (the true error from the truth port), and SIGTERM ending it cleanly."""
 from __future__ import annotations
 
 import json
-import signal
 import subprocess
-import sys
-from collections.abc import Iterator
-from contextlib import contextmanager
 
 import numpy as np
 import pytest
+from served_cell import DPC, served
 
 from engine.bench.wire import FREE_PORTS
-
-DPC = [sys.executable, "-m", "engine.cli.main"]
-FREE = FREE_PORTS
-
-
-@contextmanager
-def served(*args: str) -> Iterator[dict[str, int]]:
-    proc = subprocess.Popen(
-        [*DPC, "sim", "serve", *FREE, *args],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-    try:
-        assert proc.stdout is not None
-        line = proc.stdout.readline()
-        assert line, proc.stderr.read() if proc.stderr else "no output"
-        yield json.loads(line)
-    finally:
-        proc.send_signal(signal.SIGTERM)
-        status = proc.wait(timeout=10)
-        assert status == 0, proc.stderr.read() if proc.stderr else status
 
 
 def _run(*args: str, timeout: float = 120) -> subprocess.CompletedProcess[str]:
@@ -97,7 +72,7 @@ def test_a_cell_that_is_not_there_is_named_and_a_taken_port_too() -> None:
     assert run.returncode == 2 and "--controller rmi://127.0.0.1:9" in run.stderr
     with served() as ports:
         taken = subprocess.run(
-            [*DPC, "sim", "serve", *FREE[:-2], "--truth-port", str(ports["truth"])],
+            [*DPC, "sim", "serve", *FREE_PORTS[:-2], "--truth-port", str(ports["truth"])],
             capture_output=True,
             text=True,
             timeout=60,

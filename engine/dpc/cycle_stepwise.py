@@ -101,6 +101,7 @@ class StepwiseFacts:
         call_time: What one call to the controller takes [s].
         dpm_start: How long after a DPM offset is sent the controller begins applying it [s]
             (`CellFacts.dpm_start`).
+        dpm_taps: The smoothing a link gives DPM's ramp (`smoothing_taps`); None: none.
     """
 
     u_max: NDArray[np.float64]
@@ -115,6 +116,7 @@ class StepwiseFacts:
     rate: float
     call_time: float
     dpm_start: float
+    dpm_taps: NDArray[np.float64] | None = None
 
 
 class StepwiseCycle(Cycle):
@@ -443,7 +445,7 @@ class StepwiseCycle(Cycle):
         f = self.facts
         return MovingEstimate(
             u, t_begin, f.itp, self.dpm_rate, f.servo_tau, f.lever, self.sigma_frame, self.still,
-            prior, applied,
+            prior, applied, f.dpm_taps, f.itp,
         )  # fmt: skip
 
     # -- the cost model -------------------------------------------------------------------
@@ -485,7 +487,8 @@ class StepwiseCycle(Cycle):
         included) and the settling; then the tracker's latency."""
         f = self.facts
         if self.dpm:
-            busy = known_after(u, self.dpm_rate, f.servo_tau, f.itp, self.still)
+            span = 0.0 if f.dpm_taps is None else (len(f.dpm_taps) - 1) * f.itp
+            busy = known_after(u, self.dpm_rate, f.servo_tau, f.itp, self.still, span)
         else:
             busy = self.move_time(u) + self.fine_overhead + self.settle_time(u)
         return (busy + self.latency) / self.frame_period

@@ -20,6 +20,7 @@ from engine.dpc.cycle_paper import PaperCycle
 from engine.dpc.cycle_stepwise import StepwiseCycle, StepwiseFacts
 from engine.dpc.error import TaughtPose
 from engine.dpc.loop import Observer, StopRequest
+from engine.dpc.moving_estimate import smoothing_taps
 from engine.dpc.result import CycleResult
 from engine.dpc.runner import CycleRunner, RunnerFacts
 from engine.dpc.settings import DpcSettings
@@ -56,6 +57,8 @@ class CellFacts:
         dpm_delay: How long after a DPM offset is sent the controller begins applying it
             [s] (None: a quarter period, the controller's own DPM; a link that shapes the
             offsets, Stream Motion's, is later).
+        dpm_smoothing: The moving averages [periods each] a link sends DPM's ramp through
+            before the controller follows it (Stream Motion's); none for DPM itself.
     """
 
     io: IoMap
@@ -72,6 +75,7 @@ class CellFacts:
     call_time: float = 0.0
     envelope_margin: NDArray[np.float64] = field(default_factory=lambda: ENVELOPE_MARGIN)
     dpm_delay: float | None = None
+    dpm_smoothing: tuple[int, ...] = ()
 
     @property
     def dpm_start(self) -> float:
@@ -160,6 +164,7 @@ def make_cycle(
         rate=facts.rate,
         call_time=facts.call_time,
         dpm_start=facts.dpm_start,
+        dpm_taps=smoothing_taps(facts.dpm_smoothing),
     )
     return StepwiseCycle(settings, taught, R_C_U, stepwise)
 

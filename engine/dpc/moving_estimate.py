@@ -45,11 +45,39 @@ _E, _M, _B = np.arange(6), np.arange(7, 16), np.arange(16, 19)  # their indices
 _STEP = 1e-5  # [s] step of the numerical derivative in time
 
 
+def smoothing_taps(boxes: tuple[int, ...]) -> NDArray[np.float64] | None:
+    """The weights, one a period from the first, of a profile sent through moving averages of
+    ``boxes`` periods each (a link that shapes DPM's offsets, Stream Motion's); None for
+    none (the controller's own DPM, the ramp as it is)."""
+    if not boxes:
+        return None
+    taps = np.ones(1)
+    for n in boxes:
+        taps = np.convolve(taps, np.ones(n) / n)
+    return taps
+
+
 def _lagged(
-    s: NDArray[np.float64], u: NDArray[np.float64], rate: NDArray[np.float64], tau: float
+    s: NDArray[np.float64],
+    u: NDArray[np.float64],
+    rate: NDArray[np.float64],
+    tau: float,
+    taps: NDArray[np.float64] | None = None,
+    itp: float = 0.0,
 ) -> NDArray[np.float64]:
     """What the arm has executed, per channel, ``s`` seconds after a ramp to ``u`` at ``rate``
-    began: the ramp (then hold) through a first-order servo of time constant ``tau``."""
+    began: the ramp (then hold), smoothed by ``taps`` (weights one period ``itp`` apart, each
+    a copy of the ramp that much later: servo and averages are linear and time-invariant, so
+    the order does not matter), through a first-order servo of time constant ``tau``."""
+    if taps is None:
+        return _ramp_lagged(s, u, rate, tau)
+    return np.asarray(sum(w * _ramp_lagged(s - k * itp, u, rate, tau) for k, w in enumerate(taps)))
+
+
+def _ramp_lagged(
+    s: NDArray[np.float64], u: NDArray[np.float64], rate: NDArray[np.float64], tau: float
+) -> NDArray[np.float64]:
+    """`_lagged` of the plain ramp."""
     size = np.abs(u)
     T = size / rate  # each channel's ramp duration
     ramp = np.clip(s, 0.0, T)
@@ -67,14 +95,15 @@ def known_after(
     tau: float,
     timing: float,
     still: NDArray[np.float64],
+    span: float = 0.0,
 ) -> float:
     """How long after its modelled start a DPM correction ``u`` is known on every axis [s]:
     each channel's ramp and the timing (the ramp's end out of the shift's range), then the
     decay of its lag until what the model leaves out is below ``still``: for a decaying lag L
     the linear model in the shift misses L·(e^{T/τ} − 1 − T/τ) over a timing T; the execution
     misses `EXECUTION` of the whole group's lag (position, orientation), as in
-    `MovingEstimate.add`. No estimate needs building for it (the cycle's cost model asks it
-    every frame)."""
+    `MovingEstimate.add`; a smoothed profile ends ``span`` later. No estimate needs building
+    for it (the cycle's cost model asks it every frame)."""
     size = np.abs(u)
     T = size / rate
     lag = rate * tau * (1 - np.exp(-T / tau))
@@ -83,7 +112,7 @@ def known_after(
     missed = lag * (np.expm1(k) - k) + EXECUTION * group
     with np.errstate(divide="ignore"):
         decay = tau * np.log(np.maximum(missed / still, 1.0))
-    return float(np.max(np.where(size > 0, T + timing + decay, 0.0)))
+    return float(np.max(np.where(size > 0, T + span + timing + decay, 0.0)))
 
 
 class MovingEstimate:
@@ -105,6 +134,8 @@ class MovingEstimate:
             variance per axis (inf where nothing).
         applied: The DPM offset already applied on this path before ``u`` [m, rad] (DPM turns
             the tool by the sums of W, P, R over the path).
+        taps: The profile's smoothing, weights one interpolation period ``itp`` apart
+            (`smoothing_taps`); None: the ramp as DPM applies it.
     """
 
     def __init__(
@@ -119,14 +150,19 @@ class MovingEstimate:
         still: NDArray[np.float64],
         prior: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None,
         applied: NDArray[np.float64] | None = None,
+        taps: NDArray[np.float64] | None = None,
+        itp: float = 0.0,
     ) -> None:
         self.u = np.array(u, dtype=np.float64)
+        self.taps, self.itp = taps, itp
+        self.span = 0.0 if taps is None else (len(taps) - 1) * itp  # the smoothing's length
         self.t_begin, self.timing = t_begin, timing
         self.rate, self.tau = rate, servo_tau
         self.floor, self.still = floor, still
         self.lag_rot = float(np.linalg.norm(np.minimum(np.abs(self.u[3:]), rate[3:] * servo_tau)))
         self.chord = lever * self.lag_rot**2  # the bound on b
-        self.duration = float((np.abs(self.u) / rate).max())  # the longest channel's ramp
+        # The longest channel's ramp, and the smoothing's tail after it.
+        self.duration = float((np.abs(self.u) / rate).max()) + self.span
         # DPM turns the tool by the W, P, R sums of the whole path's offsets as one rotation:
         # those applied before this one, and this one's as it executes.
         self.applied = np.zeros(6) if applied is None else np.array(applied, dtype=np.float64)
@@ -162,12 +198,12 @@ class MovingEstimate:
 
     def known_after(self) -> float:
         """How long after the modelled start every axis counts [s] (`known_after`)."""
-        return known_after(self.u, self.rate, self.tau, self.timing, self.still)
+        return known_after(self.u, self.rate, self.tau, self.timing, self.still, self.span)
 
     def remaining(self, t: float, shift: float = 0.0) -> NDArray[np.float64]:
         """The motion still to come at ``t`` [m, rad], with the start moved by ``shift``."""
         s = np.full(6, t - self.t_begin - shift)
-        return self.u - _lagged(s, self.u, self.rate, self.tau)
+        return self.u - _lagged(s, self.u, self.rate, self.tau, self.taps, self.itp)
 
     def add(self, t: float, e: NDArray[np.float64]) -> bool:
         """A frame exposed at ``t`` with the measured error ``e``; True when every axis of it
@@ -175,7 +211,8 @@ class MovingEstimate:
         # The motion to come as modelled, and with the start shifted by ±h (its derivative
         # in the shift) and by ±timing (how far the linear model in the shift is right).
         shifts = np.array([0.0, _STEP, -_STEP, self.timing, -self.timing])
-        rest = self.u - _lagged(t - self.t_begin - shifts[:, None], self.u, self.rate, self.tau)
+        since = t - self.t_begin - shifts[:, None]
+        rest = self.u - _lagged(since, self.u, self.rate, self.tau, self.taps, self.itp)
         mid = rest[0]
         v = (rest[1] - rest[2]) / (2 * _STEP)  # d remaining / d delta
         curve = np.maximum(

@@ -169,10 +169,12 @@ class CellRun:
 
         R = self.T_C_U[:3, :3] if R_C_U is None else R_C_U
         # A link that shapes DPM's offsets before the controller applies them (Stream
-        # Motion's) says how late they start; the cycle's model of the motion waits for it.
+        # Motion's) says how late they start and how it smooths them; the cycle's model of
+        # the motion follows.
         delay = getattr(self.link, "dpm_delay", None)
         if delay is not None:
-            facts = replace(facts, dpm_delay=float(delay))
+            smoothing = tuple(getattr(self.link, "dpm_smoothing", ()))
+            facts = replace(facts, dpm_delay=float(delay), dpm_smoothing=smoothing)
         return run_cycle(
             self.link, self.stream, self.taught, R, settings, facts, observer=observe, stop=stop
         )

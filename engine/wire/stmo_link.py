@@ -87,11 +87,16 @@ class StreamMotionLink(RmiLink):
     @property
     def dpm_delay(self) -> float:
         """How long after `dpm_write` the controller begins to apply it, as the cycle's model
-        of the motion counts it [s]: the commands queued before it (``$STMO.$START_MOVE``),
-        the moving averages' delay ((n - 1) / 2 periods each), and the quarter period of the
-        controller's own DPM."""
-        periods = self.start_move + sum((box - 1) / 2 for box in BOXES)
-        return (periods + 0.25) * self.itp
+        of the motion counts it [s]: the commands queued before it (``$STMO.$START_MOVE``)
+        and the quarter period of the controller's own DPM. The moving averages' delay is
+        their shape's (`dpm_smoothing`)."""
+        return (self.start_move + 0.25) * self.itp
+
+    @property
+    def dpm_smoothing(self) -> tuple[int, ...]:
+        """The moving averages a correction's ramp goes through [periods each]: the cycle's
+        model of the motion applies them too."""
+        return BOXES
 
     def connect(self) -> None:
         """RMI, then Stream Motion (`connect_stream`)."""

@@ -10,7 +10,6 @@ Skipped where Chromium or Playwright is missing, unless ``DPC_REQUIRE_BROWSER=1`
 
 from __future__ import annotations
 
-import json
 import os
 import random
 import re
@@ -18,7 +17,6 @@ import shutil
 import signal
 import socket
 import subprocess
-import sys
 import threading
 import time
 from collections.abc import Callable, Iterator
@@ -26,12 +24,10 @@ from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
+from served_cell import DPC, served
 from waiting import until
 
-from engine.bench.wire import FREE_PORTS
-
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
-DPC = [sys.executable, "-m", "engine.cli.main"]
 ARTIFACTS = Path(__file__).resolve().parents[2] / "build" / "e2e"
 
 try:
@@ -108,17 +104,7 @@ def hmi_url() -> Iterator[str]:
 def network_hmi_url() -> Iterator[str]:
     """``dpc hmi`` pointed at a ``dpc sim serve`` cell: RMI, SNPX for DPM, the tracker's
     stream and the truth port, each a process of its own on loopback."""
-    cell = subprocess.Popen(
-        [*DPC, "sim", "serve", "--seed", "4", *FREE_PORTS],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-    try:
-        assert cell.stdout is not None
-        line = cell.stdout.readline()
-        assert line, cell.stderr.read() if cell.stderr else "dpc sim serve printed nothing"
-        ports = json.loads(line)
+    with served("--seed", "4") as ports:
         at = "127.0.0.1"
         with _hmi(
             "--controller", f"rmi://{at}:{ports['rmi']}",
@@ -127,9 +113,6 @@ def network_hmi_url() -> Iterator[str]:
             "--truth", f"tcp://{at}:{ports['truth']}",
         ) as url:  # fmt: skip
             yield url
-    finally:
-        cell.send_signal(signal.SIGTERM)
-        assert cell.wait(timeout=30) == 0, cell.stderr.read() if cell.stderr else ""
 
 
 @contextmanager
@@ -218,18 +201,24 @@ def _refused(page: Page, field: Locator, label: str, text: str, shown: str) -> N
     expect(field).to_have_value(shown, timeout=10_000)
 
 
+def _teach_jog_correct(page: Page, pose: str) -> None:
+    """Teach ``pose`` where the robot stands, jog + X 1 mm, Start DPC: wait for Converged on
+    the Result tab."""
+    page.get_by_role("tab", name="Teach").click()
+    _click(page, "Teach desired pose")  # 300 frames at 29 Hz: about 10 s
+    page.get_by_text(f"{pose} taught").first.wait_for(timeout=60_000)
+    page.get_by_role("button", name="X").first.click()  # Jog + X, 1 mm
+    page.get_by_text("Ready", exact=False).first.wait_for(timeout=30_000)
+    page.get_by_role("tab", name="Control").click()
+    _click(page, "Start DPC")
+    page.get_by_role("tab", name="Result").click()
+    page.get_by_role("heading", name="Converged").wait_for(timeout=60_000)
+
+
 def test_operator_teaches_and_corrects(hmi_url: str) -> None:
     """Take control, teach, jog away, Start DPC: the Result tab reads Converged."""
     with _in_control(hmi_url, "hmi.png") as page:
-        page.get_by_role("tab", name="Teach").click()
-        _click(page, "Teach desired pose")  # 300 frames: about 10 s
-        page.get_by_text("P2 taught").first.wait_for(timeout=60_000)
-        page.get_by_role("button", name="X").first.click()  # Jog + X, 1 mm
-        page.get_by_text("Ready", exact=False).first.wait_for(timeout=30_000)
-        page.get_by_role("tab", name="Control").click()
-        _click(page, "Start DPC")
-        page.get_by_role("tab", name="Result").click()
-        page.get_by_role("heading", name="Converged").wait_for(timeout=60_000)
+        _teach_jog_correct(page, "P2")
         time.sleep(1.0)  # the scene and the plots catch up with the end of the cycle
         text = page.inner_text("body")
         assert "PASS" in text or "FAIL" in text
@@ -328,15 +317,7 @@ def test_operator_corrects_a_cell_over_the_network(network_hmi_url: str) -> None
         assert "over the network" in text
         assert page.get_by_role("tab", name="Calibration").count() == 0
         assert page.get_by_role("tab", name="Repeatability").count() == 0
-        page.get_by_role("tab", name="Teach").click()
-        _click(page, "Teach desired pose")  # 300 frames at 29 Hz
-        page.get_by_text("P1 taught").first.wait_for(timeout=60_000)
-        page.get_by_role("button", name="X").first.click()  # Jog + X, 1 mm
-        page.get_by_text("Ready", exact=False).first.wait_for(timeout=30_000)
-        page.get_by_role("tab", name="Control").click()
-        _click(page, "Start DPC")
-        page.get_by_role("tab", name="Result").click()
-        page.get_by_role("heading", name="Converged").wait_for(timeout=60_000)
+        _teach_jog_correct(page, "P1")  # nothing is taught at the start on a real cell
         text = page.inner_text("body")
         assert "PASS" in text or "FAIL" in text
         assert "Run 1" in text and "pose P1" in text and "true (mm, °)" in text
