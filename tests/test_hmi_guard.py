@@ -62,7 +62,11 @@ def test_the_fuzzed_widgets_leave_every_browser_its_estop(hmi: Hmi) -> None:
         assert len(widgets(watcher)) >= 40
         sent = fuzz(watcher, random.Random(11), press=True, spare=("Take control", "E-STOP"))
         sent += fuzz(holder, random.Random(12), press=False)
-        for c, run in ((watcher, "7"), (holder, "8")):  # in order after the fuzz: its end
+        # Each connection's messages are served in order, the two connections side by side:
+        # an entry taken says that its sender's fuzz is all served, not the other's. So the
+        # holder's first (its fuzz ends), then the watcher's (its own), then the holder's
+        # again, which nothing left of either fuzz can overwrite.
+        for c, run in ((holder, "8"), (watcher, "7"), (holder, "8")):
             c.enter("Run #", run)
             _until(lambda run=run: hmi.result.run.value == int(run))
         assert hmi.session.wait_idle(timeout=60.0)

@@ -69,8 +69,10 @@ def test_teach_jog_and_correct_over_the_network_with_the_truth(server: CellServe
         assert snap.backend.modes == ("dpm", "pr") and snap.settings.mode == "dpm"
         _done(s, s.teach)
         _done(s, s.jog, "user", "X", 2.0)
+        # One frame's error: the jog, plus that frame's noise (5 σ of 0.03 mm) and what the
+        # true arm does of a nominal 2 mm move and its FINE stop (a few 0.01 mm).
         error = s.snapshot().error
-        assert error is not None and abs(error[0] / MM) == pytest.approx(2.0, abs=0.1)
+        assert error is not None and abs(error[0] / MM) == pytest.approx(2.0, abs=0.25)
         _done(s, s.start_cycle)
         run = s.snapshot().last_run
         assert run is not None and run.converged, run.reason

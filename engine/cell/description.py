@@ -179,6 +179,10 @@ class DpcPreset:
 RP_PER_SIGMA = 2 * np.sqrt(2 / np.pi) + 3 * np.sqrt(3 - 8 / np.pi)
 
 
+_T_B_WORLD = np.eye(4)  # the pose of World in World, for models fixed in the cell
+_T_B_WORLD.flags.writeable = False
+
+
 @dataclass(frozen=True)
 class CellSpec:
     """Everything that describes one simulated cell."""
@@ -199,6 +203,14 @@ class CellSpec:
     models: tuple[ModelSpec, ...]
     tracker: TrackerSpec
     dpc: dict[str, DpcPreset]
+
+    def model_poses(
+        self, T_B_T: NDArray[np.float64], T_B_W: NDArray[np.float64]
+    ) -> dict[str, NDArray[np.float64]]:
+        """The pose in World of each model's frame, given the tool's and the workpiece's
+        (a model fixed in the cell stands in World)."""
+        frames = {"tool": T_B_T, "workpiece": T_B_W, "world": _T_B_WORLD}
+        return {m.name: frames[m.attached_to] for m in self.models}
 
     def model(self, name: str) -> ModelSpec:
         for m in self.models:

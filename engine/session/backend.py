@@ -200,10 +200,12 @@ class NetworkBackend:
 
     def refresh(self) -> None:
         """Idle: read every frame that has come (the display stays live, never behind),
-        waiting a short while for the first."""
-        stream, wait = self.run.stream, IDLE_WAIT
+        waiting a short while for the first; twice that at most in all."""
+        stream = self.run.stream
+        deadline = stream.now() + 2 * IDLE_WAIT
+        wait = IDLE_WAIT
         try:
-            while True:
+            while stream.now() < deadline:
                 stream.next_frame(timeout=wait)
                 wait = 0.0
         except TrackerTimeout:

@@ -113,6 +113,16 @@ def facts_for(spec: CellSpec, algorithm: str, settings: DpcSettings) -> CellFact
     return CellFacts.of(spec, algorithm)
 
 
+def _check_preset(
+    spec: CellSpec, algorithm: object, mode: object, modes: tuple[str, ...] = MODES
+) -> None:
+    """Refuse a preset the cell file lacks, or a mode its links cannot run."""
+    if algorithm not in spec.dpc:
+        raise InputError(f"algorithm {algorithm!r} unknown; allowed: {', '.join(spec.dpc)}")
+    if mode not in modes:
+        raise InputError(f"mode {mode!r} invalid; allowed: {', '.join(modes)}")
+
+
 def _check_set_up(
     spec: CellSpec, seed: object, options: object, algorithm: object, mode: object
 ) -> None:
@@ -120,10 +130,7 @@ def _check_set_up(
         raise InputError(f"seed must be a non-negative integer, got {seed!r}")
     if not isinstance(options, SimOptions):
         raise InputError(f"options must be SimOptions, got {type(options).__name__}")
-    if algorithm not in spec.dpc:
-        raise InputError(f"algorithm {algorithm!r} unknown; allowed: {', '.join(spec.dpc)}")
-    if mode not in MODES:
-        raise InputError(f"mode {mode!r} invalid; allowed: {', '.join(MODES)}")
+    _check_preset(spec, algorithm, mode)
 
 
 class Session:
@@ -194,12 +201,11 @@ class Session:
         from engine.wire.connect import open_run  # the wire's modules: only when asked for
 
         spec = robot if isinstance(robot, CellSpec) else load_cell(robot)
-        if algorithm not in spec.dpc:
-            raise InputError(f"algorithm {algorithm!r} unknown; allowed: {', '.join(spec.dpc)}")
         mode = "pr" if dpm is None else "dpm"
+        modes = ("pr",) if dpm is None else ("dpm", "pr")
+        _check_preset(spec, algorithm, mode, modes)  # before anything connects
         run = open_run(spec, controller=controller, tracker=tracker, dpm=dpm, truth=truth)
         where = " · ".join(str(a) for a in (controller, dpm, tracker, truth) if a is not None)
-        modes = ("pr",) if dpm is None else ("dpm", "pr")
         try:
             return cls.over_network(
                 run, description=where, modes=modes, algorithm=algorithm, mode=mode,
@@ -223,10 +229,7 @@ class Session:
         """A session on ``run``'s links (which it closes with itself): the cycles in the
         ``modes`` they can run. Nothing moves at the start and nothing is taught: the
         operator teaches where the robot stands, as on a real cell."""
-        if algorithm not in run.spec.dpc:
-            raise InputError(f"algorithm {algorithm!r} unknown; allowed: {', '.join(run.spec.dpc)}")
-        if mode not in modes:
-            raise InputError(f"mode {mode!r} invalid on these links; allowed: {', '.join(modes)}")
+        _check_preset(run.spec, algorithm, mode, modes)
         self = cls.__new__(cls)
         self._begin(True, 1.0, record_dir)
         settings = preset(run.spec, algorithm, mode)  # type: ignore[arg-type]
@@ -335,10 +338,10 @@ class Session:
     # -- the worker's thread ------------------------------------------------------------
 
     def _on_instant(self) -> None:
-        """At every instant of the cell (on the worker's thread)."""
+        """At every instant of the cell (on the worker's thread): the E-STOP first."""
         self.worker.apply_estop()
         self._take_frames()
-        self.worker.instant()
+        self.worker.publish_if_due()
 
     def _idle(self) -> bool:
         if not self.backend.live_when_idle:
@@ -426,10 +429,6 @@ class Session:
 
         self.worker.submit(name, job, urgent=urgent)
 
-    def _refuse_if_busy(self, name: str) -> None:
-        """(Holding the locks.) Refuse ``name`` while a command runs or is queued."""
-        self.worker.refuse_if_busy(name)
-
     def _check_no_alarm(self, what: str) -> None:
         alarm = self.backend.alarm()
         if alarm is not None:
@@ -501,7 +500,7 @@ class Session:
         if insert:
             self._sim("Insertion")
         with self._lock, self.worker.lock:
-            self._refuse_if_busy("Settings")
+            self.worker.refuse_if_busy("Settings")
             self._settings, self._algorithm = settings, algorithm
             if insert is not None:
                 self._insert = insert
@@ -713,7 +712,7 @@ class Session:
         if not 0 <= index < len(self._taught):
             raise InputError(f"no taught pose {index}; allowed 0..{len(self._taught) - 1}")
         with self._lock, self.worker.lock:
-            self._refuse_if_busy("Select")
+            self.worker.refuse_if_busy("Select")
             self._selected = index
             self.worker.request_publish()
 

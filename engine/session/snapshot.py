@@ -278,14 +278,6 @@ class CellStatics:
     T_B_root: NDArray[np.float64]
 
 
-def model_poses(
-    spec: CellSpec, T_B_T: NDArray[np.float64], T_B_W: NDArray[np.float64]
-) -> dict[str, NDArray[np.float64]]:
-    """The pose in World of each model's frame, given the tool's and the workpiece's."""
-    frames = {"tool": T_B_T, "workpiece": T_B_W, "world": np.eye(4)}
-    return {m.name: frames[m.attached_to] for m in spec.models}
-
-
 def _measured_poses(
     spec: CellSpec, T_B_C: NDArray[np.float64], frame: TrackerFrame | None
 ) -> dict[str, NDArray[np.float64] | None]:
@@ -305,7 +297,7 @@ def _models(
     poses = (
         _measured_poses(spec, T_B_C, frame)
         if truth is None
-        else dict(model_poses(spec, truth.T_B_T, truth.T_B_W))
+        else dict(spec.model_poses(truth.T_B_T, truth.T_B_W))
     )
     models = []
     lost: str | None

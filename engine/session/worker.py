@@ -5,7 +5,8 @@ Any thread submits commands (checked by the caller first: bad input never reache
 and reads the published snapshot; only the worker's thread runs commands, touches the links
 and builds snapshots. The queue is ordered by priority: an E-STOP submitted while another
 command waits runs before it. While a command runs, the E-STOP is applied at its next instant
-(the backend's call back: each step of the simulation, each frame read over the network).
+(`apply_estop`, which the session calls at each step of the simulation and each frame read
+over the network).
 """
 
 from __future__ import annotations
@@ -99,9 +100,10 @@ class CommandWorker:
                 live = self._refresh()
             except Exception:  # a bug in reading: keep the worker
                 log.exception("idle refresh failed")
-        due = time.monotonic() - self._wall_published >= PUBLISH_PERIOD
-        if self._requested != self._answered or (live and due):
+        if self._requested != self._answered:
             self.publish()
+        elif live:
+            self.publish_if_due()
 
     def _run(self, name: str, fn: Job) -> None:
         try:
@@ -121,10 +123,8 @@ class CommandWorker:
             with self.lock:
                 self._finished += 1  # after the snapshot that shows it done
 
-    def instant(self) -> None:
-        """At every instant of the cell (on the worker's thread): the E-STOP first, then a
-        snapshot if one is due."""
-        self.apply_estop()
+    def publish_if_due(self) -> None:
+        """A snapshot, if the last is `PUBLISH_PERIOD` old (on the worker's thread)."""
         if time.monotonic() - self._wall_published >= PUBLISH_PERIOD:
             self.publish()
 

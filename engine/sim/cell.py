@@ -25,8 +25,6 @@ from engine.tracker.frame import TrackerFrame
 from engine.tracker.visibility import Occluders
 
 FRAME_QUEUE = 256  # delivered frames kept for readers (about 9 s at 29 Hz)
-_T_B_WORLD = np.eye(4)  # the pose of World in World, for models fixed in the cell
-_T_B_WORLD.flags.writeable = False
 
 
 def perturb(
@@ -121,8 +119,7 @@ class SimCell:
         """True pose in World of each model's frame (``T_B_T``: the true tool, if known)."""
         if T_B_T is None:
             T_B_T = self.true_tool_pose()
-        frames = {"tool": T_B_T, "workpiece": self.T_B_W, "world": _T_B_WORLD}
-        return {m.name: frames[m.attached_to] for m in self.spec.models}
+        return self.spec.model_poses(T_B_T, self.T_B_W)
 
     def move_workpiece(self, T_B_W: NDArray[np.float64]) -> None:
         """Put the cube in a new configuration (an operator moves it)."""
